@@ -1,0 +1,115 @@
+"""Public entry point: solve_relative_pose() and verify_certificate() (GUIDE §2). No ROS imports.
+
+    res = solve_relative_pose(f1, f2, method="sdp")
+    res.R, res.t            # camera 2 in camera 1: X1 = R X2 + s t, s > 0, |t| = 1
+    res.certified, res.gap  # certified only from a recomputable lower bound
+    verify_certificate(f1, f2, res) == res.lower_bound
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .certificate import SEED_NORM_SQ, bound_from_multipliers, is_certified
+from .geometry import cheirality_count, symmetric_candidates
+from .local_solvers import eigensolver, eight_point
+from .problem_data import MIN_PAIRS, data_matrix, objective_matrix, validate_bearings
+from .result import RelPoseResult
+from .seed_pipeline import Certified, solve_seed_sdp
+
+METHODS = ("sdp", "8pt", "8pt+eig")
+DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
+DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
+
+
+def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, *,
+                        abs_tol: float = DEFAULT_ABS_TOL, rel_tol: float = DEFAULT_REL_TOL,
+                        min_pairs: int = MIN_PAIRS) -> RelPoseResult:
+    """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
+
+    method: "sdp" (the seed's certified relaxation), "8pt", "8pt+eig" (the seed's baselines).
+    weights: optional per-pair non-negative weights of the squared epipolar residuals.
+    Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
+    Returns status "insufficient_data" below min_pairs (default 8) pairs.
+    """
+    t0 = time.perf_counter()
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
+    if robust is not None:
+        raise ValueError(f"unknown robust mode {robust!r}")
+    if not 0 < rel_tol <= 1e-3 or abs_tol < 0:
+        raise ValueError("rel_tol must be in (0, 1e-3] and abs_tol >= 0")
+    problem = validate_bearings(f1, f2, weights)
+    n = problem.num_pairs
+    if n < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
+        return _empty(method, n, "insufficient_data", t0, f"{n} pairs < minimum {max(min_pairs, 5)}")
+    C = data_matrix(problem)
+    R8, t8 = eight_point(problem)
+    if method == "8pt":
+        return _result(problem, C, R8, t8, None, method, t0)
+    if method == "8pt+eig":
+        R, t = eigensolver(C, R8)
+        return _result(problem, C, R, t, None, method, t0)
+    try:
+        out = solve_seed_sdp(C, extra_starts=symmetric_candidates(R8, t8), weights=_w(weights, problem))
+    except Exception as exc:  # Clarabel numerical failure: report, never certify
+        res = _result(problem, C, R8, t8, None, method, t0)
+        return _replace(res, status="solver_failure", info={"error": repr(exc)})
+    return _result(problem, C, out.R, out.t, out, method, t0, abs_tol, rel_tol)
+
+
+def verify_certificate(f1, f2, res: RelPoseResult) -> float:
+    """Recompute the lower bound from the data and res.certificate alone (GUIDE §3)."""
+    cert = res.certificate
+    if cert is None:
+        raise ValueError("result carries no certificate")
+    f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
+    if res.inliers is not None:
+        f1, f2 = f1[res.inliers], f2[res.inliers]
+    problem = validate_bearings(f1, f2, cert.weights)
+    if cert.formulation != "seed40":
+        raise ValueError(f"unknown certificate formulation {cert.formulation!r}")
+    Q0 = objective_matrix(data_matrix(problem))
+    return bound_from_multipliers(Q0, cert.rho, np.asarray(cert.multipliers), SEED_NORM_SQ)[0]
+
+
+# ------------------------------------------------------------------------------------------ helpers
+def _w(weights, problem):
+    return None if weights is None else problem.weights.copy()
+
+
+def _disambiguate(problem, R, t):
+    """The 4 symmetric candidates and the one with most points in front of both cameras."""
+    cands = symmetric_candidates(R, t)
+    counts = [cheirality_count(problem.f1, problem.f2, Rk, tk) for Rk, tk in cands]
+    return tuple(cands), cands[int(np.argmax(counts))], max(counts)
+
+
+def _result(problem, C, R, t, cert: Certified | None, method, t0, abs_tol=DEFAULT_ABS_TOL,
+            rel_tol=DEFAULT_REL_TOL) -> RelPoseResult:
+    from .problem_data import cost
+
+    cands, (R, t), n_front = _disambiguate(problem, R, t)
+    f = cost(C, R, t)
+    info = {"cheirality_inliers": n_front}
+    if cert is None:
+        return RelPoseResult(R, t, f, None, None, False, "uncertified", method, cands,
+                             problem.num_pairs, np.ones(problem.num_pairs, bool),
+                             time.perf_counter() - t0, None, info)
+    info.update(cert.info)
+    ok = is_certified(f, cert.lower_bound, abs_tol, rel_tol)
+    return RelPoseResult(R, t, f, cert.lower_bound, f - cert.lower_bound, ok,
+                         "certified" if ok else "uncertified", method, cands, problem.num_pairs,
+                         np.ones(problem.num_pairs, bool), time.perf_counter() - t0, cert.certificate, info)
+
+
+def _empty(method, n, status, t0, reason):
+    return RelPoseResult(None, None, float("nan"), None, None, False, status, method, (), n, None,
+                         time.perf_counter() - t0, None, {"reason": reason})
+
+
+def _replace(res: RelPoseResult, **kw) -> RelPoseResult:
+    import dataclasses
+
+    return dataclasses.replace(res, **kw)

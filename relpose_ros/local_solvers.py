@@ -1,0 +1,144 @@
+"""Local solvers for the same objective: the seed's baselines 8pt and 8pt+eig, and a Riemannian
+Levenberg-Marquardt on SO(3) x S^2 that works on the aggregated 27x27 data matrix C (O(1) per step).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.optimize
+
+from .geometry import cheirality_count, exp_so3, project_so3, skew
+from .problem_data import Problem
+
+
+# ---------------------------------------------------------------------------- 8-point (Longuet-Higgins)
+def _hartley(p: np.ndarray):
+    """Similarity T with T p having centroid 0 and mean distance sqrt(2) (homogeneous 2D points)."""
+    c = p[:, :2].mean(axis=0)
+    d = np.mean(np.linalg.norm(p[:, :2] - c, axis=1))
+    s = np.sqrt(2.0) / max(d, 1e-12)
+    return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+
+
+def essential_linear(problem: Problem) -> np.ndarray:
+    """Hartley-normalized linear estimate of E (f1^T E f2 = 0), projected to the essential manifold."""
+    f1, f2, w = problem.f1, problem.f2, np.sqrt(problem.weights)
+    if np.all(f1[:, 2] > 1e-3) and np.all(f2[:, 2] > 1e-3):  # image-plane points, Hartley (1997)
+        p1, p2 = f1 / f1[:, 2:], f2 / f2[:, 2:]
+        T1, T2 = _hartley(p1), _hartley(p2)
+    else:  # bearings behind the image plane: unit bearings are already well conditioned
+        p1, p2, T1, T2 = f1, f2, np.eye(3), np.eye(3)
+    q1, q2 = p1 @ T1.T, p2 @ T2.T
+    A = np.einsum("ni,nj->nij", q1, q2).reshape(-1, 9) * w[:, None]  # row-major vec(E): q1^T E q2
+    _, _, Vt = np.linalg.svd(A, full_matrices=True)
+    En = Vt[-1].reshape(3, 3)
+    E = T1.T @ En @ T2
+    U, _, Vt = np.linalg.svd(E)
+    return U @ np.diag([1.0, 1.0, 0.0]) @ Vt
+
+
+def decompose_essential(E: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The 4 (R, t) with E ~ [t]x R, |t| = 1."""
+    U, _, Vt = np.linalg.svd(E)
+    if np.linalg.det(U) < 0:
+        U = -U
+    if np.linalg.det(Vt) < 0:
+        Vt = -Vt
+    W = np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]])
+    t = U[:, 2]
+    return [(U @ W @ Vt, t), (U @ W @ Vt, -t), (U @ W.T @ Vt, t), (U @ W.T @ Vt, -t)]
+
+
+def pick_by_cheirality(problem: Problem, candidates) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate with the most points in front of both cameras (ties: first)."""
+    counts = [cheirality_count(problem.f1, problem.f2, R, t) for R, t in candidates]
+    return candidates[int(np.argmax(counts))]
+
+
+def eight_point(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """The seed's `8pt` baseline: linear E, essential projection, decomposition + cheirality."""
+    return pick_by_cheirality(problem, decompose_essential(essential_linear(problem)))
+
+
+# ---------------------------------------------------------------------------- objective on C
+def m_matrix(C: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """M(R) = sum w m m^T with m_ab = r^T C_ab r (seed eq. 1, supp. eq. 10)."""
+    r = R.reshape(-1, order="F")
+    Cb = C.reshape(3, 9, 3, 9)
+    return np.einsum("i,aibj,j->ab", r, Cb, r)
+
+
+def min_eig_translation(C: np.ndarray, R: np.ndarray) -> tuple[float, np.ndarray]:
+    """(lambda_min(M(R)), t) with t its unit eigenvector (seed eq. 2)."""
+    w, V = np.linalg.eigh(m_matrix(C, R))
+    return float(w[0]), V[:, 0]
+
+
+def eigensolver(C: np.ndarray, R0: np.ndarray, max_iter: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Kneip-Lynen (ICCV 2013): minimize lambda_min(M(R)) over SO(3) from R0 (BFGS on a local chart)."""
+    Cb = C.reshape(3, 9, 3, 9)
+
+    def fun(wv):
+        R = R0 @ exp_so3(wv)
+        lam, t = min_eig_translation(C, R)
+        r = R.reshape(-1, order="F")
+        Ct = np.einsum("a,aibj,b->ij", t, Cb, t)  # d lam = 2 r^T Ct dr
+        g_r = 2.0 * Ct @ r
+        # dr/dw_k at wv ~ vec(R [e_k]x) (first order in the chart around the current point)
+        J = np.stack([(R @ skew(e)).reshape(-1, order="F") for e in np.eye(3)], axis=1)
+        return lam, J.T @ g_r
+
+    res = scipy.optimize.minimize(fun, np.zeros(3), jac=True, method="BFGS",
+                                  options={"maxiter": max_iter, "gtol": 1e-14})
+    R = project_so3(R0 @ exp_so3(res.x))
+    return R, min_eig_translation(C, R)[1]
+
+
+# ---------------------------------------------------------------------------- joint Riemannian LM
+def _tangent_basis(t: np.ndarray) -> np.ndarray:
+    a = np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0])
+    b1 = np.cross(t, a)
+    b1 /= np.linalg.norm(b1)
+    return np.stack([b1, np.cross(t, b1)], axis=1)
+
+
+def _jacobian_x(R: np.ndarray, t: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """d x / d(omega, delta) (27 x 5) for x = t (x) vec(R), R <- R exp(omega), t <- t + B delta."""
+    r = R.reshape(-1, order="F")
+    cols = [np.kron(t, (R @ skew(e)).reshape(-1, order="F")) for e in np.eye(3)]
+    cols += [np.kron(B[:, j], r) for j in range(2)]
+    return np.stack(cols, axis=1)
+
+
+def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
+              grad_tol: float = 1e-15) -> tuple[np.ndarray, np.ndarray, int]:
+    """Gauss-Newton / Levenberg-Marquardt on SO(3) x S^2 for f = x^T C x; returns (R, t, iterations)."""
+    scale = max(np.trace(C), 1e-300)
+    Cs = C / scale
+    x = np.kron(t, R.reshape(-1, order="F"))
+    f = x @ Cs @ x
+    mu = 1e-6
+    for it in range(max_iter):
+        B = _tangent_basis(t)
+        J = _jacobian_x(R, t, B)
+        g = J.T @ (Cs @ x)
+        if np.linalg.norm(g) <= grad_tol * max(1.0, np.sqrt(f)):
+            return R, t, it
+        H = J.T @ Cs @ J
+        while True:
+            step = -np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-12), g)
+            R_new = R @ exp_so3(step[:3])
+            t_new = t + B @ step[3:]
+            t_new /= np.linalg.norm(t_new)
+            x_new = np.kron(t_new, R_new.reshape(-1, order="F"))
+            f_new = x_new @ Cs @ x_new
+            if f_new <= f or mu > 1e8:
+                break
+            mu *= 10.0
+        if f_new > f:
+            return R, t, it
+        done = f - f_new <= 1e-16 * max(f, 1e-300) and np.linalg.norm(step) < 1e-12
+        R, t, x, f = project_so3(R_new), t_new, x_new, f_new
+        mu = max(mu / 10.0, 1e-12)
+        if done:
+            return R, t, it + 1
+    return R, t, max_iter

@@ -1,0 +1,68 @@
+"""The seed's Alg. 1 as named stages: relaxation -> recovery -> refinement -> certificate.
+
+All numbers inside are computed on the scaled objective s*Q0 (s = 1/trace(C), so the SDP is O(1));
+the reported cost, bound and multipliers are unscaled.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .certificate import Certificate, bound_from_multipliers, polish_multipliers
+from .local_solvers import refine_lm
+from .problem_data import cost, objective_matrix
+from .recovery import candidates_from_moment
+from .sdp import solve_relaxation
+
+
+@dataclass(frozen=True)
+class Certified:
+    """Outcome of one certification attempt (bound is valid whatever the solver said)."""
+
+    R: np.ndarray
+    t: np.ndarray
+    cost: float
+    lower_bound: float
+    certificate: Certificate
+    info: dict
+
+
+def data_scale(C: np.ndarray) -> float:
+    tr = float(np.trace(C))
+    return 1.0 / tr if tr > 1e-300 else 1.0
+
+
+def best_candidate(C: np.ndarray, cands) -> tuple[np.ndarray, np.ndarray]:
+    costs = [cost(C, R, t) for R, t in cands]
+    return cands[int(np.argmin(costs))]
+
+
+def certify_multipliers(C: np.ndarray, R: np.ndarray, t: np.ndarray, rho_lams, weights=None) -> Certified:
+    """Best valid bound over several (rho, lam) in scaled units, after polishing each on (R, t)."""
+    s = data_scale(C)
+    Q0s = objective_matrix(C) * s
+    f_s = cost(C, R, t) * s
+    best = None
+    for rho, lam in rho_lams:
+        for r_, l_ in ((rho, lam), (f_s, polish_multipliers(Q0s, lam, R, t, f_s))):
+            lb, lmin = bound_from_multipliers(Q0s, r_, l_)
+            if best is None or lb > best[0]:
+                best = (lb, lmin, r_, l_)
+    lb, lmin, rho, lam = best
+    cert = Certificate("seed40", rho / s, lam / s, lmin / s, weights)
+    return Certified(R, t, f_s / s, lb / s, cert, {})
+
+
+def solve_seed_sdp(C: np.ndarray, extra_starts=(), weights=None, tol: float = 1e-11) -> Certified:
+    """Seed Alg. 1: SDP, recovery of candidates (plus extra_starts), LM refinement, certificate."""
+    s = data_scale(C)
+    sol = solve_relaxation(objective_matrix(C) * s, tol=tol)
+    cands = candidates_from_moment(sol.Z) + list(extra_starts)
+    R, t = best_candidate(C, cands)
+    R, t, _ = refine_lm(C, R, t)
+    out = certify_multipliers(C, R, t, [(sol.rho, sol.lam)], weights)
+    ev = np.linalg.eigvalsh(sol.Z)[::-1]
+    info = {"sdp_status": sol.status, "sdp_iterations": sol.iterations, "sdp_value": sol.rho / s,
+            "moment_rank": int(np.sum(ev > 1e-6 * ev[0])), "moment_eigenvalues": ev[:6].tolist()}
+    return Certified(out.R, out.t, out.cost, out.lower_bound, out.certificate, info)
