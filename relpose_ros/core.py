@@ -18,7 +18,7 @@ from .problem_data import MIN_PAIRS, data_matrix, objective_matrix, validate_bea
 from .result import RelPoseResult
 from .seed_pipeline import Certified, solve_seed_sdp
 
-METHODS = ("sdp", "8pt", "8pt+eig")
+METHODS = ("sdp", "auto", "8pt", "8pt+eig")
 DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
 DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
 
@@ -28,7 +28,8 @@ def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, 
                         min_pairs: int = MIN_PAIRS) -> RelPoseResult:
     """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
 
-    method: "sdp" (the seed's certified relaxation), "8pt", "8pt+eig" (the seed's baselines).
+    method: "sdp" (the seed's certified relaxation), "auto" (fastest certified path; res.method
+    names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
     Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
     Returns status "insufficient_data" below min_pairs (default 8) pairs.
@@ -56,7 +57,7 @@ def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, 
     except Exception as exc:  # Clarabel numerical failure: report, never certify
         res = _result(problem, C, R8, t8, None, method, t0)
         return _replace(res, status="solver_failure", info={"error": repr(exc)})
-    return _result(problem, C, out.R, out.t, out, method, t0, abs_tol, rel_tol)
+    return _result(problem, C, out.R, out.t, out, "sdp", t0, abs_tol, rel_tol)
 
 
 def verify_certificate(f1, f2, res: RelPoseResult) -> float:
