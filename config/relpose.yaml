@@ -1,0 +1,15 @@
+# Defaults of the relpose node (relpose_ros/node.py PARAMETERS mirrors these; a test checks they agree).
+# Use: ros2 run relpose_ros relpose_node --ros-args --params-file <this file>
+/**:
+  ros__parameters:
+    method: auto              # auto | sdp | 8pt | 8pt+eig (| fast when available)
+    robust: none              # none | ransac | gnc
+    min_pairs: 8              # fewer pairs -> ERROR diagnostic, no pose
+    abs_tol: 1.0e-09          # certified iff gap <= max(abs_tol, rel_tol * cost)
+    rel_tol: 1.0e-06
+    queue_size: 1             # read-only; 1 = keep only the newest input, drops counted
+    qos_depth: 10             # read-only; reliable keep-last depth of the matches subscription
+    reference_frame: ""       # frame_id of relative_pose; empty = the input's frame_id
+    max_pairs: 2000           # above it, evenly spaced pairs are kept (0 = no limit)
+    publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)
+    solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)

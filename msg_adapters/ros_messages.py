@@ -1,0 +1,156 @@
+"""rclpy message <-> numpy / RelPoseResult conversions (pure functions, no node).
+
+- cloud_from_matches / matches_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
+  msg_adapters.pointcloud (point_step, offsets, datatypes, endianness and row_step honoured).
+- pose_from_result: RelPoseResult -> PoseWithCovarianceStamped (covariance: relpose_ros.covariance).
+- diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import Header
+
+from relpose_ros.covariance import relative_pose_covariance, rotation_only_covariance
+
+from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_matches
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
+DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
+                   "num_pairs", "solve_time_ms", "queue_dropped", "stamp")
+_LEVELS = {"certified": OK, "uncertified": WARN, "pure_rotation": WARN, "ambiguous": WARN,
+           "insufficient_data": ERROR, "invalid_input": ERROR, "solver_failure": ERROR}
+
+
+# ------------------------------------------------------------------------------------ PointCloud2
+def cloud_from_matches(f1, f2, weights=None, *, stamp: Time | None = None, frame_id: str = "",
+                       datatype: int = FLOAT64) -> PointCloud2:
+    """Bearing pairs (N, 3) x 2 (+ optional weights) -> `matches` PointCloud2 (height 1, width N)."""
+    p = pack_matches(f1, f2, weights, datatype)
+    msg = PointCloud2()
+    msg.header = Header(stamp=stamp or Time(), frame_id=frame_id)
+    msg.height, msg.width = p["height"], p["width"]
+    msg.fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in p["fields"]]
+    msg.is_bigendian, msg.point_step, msg.row_step = p["is_bigendian"], p["point_step"], p["row_step"]
+    msg.data = p["data"]
+    msg.is_dense = True
+    return msg
+
+
+def matches_from_cloud(msg: PointCloud2):
+    """`matches` PointCloud2 -> (f1, f2, weights or None), float64 arrays; ValueError with the reason.
+
+    Stricter than unpack_matches: bearing/weight fields must be FLOAT32 or FLOAT64 and the data must
+    be exactly row_step * height bytes.
+    """
+    fields = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
+    for name, _, dtype, _ in fields:
+        if name in BEARING_FIELDS + (WEIGHT_FIELD,) and dtype not in (FLOAT32, FLOAT64):
+            raise ValueError(f"field {name} has datatype {dtype}, expected FLOAT32 (7) or FLOAT64 (8)")
+    if len(msg.data) != msg.row_step * msg.height:
+        raise ValueError(f"data has {len(msg.data)} bytes, expected row_step*height = "
+                         f"{msg.row_step * msg.height}")
+    return unpack_matches(fields, msg.point_step, msg.row_step, msg.width, msg.height, msg.data,
+                          msg.is_bigendian)
+
+
+# ------------------------------------------------------------------------------------------ pose
+def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
+    """6x6 covariance for res from the bearings it was solved on (inlier subset if res.inliers)."""
+    f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
+    w = None if weights is None else np.asarray(weights, float)
+    if res.inliers is not None and len(res.inliers) == len(f1):
+        f1, f2 = f1[res.inliers], f2[res.inliers]
+        w = None if w is None else w[res.inliers]
+    if res.status == "pure_rotation" or res.t is None:
+        return rotation_only_covariance(f1, f2, res.R, w)
+    return relative_pose_covariance(f1, f2, res.R, res.t, w)
+
+
+def pose_from_result(res, f1, f2, weights=None, *, stamp: Time | None = None,
+                     frame_id: str = "") -> PoseWithCovarianceStamped:
+    """RelPoseResult -> PoseWithCovarianceStamped: camera 2 in camera 1 (X1 = R X2 + s t), |t| = 1.
+
+    position = t (unit; zero for a pure rotation without t), orientation = R as a quaternion.
+    Covariance: Gauss-Newton estimate for rotation (and translation direction), translation magnitude
+    unobservable (variance UNOBSERVABLE_VARIANCE along t); see relpose_ros.covariance.
+    Raises ValueError when res has no rotation.
+    """
+    if res.R is None:
+        raise ValueError(f"result with status {res.status!r} has no pose")
+    msg = PoseWithCovarianceStamped()
+    msg.header = Header(stamp=stamp or Time(), frame_id=frame_id)
+    t = np.zeros(3) if res.t is None else np.asarray(res.t, float)
+    p = msg.pose.pose
+    p.position.x, p.position.y, p.position.z = (float(v) for v in t)
+    q = Rotation.from_matrix(np.asarray(res.R, float)).as_quat()  # x, y, z, w
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in q)
+    msg.pose.covariance = [float(v) for v in pose_covariance(res, f1, f2, weights).ravel()]
+    return msg
+
+
+# ----------------------------------------------------------------------------------- diagnostics
+def level_for_status(status: str) -> bytes:
+    """OK for certified, WARN for solved-but-uncertified or degenerate, ERROR otherwise."""
+    return _LEVELS.get(status, ERROR)
+
+
+def stamp_str(stamp: Time | None) -> str:
+    return "" if stamp is None else f"{stamp.sec}.{stamp.nanosec:09d}"
+
+
+def _num(x) -> str:
+    """Full-precision float text; 'nan' when not available (float() parses both)."""
+    return "nan" if x is None or not math.isfinite(float(x)) else repr(float(x))
+
+
+def _status(node_name, level, message, values: dict) -> DiagnosticStatus:
+    return DiagnosticStatus(level=level, name=f"{node_name}: certificate", message=message,
+                            hardware_id=node_name,
+                            values=[KeyValue(key=k, value=values[k]) for k in DIAGNOSTIC_KEYS])
+
+
+def _message(res) -> str:
+    if "reason" in res.info:
+        return f"{res.status}: {res.info['reason']}"
+    if "error" in res.info:
+        return f"{res.status}: {res.info['error']}"
+    if res.gap is None:
+        return f"{res.status}: method {res.method} gives no certificate"
+    return f"{res.status}: gap {res.gap:.3g} (cost {res.cost:.3g})"
+
+
+def diagnostic_from_result(res, node_name: str, *, stamp: Time | None = None,
+                           queue_dropped: int = 0) -> DiagnosticStatus:
+    """RelPoseResult -> DiagnosticStatus with the KeyValues DIAGNOSTIC_KEYS (values are strings)."""
+    values = {"certified": "true" if res.certified else "false", "cost": _num(res.cost),
+              "lower_bound": _num(res.lower_bound), "gap": _num(res.gap),
+              "relative_gap": _num(res.relative_gap), "status": res.status, "method": res.method,
+              "num_pairs": str(res.num_pairs), "solve_time_ms": _num(res.solve_time_s * 1e3),
+              "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp)}
+    return _status(node_name, level_for_status(res.status), _message(res), values)
+
+
+def diagnostic_error(node_name: str, reason: str, *, status: str = "invalid_input",
+                     stamp: Time | None = None, queue_dropped: int = 0, num_pairs: int = 0,
+                     method: str = "") -> DiagnosticStatus:
+    """ERROR DiagnosticStatus for input that was rejected or a solve that raised; message = reason."""
+    values = {k: "nan" for k in DIAGNOSTIC_KEYS}
+    values.update(certified="false", status=status, method=method, num_pairs=str(num_pairs),
+                  queue_dropped=str(queue_dropped), stamp=stamp_str(stamp))
+    return _status(node_name, ERROR, f"{status}: {reason}", values)
+
+
+def diagnostic_array(status: DiagnosticStatus, stamp: Time | None = None) -> DiagnosticArray:
+    return DiagnosticArray(header=Header(stamp=stamp or Time()), status=[status])
+
+
+def diagnostic_values(status: DiagnosticStatus) -> dict:
+    """KeyValues of a DiagnosticStatus as a dict (for consumers and tests)."""
+    return {kv.key: kv.value for kv in status.values}

@@ -1,0 +1,119 @@
+"""Bounded keep-newest queue served by one worker thread (no ROS; callbacks injected).
+
+    w = BoundedWorker(process=solve_and_publish, queue_size=1, on_drop=count_drop)
+    w.start(); w.submit(job) ...; w.wait_idle(5.0); w.stop()
+
+submit() never blocks: when the queue is full the OLDEST queued item is dropped (counted, on_drop
+called), so queue_size=1 always keeps only the newest input. The item being processed is never
+interrupted. stop() discards what is still queued (counted as dropped) and joins the thread.
+"""
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable
+
+
+@dataclass(frozen=True)
+class WorkerStats:
+    submitted: int  # == dropped + processed + pending
+    dropped: int
+    processed: int  # process() returned or raised
+    failed: int  # process() raised (on_error called)
+    pending: int  # queued + in progress
+
+
+class BoundedWorker:
+    def __init__(self, process: Callable[[Any], None], queue_size: int = 1,
+                 on_drop: Callable[[Any], None] | None = None,
+                 on_error: Callable[[Any, BaseException], None] | None = None, name: str = "relpose-worker"):
+        if queue_size < 1:
+            raise ValueError("queue_size must be >= 1")
+        self._process, self._on_drop, self._on_error = process, on_drop, on_error
+        self._queue: deque = deque()
+        self._size = queue_size
+        self._cond = threading.Condition()
+        self._busy = self._stopping = False
+        self._counts = {"submitted": 0, "dropped": 0, "processed": 0, "failed": 0}
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def submit(self, item) -> bool:
+        """Queue item; returns False if an older item was dropped to make room (or if stopping)."""
+        dropped = []
+        with self._cond:
+            self._counts["submitted"] += 1
+            if self._stopping:
+                dropped.append(item)
+            else:
+                while len(self._queue) >= self._size:
+                    dropped.append(self._queue.popleft())
+                self._queue.append(item)
+                self._cond.notify_all()
+            self._counts["dropped"] += len(dropped)
+        self._notify_drops(dropped)
+        return not dropped
+
+    def stats(self) -> WorkerStats:
+        with self._cond:
+            return WorkerStats(pending=len(self._queue) + int(self._busy), **self._counts)
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Block until nothing is queued or in progress; False on timeout."""
+        with self._cond:
+            return self._cond.wait_for(lambda: not self._queue and not self._busy, timeout)
+
+    def stop(self, timeout: float | None = 10.0) -> bool:
+        """Discard queued items (counted as dropped), let the current one finish, join. True if joined."""
+        with self._cond:
+            self._stopping = True
+            dropped = list(self._queue)
+            self._queue.clear()
+            self._counts["dropped"] += len(dropped)
+            self._cond.notify_all()
+        self._notify_drops(dropped)
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    # ------------------------------------------------------------------------------------ internals
+    def _notify_drops(self, items) -> None:
+        if self._on_drop is not None:
+            for it in items:
+                self._on_drop(it)
+
+    def _report(self, item, exc) -> None:
+        if self._on_error is not None:
+            try:
+                self._on_error(item, exc)
+            except Exception:  # noqa: BLE001 - an error reporter must not kill the worker
+                pass
+
+    def _next(self):
+        with self._cond:
+            self._cond.wait_for(lambda: self._queue or self._stopping)
+            if self._stopping:
+                return None, False
+            self._busy = True
+            return self._queue.popleft(), True
+
+    def _run(self) -> None:
+        while True:
+            item, ok = self._next()
+            if not ok:
+                return
+            failed = False
+            try:
+                self._process(item)
+            except BaseException as exc:  # noqa: BLE001 - the worker must survive any job
+                failed = True
+                self._report(item, exc)
+            finally:
+                with self._cond:
+                    self._busy = False
+                    self._counts["processed"] += 1
+                    self._counts["failed"] += int(failed)
+                    self._cond.notify_all()
