@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "relpose_demo = relpose_ros.demo:main",
+            "relpose_bench = relpose_ros.bench.cli:main",
             "relpose_node = relpose_ros.node:main",
         ],
     },

@@ -1,0 +1,119 @@
+"""relpose_bench: the seed's §6 experiments (synthetic sweeps, real bags) against baselines and peers.
+
+    relpose_bench --out DIR [--instances K] [--methods sdp,fast,8pt,...] [--sweeps sigma,N,fov,t]
+                  [--quick] [--bags BAG [BAG ...]] [--no-synthetic]
+
+Writes DIR/synthetic.csv (one row per instance and method), DIR/sweep_<param>.png (seed Fig. 2
+style), DIR/timing_vs_N.png, DIR/summary.md and, with --bags, DIR/real.csv and DIR/real.png.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+
+from . import methods as M
+from . import plots, report, sweeps
+
+DEFAULT_INSTANCES = 50  # the seed used 200 per setting (pass --instances 200); sdp costs ~0.4 s each
+QUICK_INSTANCES = 3
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="relpose_bench", description=__doc__.split("\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=f"methods known here: {', '.join(M.known_names())} "
+                                       "(groups: all, ours, nonmin, cheap = all but sdp)")
+    p.add_argument("--out", required=True, help="output directory (created)")
+    p.add_argument("--instances", type=int, default=None,
+                   help=f"instances per setting (default {DEFAULT_INSTANCES}; --quick: {QUICK_INSTANCES})")
+    p.add_argument("--methods", nargs="+", default=None,
+                   help="method names, comma- or space-separated (default: all available)")
+    p.add_argument("--sweeps", nargs="+", default=None,
+                   help="subset of sweeps: sigma, N, fov, t (default: all four)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a few instances ({QUICK_INSTANCES}) on a reduced grid with small N (CI smoke run)")
+    p.add_argument("--seed", type=int, default=0, help="base generator seed (instance k uses seed+k)")
+    p.add_argument("--bags", nargs="+", default=None, metavar="BAG",
+                   help="bags recorded by relpose_record_tum: same metrics on every frame")
+    p.add_argument("--max-frames", type=int, default=None, help="at most this many frames per bag")
+    p.add_argument("--no-synthetic", action="store_true", help="skip the synthetic sweeps (bags only)")
+    p.add_argument("--opencv-threshold", type=float, default=1.5e-3,
+                   help="OpenCV Sampson threshold on real data, normalized units (default 1.5e-3 ~ 0.8 px "
+                        "at f=517); synthetic runs set it per setting so that all points are kept")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--dpi", type=int, default=72, help="PNG resolution (default 72: small files)")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    argv_list = sys.argv[1:] if argv is None else list(argv)
+    os.makedirs(args.out, exist_ok=True)
+    notes: list[str] = []
+
+    def note(msg):
+        print(msg, file=sys.stderr)
+        notes.append(msg)
+
+    try:
+        names = M.parse_names(args.methods)
+        methods = M.build(names, opencv_threshold=args.opencv_threshold, note=note)
+        sweep_names = sweeps.resolve_sweep_names(args.sweeps)
+    except ValueError as exc:
+        print(f"relpose_bench: {exc}", file=sys.stderr)
+        return 2
+    if not methods:
+        print("relpose_bench: no method available", file=sys.stderr)
+        return 2
+    names = [m.name for m in methods]
+    if not any(m.certifying for m in methods):
+        note("note: no certifying method selected: f* and the gap columns are NaN")
+    grid = sweeps.QUICK_SWEEPS if args.quick else sweeps.SWEEPS
+    grid = {k: grid[k] for k in sweep_names}
+    k = args.instances if args.instances is not None else (QUICK_INSTANCES if args.quick else DEFAULT_INSTANCES)
+    progress = not args.no_progress
+    t0 = time.perf_counter()
+    outputs = []
+
+    synth_rows = []
+    if not args.no_synthetic:
+        n_set = len(sweeps.settings_for(grid))
+        print(f"relpose_bench: {n_set} settings x {k} instances x {len(methods)} methods "
+              f"({', '.join(names)}) -> {args.out}", file=sys.stderr)
+        synth_rows = sweeps.run_synthetic(methods, grid, k, args.seed, progress)
+        outputs.append(report.write_csv(synth_rows, os.path.join(args.out, "synthetic.csv"),
+                                        report.SYNTH_FIELDS))
+        for param in grid:
+            outputs.append(plots.sweep_figure(synth_rows, param, names,
+                                              os.path.join(args.out, f"sweep_{param}.png"), dpi=args.dpi))
+        if "num_points" in grid:
+            outputs.append(plots.timing_figure(synth_rows, names, os.path.join(args.out, "timing_vs_N.png"),
+                                               dpi=args.dpi))
+
+    real_rows = []
+    if args.bags:
+        try:
+            real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames)
+        except ImportError as exc:
+            note(f"note: cannot read bags ({exc}); skipping --bags")
+        if real_rows:
+            outputs.append(report.write_csv(real_rows, os.path.join(args.out, "real.csv"), report.REAL_FIELDS))
+            outputs.append(plots.real_figure(real_rows, names, os.path.join(args.out, "real.png"), dpi=args.dpi))
+
+    cmd = "relpose_bench " + " ".join(shlex.quote(a) for a in argv_list)
+    notes.append(f"{len(synth_rows) // max(len(methods), 1)} synthetic instances, "
+                 f"{len(real_rows) // max(len(methods), 1)} real frames, {time.perf_counter() - t0:.0f} s wall time")
+    md = report.summary_markdown(synth_rows, names, grid if synth_rows else None, real_rows, cmd, notes)
+    path = os.path.join(args.out, "summary.md")
+    with open(path, "w") as fh:
+        fh.write(md)
+    outputs.append(path)
+    print("relpose_bench: wrote " + ", ".join(outputs), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

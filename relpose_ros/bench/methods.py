@@ -1,0 +1,225 @@
+"""Method adapters: every estimator is called as ``adapter(f1, f2, weights) -> MethodOutput``.
+
+Conventions (GUIDE §1): f1[i] in camera 1, f2[i] in camera 2, unit rows; (R, t) is camera 2 in
+camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention to ours.
+
+- ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose.
+- "opencv" (USAC_ACCURATE: RANSAC + local optimization + final polish on the inliers) and
+  "opencv-ransac" (classic RANSAC, no refit): cv2.findEssentialMat (5-point) on normalized image points f / f_z with focal 1
+  and principal point (0, 0), then cv2.recoverPose. OpenCV returns x2 = Rc x1 + tc (camera-1 points
+  into camera 2), so camera 2 in camera 1 is R = Rc^T, t = -Rc^T tc.
+- nonmin-pose (pip, optional): C2P, C2PFast, EssentialZhao, EssentialGSalguero. Their call is
+  model(f0 (3, n), f1 (3, n), w) -> {"R01", "t01", "E01", "is_optimal", ...} with f0^T [t01]x R01 f1 = 0
+  and the cheirality X0 = R01 X1 + s t01: the same convention as ours with f0 = our f1.
+  Their ``is_optimal`` is a rank test on the SDP solution, not a recomputable bound: it is kept as
+  ``self_optimal`` and never counted as a certificate.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .. import core
+from ..synthetic import FOCAL_PX
+
+OPENCV = "opencv"
+NONMIN_MODELS = ("C2P", "C2PFast", "EssentialZhao", "EssentialGSalguero")
+MIN_OPENCV_PAIRS = 5
+
+
+@dataclass(frozen=True)
+class MethodOutput:
+    """One estimate. R/t None when the method failed (status says why)."""
+
+    R: np.ndarray | None
+    t: np.ndarray | None
+    status: str
+    certified: bool = False  # only from a recomputable lower bound (our methods)
+    lower_bound: float | None = None  # a valid lower bound on the global minimum, if any
+    self_optimal: bool | None = None  # a peer's own optimality flag (not a certificate)
+    time_s: float = float("nan")  # wall time of the call (conversion included)
+    n_used: int = 0  # pairs the estimate used (OpenCV: RANSAC inliers)
+    path: str = ""  # the path that produced it (ours: res.method, e.g. auto -> sdp)
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    family: str  # "ours" | "opencv" | "nonmin-pose"
+    certifying: bool  # produces certificates (recomputable lower bounds)
+    run: Callable[..., MethodOutput]  # run(f1, f2, weights=None, context=None)
+
+
+# ------------------------------------------------------------------------------------------ ours
+def _ours(method: str) -> Method:
+    def run(f1, f2, weights=None, context=None):
+        t0 = time.perf_counter()
+        res = core.solve_relative_pose(f1, f2, method=method, weights=weights)
+        dt = time.perf_counter() - t0
+        return MethodOutput(res.R, res.t, res.status, bool(res.certified), res.lower_bound, None, dt,
+                            int(res.num_pairs), res.method, {"cost": res.cost})
+
+    return Method(method, "ours", method not in ("8pt", "8pt+eig"), run)
+
+
+# ---------------------------------------------------------------------------------------- OpenCV
+def opencv_to_ours(Rc: np.ndarray, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's (Rc, tc) with x2 = Rc x1 + tc  ->  ours: X1 = R X2 + s t, |t| = 1."""
+    R = Rc.T
+    t = -(Rc.T @ np.asarray(tc, float).reshape(3))
+    n = np.linalg.norm(t)
+    return R, (t / n if n > 0 else t)
+
+
+OPENCV_VARIANTS = {"opencv": "USAC_ACCURATE", "opencv-ransac": "RANSAC"}
+SYNTH_FOCAL_PX = FOCAL_PX  # the synthetic generator's focal length
+
+
+def opencv_threshold(flag: str, context: dict | None, default: float) -> float:
+    """Sampson threshold in normalized units. Synthetic (context has sigma_px, outlier-free data):
+    USAC_ACCURATE gets 1.0 (every point is an inlier, so its final polish is a fit to all points);
+    classic RANSAC gets max(5 sigma, 0.5 px) / 800 (a huge threshold makes classic RANSAC return the
+    first 5-point sample's model, as it never refits). Real data: ``default``."""
+    if context and "sigma_px" in context:
+        if flag == "RANSAC":
+            return max(5.0 * float(context["sigma_px"]), 0.5) / SYNTH_FOCAL_PX
+        return 1.0
+    return default
+
+
+def make_opencv(name: str = OPENCV, default_threshold: float = 1.5e-3, prob: float = 0.999) -> Method | None:
+    """OpenCV 5-point (USAC_ACCURATE or classic RANSAC) + recoverPose; None if cv2 is absent."""
+    try:
+        import cv2
+    except ImportError:  # pragma: no cover - cv2 is a pinned dependency
+        return None
+    flag_name = OPENCV_VARIANTS[name]
+    flag = getattr(cv2, flag_name)
+
+    def run(f1, f2, weights=None, context=None):
+        t0 = time.perf_counter()
+        f1 = np.asarray(f1, float)
+        f2 = np.asarray(f2, float)
+        front = (f1[:, 2] > 1e-6) & (f2[:, 2] > 1e-6)  # f / f_z needs points in front of the plane
+        if front.sum() < MIN_OPENCV_PAIRS:
+            return MethodOutput(None, None, "insufficient_data", time_s=time.perf_counter() - t0,
+                                n_used=int(front.sum()))
+        p1 = np.ascontiguousarray(f1[front, :2] / f1[front, 2:])
+        p2 = np.ascontiguousarray(f2[front, :2] / f2[front, 2:])
+        thr = opencv_threshold(flag_name, context, default_threshold)
+        try:
+            E, mask = cv2.findEssentialMat(p1, p2, focal=1.0, pp=(0.0, 0.0), method=flag, prob=prob,
+                                           threshold=thr)
+            if E is None or E.shape[0] < 3:
+                return MethodOutput(None, None, "solver_failure", time_s=time.perf_counter() - t0)
+            E = E[:3]  # several solutions may be stacked (3k x 3): take OpenCV's first
+            _, Rc, tc, _ = cv2.recoverPose(E, p1, p2, focal=1.0, pp=(0.0, 0.0), mask=mask.copy())
+        except cv2.error as exc:
+            return MethodOutput(None, None, "solver_failure", time_s=time.perf_counter() - t0,
+                                info={"error": str(exc).splitlines()[-1][:200]})
+        dt = time.perf_counter() - t0
+        R, t = opencv_to_ours(Rc, tc)
+        return MethodOutput(R, t, "uncertified", time_s=dt, n_used=int(mask.sum()), path=flag_name,
+                            info={"threshold": thr})
+
+    return Method(name, "opencv", False, run)
+
+
+# ----------------------------------------------------------------------------------- nonmin-pose
+def nonmin_available() -> bool:
+    try:
+        import nonmin_pose  # noqa: F401
+    except Exception:  # ImportError, or a broken binary extension
+        return False
+    return True
+
+
+def make_nonmin(model: str) -> Method | None:
+    """Adapter for one nonmin-pose model; None when the package is absent."""
+    try:
+        import nonmin_pose
+    except Exception:
+        return None
+    solver = getattr(nonmin_pose, model)()  # builds its constraint set once; reused per call
+
+    def run(f1, f2, weights=None, context=None):
+        t0 = time.perf_counter()
+        f0 = np.ascontiguousarray(np.asarray(f1, float).T)
+        g1 = np.ascontiguousarray(np.asarray(f2, float).T)
+        w = None if weights is None else np.asarray(weights, float).reshape(-1)
+        try:
+            sol = solver(f0, g1, w)
+        except Exception as exc:  # SDPA failures surface as assertion/numerical errors
+            return MethodOutput(None, None, "solver_failure", time_s=time.perf_counter() - t0,
+                                info={"error": repr(exc)[:200]})
+        dt = time.perf_counter() - t0
+        R = np.asarray(sol["R01"], float)
+        t = np.asarray(sol["t01"], float).reshape(3)
+        t = t / np.linalg.norm(t)
+        status = "pure_rotation" if sol.get("is_pure_rot") else "uncertified"
+        return MethodOutput(R, t, status, False, None, bool(sol.get("is_optimal")), dt, f0.shape[1],
+                            model)
+
+    return Method(model, "nonmin-pose", False, run)
+
+
+# ----------------------------------------------------------------------------------- registry
+def known_names() -> list[str]:
+    """Every method name the bench knows, in display order (ours from core.METHODS at run time)."""
+    return list(core.METHODS) + list(OPENCV_VARIANTS) + list(NONMIN_MODELS)
+
+
+def default_names() -> list[str]:
+    return known_names()
+
+
+def parse_names(spec: list[str] | str | None) -> list[str]:
+    """'sdp,8pt' or ['sdp', '8pt'] or None (all) -> names; 'all', 'ours', 'nonmin' expand."""
+    if spec is None:
+        return default_names()
+    items = [spec] if isinstance(spec, str) else list(spec)
+    out: list[str] = []
+    for item in items:
+        for name in (s.strip() for s in item.split(",")):
+            if not name:
+                continue
+            expand = {"all": known_names(), "ours": list(core.METHODS), "nonmin": list(NONMIN_MODELS),
+                      "nonmin-pose": list(NONMIN_MODELS), "cheap": [m for m in known_names()
+                                                                    if m not in ("sdp",)]}
+            for n in expand.get(name, [name]):
+                if n not in out:
+                    out.append(n)
+    return out
+
+
+def build(names: list[str], opencv_threshold: float = 1.5e-3,
+          note: Callable[[str], None] = print) -> list[Method]:
+    """Adapters for names; unknown names raise ValueError, an absent optional peer prints a note."""
+    unknown = [n for n in names if n not in known_names()]
+    if unknown:
+        raise ValueError(f"unknown method(s) {unknown}; known: {known_names()}")
+    methods: list[Method] = []
+    nonmin_missing = False
+    for n in names:
+        if n in core.METHODS:
+            methods.append(_ours(n))
+        elif n in OPENCV_VARIANTS:
+            m = make_opencv(n, opencv_threshold)
+            if m is None:
+                note(f"note: cv2 not importable; skipping {n}")
+            else:
+                methods.append(m)
+        else:
+            m = make_nonmin(n) if not nonmin_missing else None
+            if m is None:
+                if not nonmin_missing:
+                    note("note: nonmin-pose is not installed (pip install -r requirements-bench.txt); "
+                         "skipping " + ", ".join(x for x in names if x in NONMIN_MODELS))
+                nonmin_missing = True
+            else:
+                methods.append(m)
+    return methods

@@ -1,0 +1,159 @@
+"""PNG figures in the style of the seed's Fig. 2 (and supp. Fig. 2-3): per setting, one box per
+method with the instances overlaid as jittered points; log scales for gaps and errors.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+GAP_FLOOR = 1e-16  # gaps <= this (including 0 and tiny negatives) are drawn on the floor line
+ERR_FLOOR = 1e-8  # degrees
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colors(methods):
+    plt = _plt()
+    cmap = plt.get_cmap("tab10")
+    return {m: cmap(i % 10) for i, m in enumerate(methods)}
+
+
+def _finite(vals):
+    return [v for v in vals if v is not None and isinstance(v, (int, float)) and math.isfinite(v)]
+
+
+def _grouped_boxes(ax, groups, methods, values, floor, colors, ylabel, log=True):
+    """groups: x labels; values[(g, m)] -> list of floats. One box per (group, method) + points."""
+    rng = np.random.default_rng(0)
+    M = max(len(methods), 1)
+    w = 0.8 / M
+    for j, m in enumerate(methods):
+        pos, data = [], []
+        for gi, g in enumerate(groups):
+            v = np.asarray(_finite(values.get((g, m), [])), float)
+            if v.size == 0:
+                continue
+            v = np.maximum(v, floor) if log else v
+            x = gi + (j - (M - 1) / 2) * w
+            pos.append(x)
+            data.append(v)
+            ax.scatter(x + rng.uniform(-0.3, 0.3, v.size) * w, v, s=5, color=colors[m], alpha=0.6,
+                       linewidths=0, zorder=4)
+        if data:
+            bp = ax.boxplot(data, positions=pos, widths=0.75 * w, showfliers=False, patch_artist=True,
+                            manage_ticks=False, zorder=3)
+            for patch in bp["boxes"]:
+                patch.set(facecolor=(*colors[m][:3], 0.25), edgecolor=colors[m])
+            for key in ("whiskers", "caps", "medians"):
+                for line in bp[key]:
+                    line.set(color=colors[m], linewidth=1.0)
+    if log:
+        ax.set_yscale("log")
+        ax.axhline(floor, color="0.6", lw=0.6, ls=":", zorder=1)
+    ax.set_xticks(range(len(groups)))
+    ax.set_xticklabels([str(g) for g in groups])
+    ax.set_xlim(-0.6, len(groups) - 0.4)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, axis="y", alpha=0.3, which="major")
+
+
+def _fmt_value(v):
+    v = float(v)
+    return str(int(v)) if v.is_integer() else f"{v:g}"
+
+
+def sweep_figure(rows, param, methods, path, label=None, dpi=72):
+    """Fig. 2 style for one swept parameter: gap to f*, rotation error vs f*'s R and vs ground truth."""
+    from .sweeps import DEFAULTS, PARAM_LABELS, in_sweep
+
+    plt = _plt()
+    rows = [r for r in rows if in_sweep(r, param)]
+    groups = sorted({float(r[param]) for r in rows})
+    labels = [_fmt_value(g) for g in groups]
+    colors = _colors(methods)
+    panels = [("gap", GAP_FLOOR, "gap f - f* (cost)"),
+              ("rot_err_opt_deg", ERR_FLOOR, "rot. err. vs certified opt. [deg]"),
+              ("rot_err_gt_deg", ERR_FLOOR, "rot. err. vs ground truth [deg]")]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(7.0, 1.2 * len(groups) * max(1, len(methods)) / 4 + 4), 8.5),
+                             sharex=True)
+    for ax, (key, floor, ylabel) in zip(axes, panels):
+        values = {}
+        for r in rows:
+            values.setdefault((_fmt_value(r[param]), r["method"]), []).append(r[key])
+        _grouped_boxes(ax, labels, methods, values, floor, colors, ylabel)
+    axes[-1].set_xlabel(label or PARAM_LABELS.get(param, param))
+    others = ", ".join(f"{k}={_fmt_value(v)}" for k, v in DEFAULTS.items() if k != param)
+    n_inst = len({(r[param], r["instance"]) for r in rows})
+    axes[0].set_title(f"sweep over {PARAM_LABELS.get(param, param)} ({others}); {n_inst} instances; "
+                      f"values <= floor drawn on the dotted line", fontsize=9)
+    handles = [plt.Line2D([], [], color=colors[m], marker="s", ls="", label=m) for m in methods]
+    fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
+               bbox_to_anchor=(0.5, 1.0), frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def timing_figure(rows, methods, path, dpi=72):
+    """Median wall time per solve vs N (the N sweep), 25-75 % band, log-log."""
+    from .sweeps import in_sweep
+
+    plt = _plt()
+    rows = [r for r in rows if in_sweep(r, "num_points")]
+    colors = _colors(methods)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for m in methods:
+        Ns = sorted({int(r["num_points"]) for r in rows if r["method"] == m})
+        med, lo, hi = [], [], []
+        for n in Ns:
+            t = _finite([r["time_ms"] for r in rows if r["method"] == m and int(r["num_points"]) == n])
+            med.append(np.median(t))
+            lo.append(np.percentile(t, 25))
+            hi.append(np.percentile(t, 75))
+        if Ns:
+            ax.plot(Ns, med, "o-", color=colors[m], label=m, ms=3)
+            ax.fill_between(Ns, lo, hi, color=colors[m], alpha=0.15, linewidth=0)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("N (pairs)")
+    ax.set_ylabel("wall time per solve [ms] (median, IQR band)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def real_figure(rows, methods, path, dpi=72):
+    """Supp. Fig. 2-3 style on bag frames: per bag, gap to f*, rotation and translation error vs GT."""
+    plt = _plt()
+    groups = sorted({r["bag"] for r in rows})
+    colors = _colors(methods)
+    panels = [("gap", GAP_FLOOR, "gap f - f* (cost)"),
+              ("rot_err_opt_deg", ERR_FLOOR, "rot. err. vs certified opt. [deg]"),
+              ("rot_err_gt_deg", 1e-3, "rot. err. vs ground truth [deg]"),
+              ("trans_err_gt_deg", 1e-2, "t-direction err. vs GT [deg]")]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(7.0, 2.0 * len(groups) + 4), 10), sharex=True)
+    for ax, (key, floor, ylabel) in zip(axes, panels):
+        values = {}
+        for r in rows:
+            values.setdefault((r["bag"], r["method"]), []).append(r[key])
+        _grouped_boxes(ax, groups, methods, values, floor, colors, ylabel)
+    axes[-1].set_xlabel("bag")
+    handles = [plt.Line2D([], [], color=colors[m], marker="s", ls="", label=m) for m in methods]
+    fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
+               bbox_to_anchor=(0.5, 1.0), frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

@@ -1,0 +1,139 @@
+"""CSV of every instance and the Markdown summary (certified %, errors, times per method/setting)."""
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+
+from .metrics import FIELDS
+
+CERT_TOL = 1e-9  # the seed's tolerance: |gap| below this counts as "at the certified optimum"
+SYNTH_FIELDS = ("sigma_px", "num_points", "fov_deg", "max_t", "instance", "seed", "baseline_m") + FIELDS
+REAL_FIELDS = ("bag", "frame", "stamp_ns", "frame_id", "num_pairs", "gt_baseline_m") + FIELDS
+
+
+def write_csv(rows, path, fields):
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(fields), extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _cell(r.get(k, "")) for k in fields})
+    return path
+
+
+def _cell(v):
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v)
+    return v
+
+
+def _vals(rows, key):
+    out = []
+    for r in rows:
+        v = r.get(key)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            out.append(float(v))
+    return np.asarray(out)
+
+
+def _pct(v, q):
+    return float(np.percentile(v, q)) if v.size else float("nan")
+
+
+def _g(x, digits=2):
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}" if abs(x) < 1e-3 or abs(x) >= 1e4 else f"{x:.{digits + 1}g}"
+
+
+def method_stats(rows) -> dict:
+    """Aggregates over a set of rows of one method."""
+    n = len(rows)
+    gap = _vals(rows, "gap")
+    so = [r for r in rows if r.get("self_optimal") != ""]
+    return {
+        "n": n,
+        "certified_pct": 100.0 * sum(bool(r["certified"]) for r in rows) / n if n else float("nan"),
+        "self_optimal_pct": (100.0 * sum(r["self_optimal"] is True for r in so) / len(so)) if so else None,
+        "at_opt_pct": 100.0 * float(np.mean(np.abs(gap) <= CERT_TOL)) if gap.size else float("nan"),
+        "below_opt": int(np.sum(gap < -CERT_TOL)),
+        "gap_med": _pct(gap, 50), "gap_max": float(gap.max()) if gap.size else float("nan"),
+        "rot_opt_med": _pct(_vals(rows, "rot_err_opt_deg"), 50),
+        "rot_opt_p95": _pct(_vals(rows, "rot_err_opt_deg"), 95),
+        "rot_gt_med": _pct(_vals(rows, "rot_err_gt_deg"), 50),
+        "rot_gt_p95": _pct(_vals(rows, "rot_err_gt_deg"), 95),
+        "t_gt_med": _pct(_vals(rows, "trans_err_gt_deg"), 50),
+        "time_med": _pct(_vals(rows, "time_ms"), 50),
+        "failures": sum(r["status"] in ("solver_failure", "insufficient_data", "invalid_input") for r in rows),
+    }
+
+
+HEADER = ("| {key} | method | n | cert. % | self-opt. % | at f* % | gap med | gap max | rot vs f* med / p95 [deg] "
+          "| rot vs GT med / p95 [deg] | t-dir vs GT med [deg] | time med [ms] |")
+
+
+def _row(keyval, m, s):
+    so = "–" if s["self_optimal_pct"] is None else f"{s['self_optimal_pct']:.0f}"
+    fail = f" ({s['failures']} failed)" if s["failures"] else ""
+    below = f" **{s['below_opt']} below f\\***" if s["below_opt"] else ""
+    return (f"| {keyval} | {m}{fail} | {s['n']} | {s['certified_pct']:.0f} | {so} | {s['at_opt_pct']:.0f}{below} | "
+            f"{_g(s['gap_med'])} | {_g(s['gap_max'])} | {_g(s['rot_opt_med'])} / {_g(s['rot_opt_p95'])} | "
+            f"{_g(s['rot_gt_med'])} / {_g(s['rot_gt_p95'])} | {_g(s['t_gt_med'])} | {_g(s['time_med'])} |")
+
+
+def _table(rows, methods, key, keyname, values):
+    lines = [HEADER.format(key=keyname), "|" + "---|" * 12]
+    for v in values:
+        for m in methods:
+            sel = [r for r in rows if r["method"] == m and key(r) == v]
+            if sel:
+                lines.append(_row(v, m, method_stats(sel)))
+    return lines
+
+
+LEGEND = """Columns: *cert. %* = certified by a recomputable lower bound (ours only); *self-opt. %* = a peer's own
+optimality flag (nonmin-pose's rank test, not a certificate); *at f\\* %* = |f − f\\*| ≤ 1e-9 where f\\* is the
+lowest certified cost on the instance; *gap* = f − f\\* (cost units; the seed's Δ uses d\\*, the CSV has both as
+`gap` and `gap_bound`); rotation errors are geodesic angles to the certified optimum's R\\* and to ground truth;
+*t-dir* = angle between translation directions (sign included); times are wall time per call on this machine
+(2 shared cores). A **k below f\\*** mark would mean a certificate was wrong (a method beat a certified cost by
+more than 1e-9); it should never appear."""
+
+
+def summary_markdown(synth_rows, methods, sweeps=None, real_rows=None, command="", notes=()) -> str:
+    from .plots import _fmt_value
+    from .sweeps import DEFAULTS, PARAM_LABELS, in_sweep
+
+    out = ["# relpose_bench summary", ""]
+    if command:
+        out += ["Command:", "", "```", command, "```", ""]
+    for n in notes:
+        out.append(f"- {n}")
+    if notes:
+        out.append("")
+    out += [LEGEND, ""]
+    if synth_rows:
+        present = [m for m in methods if any(r["method"] == m for r in synth_rows)]
+        out += ["## Synthetic, all settings pooled", ""]
+        out += _table(synth_rows, present, lambda r: "all", "settings", ["all"])
+        out.append("")
+        for param in (sweeps or {}):
+            rows = [r for r in synth_rows if in_sweep(r, param)]
+            if not rows:
+                continue
+            vals = sorted({float(r[param]) for r in rows})
+            others = ", ".join(f"{k} = {_fmt_value(v)}" for k, v in DEFAULTS.items() if k != param)
+            out += [f"## Sweep: {PARAM_LABELS.get(param, param)} ({others})", ""]
+            out += _table(rows, present, lambda r, p=param: _fmt_value(r[p]), param,
+                          [_fmt_value(v) for v in vals])
+            out.append("")
+    if real_rows:
+        present = [m for m in methods if any(r["method"] == m for r in real_rows)]
+        out += ["## Real data (bags)", ""]
+        bags = sorted({r["bag"] for r in real_rows})
+        out += _table(real_rows, present, lambda r: r["bag"], "bag", bags)
+        out.append("")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,205 @@
+"""Synthetic sweeps of the seed's §6.1: vary one parameter at a time from the reference setting.
+
+Instance k of every setting uses generator seed ``base_seed + k`` (common random numbers: settings
+that differ in one parameter share the draw order, which makes paired comparisons less noisy).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+from ..synthetic import make_instance
+from .methods import Method
+from .metrics import instance_rows
+
+DEFAULTS = {"sigma_px": 0.5, "num_points": 10, "fov_deg": 100.0, "max_t": 2.0}  # seed §6.1
+PARAM_LABELS = {"sigma_px": "noise sigma [px]", "num_points": "N (pairs)", "fov_deg": "FOV [deg]",
+                "max_t": "max |t| [m]"}
+SWEEPS = {  # issue 6 / seed Fig. 2 (sigma 1000 px: the seed's "virtually unbounded noise")
+    "sigma_px": [0.0, 0.25, 0.5, 1.0, 2.0, 5.0, 1000.0],
+    "num_points": [8, 10, 20, 50, 100, 1000],
+    "fov_deg": [40.0, 60.0, 80.0, 100.0, 120.0],
+    "max_t": [0.05, 0.25, 0.5, 1.0, 2.0, 4.0],
+}
+QUICK_SWEEPS = {
+    "sigma_px": [0.0, 0.5, 5.0],
+    "num_points": [8, 10, 30],
+    "fov_deg": [40.0, 100.0],
+    "max_t": [0.25, 2.0],
+}
+ALIASES = {"sigma": "sigma_px", "noise": "sigma_px", "n": "num_points", "N": "num_points",
+           "fov": "fov_deg", "t": "max_t", "parallax": "max_t"}
+SETTING_KEYS = tuple(DEFAULTS)
+
+
+@dataclass(frozen=True)
+class Setting:
+    sigma_px: float
+    num_points: int
+    fov_deg: float
+    max_t: float
+
+    def as_dict(self) -> dict:
+        return {"sigma_px": self.sigma_px, "num_points": self.num_points, "fov_deg": self.fov_deg,
+                "max_t": self.max_t}
+
+
+def resolve_sweep_names(names) -> list[str]:
+    if not names:
+        return list(SWEEPS)
+    out = []
+    for item in names:
+        for n in item.split(","):
+            n = n.strip()
+            if n:
+                key = ALIASES.get(n, n)
+                if key not in SWEEPS:
+                    raise ValueError(f"unknown sweep {n!r}; known: {list(SWEEPS)} or {list(ALIASES)}")
+                out.append(key)
+    return out
+
+
+def settings_for(sweeps: dict[str, list]) -> list[Setting]:
+    """Unique settings over all sweeps (the reference setting appears in each sweep, run once)."""
+    seen: dict[Setting, None] = {}
+    for param, values in sweeps.items():
+        for v in values:
+            d = dict(DEFAULTS)
+            d[param] = v
+            seen.setdefault(Setting(float(d["sigma_px"]), int(d["num_points"]), float(d["fov_deg"]),
+                                    float(d["max_t"])), None)
+    return list(seen)
+
+
+def in_sweep(row: dict, param: str) -> bool:
+    """True if row's setting lies on the sweep of param (all other parameters at the defaults)."""
+    return all(float(row[k]) == float(DEFAULTS[k]) for k in SETTING_KEYS if k != param)
+
+
+class Progress:
+    """A one-line text progress bar with ETA (stderr; plain lines when not a terminal)."""
+
+    def __init__(self, total: int, label: str = "", stream=None, enabled: bool = True, width: int = 30):
+        self.total, self.label, self.width = max(total, 1), label, width
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self._last = -1.0
+        self._tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_pct = -1
+
+    @staticmethod
+    def _fmt(s: float) -> str:
+        s = int(round(s))
+        return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+    def update(self, n: int = 1, note: str = "") -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        el = now - self.t0
+        frac = self.done / self.total
+        pct = int(100 * frac)
+        final = self.done >= self.total
+        if self._tty:
+            if now - self._last < 0.2 and not final:
+                return
+        elif not final and pct // 10 == self._last_pct // 10:
+            return
+        self._last, self._last_pct = now, pct
+        eta = el / frac * (1 - frac) if frac > 0 else float("nan")
+        bar = "#" * int(self.width * frac) + "." * (self.width - int(self.width * frac))
+        line = (f"{self.label} [{bar}] {self.done}/{self.total} {pct:3d}%  elapsed {self._fmt(el)}"
+                f"  eta {self._fmt(eta) if final is False else '0m00s'}  {note}")
+        if self._tty:
+            self.stream.write("\r" + line[:150].ljust(150) + ("\n" if final else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def run_setting_instance(methods: list[Method], setting: Setting, k: int, base_seed: int = 0) -> list[dict]:
+    seed = base_seed + k
+    inst = make_instance(seed, setting.num_points, setting.sigma_px, setting.fov_deg, setting.max_t)
+    ctx = {"sigma_px": setting.sigma_px}
+    outputs = {m.name: (m.family, m.run(inst.f1, inst.f2, None, ctx)) for m in methods}
+    rows = instance_rows(inst.f1, inst.f2, outputs, inst.R, inst.t)
+    for r in rows:
+        r.update(setting.as_dict())
+        r.update({"instance": k, "seed": seed, "baseline_m": inst.baseline})
+    return rows
+
+
+def warm_up(methods: list[Method]) -> None:
+    """One untimed call per method (imports, caches, first-call overheads stay out of the timings)."""
+    inst = make_instance(10**6, 10, 0.5)
+    for m in methods:
+        try:
+            m.run(inst.f1, inst.f2, None, {"sigma_px": 0.5})
+        except Exception:  # the timed run reports failures per instance
+            pass
+
+
+def run_synthetic(methods: list[Method], sweeps: dict[str, list], instances: int, base_seed: int = 0,
+                  progress: bool = True) -> list[dict]:
+    settings = settings_for(sweeps)
+    warm_up(methods)
+    bar = Progress(len(settings) * instances, "synthetic", enabled=progress)
+    rows: list[dict] = []
+    for s in settings:
+        for k in range(instances):
+            rows.extend(run_setting_instance(methods, s, k, base_seed))
+            bar.update(1, f"sigma={s.sigma_px:g} N={s.num_points} fov={s.fov_deg:g} t<={s.max_t:g}")
+    return rows
+
+
+# ------------------------------------------------------------------------------ real data (bags)
+def _frame_field(frame, names, index):
+    for n in names:
+        if isinstance(frame, dict) and n in frame:
+            return frame[n]
+        if hasattr(frame, n):
+            return getattr(frame, n)
+    return frame[index]
+
+
+def frame_tuple(frame):
+    """(stamp_ns, frame_id, f1, f2, weights, R_gt, t_gt) from a bag_io frame (tuple, dict or object)."""
+    return (_frame_field(frame, ("stamp_ns", "stamp"), 0), _frame_field(frame, ("frame_id",), 1),
+            _frame_field(frame, ("f1",), 2), _frame_field(frame, ("f2",), 3),
+            _frame_field(frame, ("weights", "w"), 4), _frame_field(frame, ("R_gt", "gt_R", "R"), 5),
+            _frame_field(frame, ("t_gt", "gt_t", "t"), 6))
+
+
+def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None) -> list[dict]:
+    """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.bag_io)."""
+    import os
+
+    import numpy as np
+
+    from .. import bag_io  # written alongside; ImportError is reported by the CLI
+
+    frames = []
+    for p in paths:
+        fr = list(bag_io.read_matches_bag(p))
+        frames += [(os.path.basename(os.path.normpath(str(p))), i, f) for i, f in enumerate(fr[:max_frames])]
+    warm_up(methods)
+    bar = Progress(len(frames), "bags", enabled=progress)
+    rows = []
+    for bag, i, frame in frames:
+        stamp, frame_id, f1, f2, w, R_gt, t_gt = frame_tuple(frame)
+        f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
+        w = None if w is None else np.asarray(w, float)
+        R_gt = None if R_gt is None else np.asarray(R_gt, float)
+        t_gt = None if t_gt is None else np.asarray(t_gt, float).reshape(3)
+        outputs = {m.name: (m.family, m.run(f1, f2, w, None)) for m in methods}
+        for r in instance_rows(f1, f2, outputs, R_gt, t_gt, w):
+            r.update({"bag": bag, "frame": i, "stamp_ns": int(stamp), "frame_id": frame_id,
+                      "num_pairs": len(f1),
+                      "gt_baseline_m": float(np.linalg.norm(t_gt)) if t_gt is not None else float("nan")})
+            rows.append(r)
+        bar.update(1, f"{bag} frame {i}")
+    return rows
