@@ -2,46 +2,84 @@
 
 Clarabel holds the GIL for the whole SDP solve (~0.4 s), which would stall an rclpy executor running
 in the same process. ProcessSolver has the signature of solve_relative_pose; the calling thread only
-waits on a pipe. A crashed child is replaced on the next call (that call raises).
+waits on a pipe. The child is `python -m relpose_ros.solver_process` speaking pickles over
+stdin/stdout (so no __main__ re-import as with multiprocessing "spawn"); it exits on EOF, ignores
+SIGINT (the parent owns shutdown) and is restarted on the next call if it dies (that call raises).
+Exceptions raised by the solver are re-raised in the parent with their type (ValueError stays one).
 """
 from __future__ import annotations
 
-import multiprocessing
+import os
+import pickle
 import signal
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-
-from .core import solve_relative_pose
-
-
-def _child_init() -> None:
-    """The parent owns SIGINT/SIGTERM handling (a Ctrl-C reaches the whole process group)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+import subprocess
+import sys
+import threading
 
 
-def _warmup() -> bool:
-    return True
+class SolverProcessError(RuntimeError):
+    """The child process died or sent garbage."""
 
 
 class ProcessSolver:
-    def __init__(self, func=solve_relative_pose):
-        self._func = func
-        self._pool = self._new_pool()
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._proc = self._spawn()
 
     @staticmethod
-    def _new_pool() -> ProcessPoolExecutor:
-        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_child_init)
-        pool.submit(_warmup)  # start the child and import the solver now, not at the first message
-        return pool
+    def _spawn() -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "relpose_ros.solver_process"],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE)
 
     def __call__(self, f1, f2, **kwargs):
-        try:
-            return self._pool.submit(self._func, f1, f2, **kwargs).result()
-        except BrokenProcessPool:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = self._new_pool()
-            raise
+        with self._lock:
+            if self._proc.poll() is not None:
+                self._proc = self._spawn()
+            try:
+                pickle.dump((f1, f2, kwargs), self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                self._proc.stdin.flush()
+                ok, value = pickle.load(self._proc.stdout)
+            except (OSError, EOFError, pickle.UnpicklingError) as exc:
+                self._proc.kill()
+                raise SolverProcessError(f"solver process failed: {exc!r}") from exc
+        if not ok:
+            raise value
+        return value
 
-    def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, timeout: float = 5.0) -> None:
+        """Close the child's stdin (it exits after the current solve) and reap it."""
+        with self._lock:
+            try:
+                self._proc.stdin.close()
+                self._proc.wait(timeout)
+            except (OSError, subprocess.TimeoutExpired):
+                self._proc.kill()
+                self._proc.wait()
+
+
+def _serve() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # stray prints of the solver go to stderr, not into the protocol
+    from relpose_ros.core import solve_relative_pose
+
+    inp = sys.stdin.buffer
+    while True:
+        try:
+            f1, f2, kwargs = pickle.load(inp)
+        except EOFError:
+            return
+        try:
+            reply = (True, solve_relative_pose(f1, f2, **kwargs))
+        except Exception as exc:  # noqa: BLE001 - sent back and re-raised in the parent
+            reply = (False, exc)
+        try:
+            data = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:  # noqa: BLE001 - unpicklable exception
+            data = pickle.dumps((False, RuntimeError(repr(exc))))
+        out.write(data)
+        out.flush()
+
+
+if __name__ == "__main__":
+    _serve()
