@@ -25,6 +25,9 @@ setup(
             "relpose_demo = relpose_ros.demo:main",
             "relpose_bench = relpose_ros.bench.cli:main",
             "relpose_node = relpose_ros.node:main",
+            "relpose_record_tum = relpose_ros.tools.record_tum:main",
+            "relpose_synth_bag = relpose_ros.tools.synth_bag:main",
+            "relpose_replay = relpose_ros.tools.replay:main",
         ],
     },
 )

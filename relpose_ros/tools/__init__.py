@@ -1,0 +1,1 @@
+"""Console tools (relpose_record_tum, relpose_synth_bag, relpose_replay)."""
