@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from .certificate import SEED_NORM_SQ, bound_from_multipliers, is_certified
+from .degeneracy import apply as apply_degeneracy
 from .geometry import cheirality_count, symmetric_candidates
 from .local_solvers import eigensolver, eight_point
 from .problem_data import MIN_PAIRS, data_matrix, objective_matrix, validate_bearings
@@ -37,11 +38,16 @@ def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, 
     t0 = time.perf_counter()
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    if robust is not None:
-        raise ValueError(f"unknown robust mode {robust!r}")
+    if robust not in (None, "ransac", "gnc"):
+        raise ValueError(f"unknown robust mode {robust!r}; expected None, 'ransac' or 'gnc'")
     if not 0 < rel_tol <= 1e-3 or abs_tol < 0:
         raise ValueError("rel_tol must be in (0, 1e-3] and abs_tol >= 0")
     problem = validate_bearings(f1, f2, weights)
+    if robust is not None:  # issue 7: consensus (relpose_ros.robust), then this solver on it
+        from .robust import run as run_robust
+
+        return run_robust(problem, robust, lambda a, b, weights=None: solve_relative_pose(
+            a, b, method, weights, abs_tol=abs_tol, rel_tol=rel_tol, min_pairs=min_pairs), weights)
     n = problem.num_pairs
     if n < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
         return _empty(method, n, "insufficient_data", t0, f"{n} pairs < minimum {max(min_pairs, 5)}")
@@ -95,14 +101,15 @@ def _result(problem, C, R, t, cert: Certified | None, method, t0, abs_tol=DEFAUL
     f = cost(C, R, t)
     info = {"cheirality_inliers": n_front}
     if cert is None:
-        return RelPoseResult(R, t, f, None, None, False, "uncertified", method, cands,
-                             problem.num_pairs, np.ones(problem.num_pairs, bool),
-                             time.perf_counter() - t0, None, info)
+        return apply_degeneracy(problem, C, RelPoseResult(
+            R, t, f, None, None, False, "uncertified", method, cands, problem.num_pairs,
+            np.ones(problem.num_pairs, bool), time.perf_counter() - t0, None, info))
     info.update(cert.info)
     ok = is_certified(f, cert.lower_bound, abs_tol, rel_tol)
-    return RelPoseResult(R, t, f, cert.lower_bound, f - cert.lower_bound, ok,
-                         "certified" if ok else "uncertified", method, cands, problem.num_pairs,
-                         np.ones(problem.num_pairs, bool), time.perf_counter() - t0, cert.certificate, info)
+    return apply_degeneracy(problem, C, RelPoseResult(
+        R, t, f, cert.lower_bound, f - cert.lower_bound, ok, "certified" if ok else "uncertified",
+        method, cands, problem.num_pairs, np.ones(problem.num_pairs, bool), time.perf_counter() - t0,
+        cert.certificate, info))
 
 
 def _empty(method, n, status, t0, reason):

@@ -1,0 +1,241 @@
+"""Degenerate configurations: pure rotation and several distinct global minima (ROS-free, numpy).
+
+Pure rotation (seed §6, last remark): with no parallax every t fits, the 4 symmetric solutions
+(seed eq. 21) collapse in pairs and the cheirality vote is a coin toss. We test whether the
+rotation-only model f1_i ~ R f2_i explains the data as well as the epipolar model does, in
+noise units estimated from the epipolar fit itself:
+
+    F = [S_rot / (2 (2n - 3))] / [S_epi / (n - 5)],
+    S_rot = sum_i w_i |f1_i - R_o f2_i|^2     (2 tangent dof per pair, variance 2 sigma^2 each,
+                                                R_o the Kabsch minimizer: 3 fitted dof)
+    S_epi = sum_i w_i e_i(R*, t*)^2             (angular Sampson error, 1 dof, variance sigma^2,
+                                                5 fitted dof)
+
+Under pure rotation and isotropic bearing noise F ~ F(2n-3, n-5) (approximately); parallax p adds
+about p^2 / (4 sigma^2). We flag "pure_rotation" when F is below the (1 - alpha) quantile: the data
+cannot distinguish the motion from a rotation, so the translation is not determined by it.
+
+Rotation-only estimate: R_o = argmin_R sum_i w_i |f1_i - R f2_i|^2 over SO(3), the weighted
+orthogonal Procrustes problem, solved exactly by one SVD (Kabsch/Umeyama with the det fix). It is
+globally optimal by construction for that chordal cost; it carries no dual certificate and none is
+claimed for t.
+
+Ambiguity: (a) n <= 5 pairs (the 5-point problem has up to 10 exact solutions); (b) the SDP moment
+matrix has rank > 4 (a tight solution with 4 symmetric minima has rank <= 4, supp. eq. 105);
+(c) a plane explains the data (same F test with a homography, 8 dof) and its twofold decomposition
+gives a second physically valid (R, t) whose refined cost is statistically equal to the optimum.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+import scipy.stats
+
+from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, symmetric_candidates
+from .problem_data import Problem, cost
+
+ALPHA = 1e-2  # significance of the parallax / plane tests
+SIGMA_FLOOR = 1e-9  # rad: noise floor so noise-free data does not divide by zero
+MAX_MOMENT_RANK = 4
+RANK_TOL = 1e-4  # relative eigenvalue threshold on the SDP moment matrix (measured: generic tight
+#                  solutions <= 1e-5, planar twofold ~4e-4; seed_pipeline's own 1e-6 count is noisier)
+
+
+@dataclass(frozen=True)
+class Degeneracy:
+    """Outcome of classify(): status None means "generic" (keep the solver's status)."""
+
+    status: str | None
+    R: np.ndarray | None = None  # rotation to report instead (pure rotation)
+    t: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------------ residuals
+def sampson_angular(f1: np.ndarray, f2: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """First-order angular error (rad) of f1^T E f2 = 0 over both bearings' tangent planes.
+
+    e_i = |r_i| / sqrt(|P1 E f2|^2 + |P2 E^T f1|^2), r_i = f1^T E f2, P = I - f f^T. With
+    tangent-plane noise sigma per axis on each bearing, e_i ~ N(0, sigma^2) to first order.
+    """
+    Ef2 = f2 @ E.T
+    Etf1 = f1 @ E
+    r = np.einsum("ij,ij->i", f1, Ef2)
+    g1 = Ef2 - r[:, None] * f1
+    g2 = Etf1 - r[:, None] * f2
+    den = np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)
+    return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
+
+
+def essential(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """E = [t]x R, f1^T E f2 = -t . (f1 x R f2) (GUIDE §1)."""
+    return skew(t) @ R
+
+
+def kabsch(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Global minimizer of sum w |f1 - R f2|^2 over SO(3) (closed form, orthogonal Procrustes)."""
+    return project_so3((f1 * w[:, None]).T @ f2)
+
+
+def rotation_residual_sq(f1, f2, R) -> np.ndarray:
+    d = f1 - f2 @ R.T
+    return np.einsum("ij,ij->i", d, d)
+
+
+# ------------------------------------------------------------------------------------ tests
+@lru_cache(maxsize=4096)
+def f_quantile(p: float, d1: int, d2: int) -> float:
+    return float(scipy.stats.f.ppf(p, d1, d2))
+
+
+def _f_ratio(s_model: float, dof_model: float, s_epi: float, dof_epi: float) -> float:
+    if dof_model <= 0 or dof_epi <= 0:
+        return float("nan")
+    return (s_model / dof_model) / max(s_epi / dof_epi, SIGMA_FLOOR**2)
+
+
+def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
+    """F statistic of the rotation-only model against the epipolar fit (module docstring)."""
+    keep = problem.weights > 0
+    f1, f2, w = problem.f1[keep], problem.f2[keep], problem.weights[keep]
+    n = int(keep.sum())
+    R_o = kabsch(f1, f2, w)
+    s_rot = float(w @ rotation_residual_sq(f1, f2, R_o))
+    s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
+    F = _f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5)
+    q = f_quantile(1 - alpha, 2 * n - 3, n - 5) if n > 5 else float("nan")
+    return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
+            "parallax_F": F, "parallax_F_threshold": q, "pure_rotation": bool(F <= q)}
+
+
+def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """H with f1 ~ H f2 (weighted DLT on bearings, rows of f1 x (H f2) = 0)."""
+    A = np.concatenate([np.einsum("ni,nj->nij", skew_rows(f1)[:, k], f2).reshape(-1, 9)
+                        for k in range(3)]) * np.tile(np.sqrt(w), 3)[:, None]
+    return np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
+
+
+def skew_rows(f: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) stack of [f_i]x."""
+    z = np.zeros(len(f))
+    return np.stack([np.stack([z, -f[:, 2], f[:, 1]], 1), np.stack([f[:, 2], z, -f[:, 0]], 1),
+                     np.stack([-f[:, 1], f[:, 0], z], 1)], 1)
+
+
+def homography_cost(f1, f2, w, H) -> float:
+    """sum w |f1 - normalize(H f2)|^2 with the sign of H f2 aligned to f1."""
+    g = f2 @ H.T
+    g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+    g *= np.sign(np.einsum("ij,ij->i", g, f1))[:, None]
+    return float(w @ rotation_residual_sq(f1, g, np.eye(3)))
+
+
+def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
+    """Same F test with a homography (8 fitted dof)."""
+    keep = problem.weights > 0
+    f1, f2, w = problem.f1[keep], problem.f2[keep], problem.weights[keep]
+    n = int(keep.sum())
+    if n < 9:
+        return {"planar": False}
+    H = homography_dlt(f1, f2, w)
+    F = _f_ratio(homography_cost(f1, f2, w, H), 2.0 * (2 * n - 8), s_epi, n - 5)
+    q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
+    return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
+
+
+def second_minimum(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, H: np.ndarray,
+                   alpha: float = ALPHA) -> dict:
+    """Refine the homography decompositions; report a distinct physically valid near-tie."""
+    import cv2
+
+    from .local_solvers import refine_lm
+
+    f0 = cost(C, R, t)
+    n = problem.num_pairs
+    front0 = cheirality_count(problem.f1, problem.f2, R, t)
+    tol = f0 * f_quantile(1 - alpha, n - 5, n - 5) + 1e-15
+    _, Rs, ts, _ = cv2.decomposeHomographyMat(H / np.cbrt(np.linalg.det(H) or 1.0), np.eye(3))
+    best = None
+    for Rh, th in zip(Rs, ts):
+        th = th.ravel()
+        if np.linalg.norm(th) < 1e-12:
+            continue
+        R2, t2, _ = refine_lm(C, project_so3(Rh), th / np.linalg.norm(th))  # X1 = Rh X2 + th d
+        if min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t)) < 1.0:
+            continue  # the same minimum (or one of its symmetric copies)
+        f2c = cost(C, R2, t2)
+        front = max(cheirality_count(problem.f1, problem.f2, Rk, tk) for Rk, tk in symmetric_candidates(R2, t2))
+        if f2c <= tol and front >= 0.9 * front0 and (best is None or f2c < best[0]):
+            best = (f2c, R2, t2)
+    return {"second_minimum_cost": None if best is None else best[0], "ambiguous": best is not None}
+
+
+# ------------------------------------------------------------------------------------ entry point
+def classify(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, moment_rank=None,
+             alpha: float = ALPHA) -> Degeneracy:
+    """Pure rotation first (its rotation is well determined), then ambiguity; else generic."""
+    n = int(np.sum(problem.weights > 0))
+    if n <= 5:
+        return Degeneracy("ambiguous", info={"degeneracy": f"{n} pairs <= 5: up to 10 exact solutions"})
+    par = parallax_test(problem, R, t, alpha)
+    info = {k: v for k, v in par.items() if k != "R_rot"}
+    if par["pure_rotation"]:
+        R_o = par["R_rot"]
+        info.update(degeneracy="pure rotation: rotation-only model explains the data",
+                    rotation_globally_optimal="Kabsch minimizer of sum w |f1 - R f2|^2 (closed form)",
+                    translation_observable=False)
+        w_, V = np.linalg.eigh(_m_of(problem, R_o))
+        return Degeneracy("pure_rotation", R_o, V[:, 0], info)
+    if moment_rank is not None and moment_rank > MAX_MOMENT_RANK:
+        info["degeneracy"] = f"moment matrix rank {moment_rank} > {MAX_MOMENT_RANK}"
+        return Degeneracy("ambiguous", info=info)
+    pl = planar_test(problem, par["epipolar_sampson_cost"], alpha)
+    info.update({k: v for k, v in pl.items() if k != "H"})
+    if pl["planar"]:
+        sm = second_minimum(problem, C, R, t, pl["H"], alpha)
+        info.update(sm)
+        if sm["ambiguous"]:
+            info["degeneracy"] = "planar scene: second physically valid global minimum"
+            return Degeneracy("ambiguous", info=info)
+    return Degeneracy(None, info=info)
+
+
+def moment_rank(info: dict):
+    """Rank of the SDP moment matrix from info["moment_eigenvalues"] (top 6, descending), else None."""
+    ev = info.get("moment_eigenvalues")
+    if not ev:
+        return info.get("moment_rank")
+    ev = np.asarray(ev, float)
+    return int(np.sum(ev > RANK_TOL * ev[0]))
+
+
+def _m_of(problem: Problem, R: np.ndarray) -> np.ndarray:
+    """M(R) = sum w m m^T, m_i = f1_i x R f2_i (seed eq. 1)."""
+    m = np.cross(problem.f1, problem.f2 @ R.T)
+    return (m * problem.weights[:, None]).T @ m
+
+
+def apply(problem: Problem, C: np.ndarray, res):
+    """Re-label a solver result (core._result): never certified when degenerate (GUIDE §2 statuses).
+
+    pure_rotation: R is replaced by the Kabsch rotation, t (unobservable) by the least-squares unit
+    vector for it; the certificate is kept (it still bounds the epipolar cost) but certified=False.
+    ambiguous: (R, t) kept, certified=False.
+    """
+    import dataclasses
+
+    if res.R is None or res.status in ("insufficient_data", "invalid_input", "solver_failure"):
+        return res
+    d = classify(problem, C, res.R, res.t, moment_rank(res.info))
+    info = dict(res.info, **d.info)
+    if d.status is None:
+        return dataclasses.replace(res, info=info)
+    if d.status == "ambiguous":
+        return dataclasses.replace(res, certified=False, status="ambiguous", info=info)
+    f = cost(C, d.R, d.t)
+    gap = None if res.lower_bound is None else f - res.lower_bound
+    return dataclasses.replace(res, R=d.R, t=d.t, cost=f, gap=gap, certified=False,
+                               status="pure_rotation", candidates=tuple(symmetric_candidates(d.R, d.t)),
+                               info=info)

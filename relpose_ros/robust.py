@@ -1,0 +1,282 @@
+"""Robust estimation on top of the certified solver (ROS-free): LO-MSAC and GNC-TLS.
+
+    res = solve_relative_pose(f1, f2, method="auto", robust="ransac")   # or robust="gnc"
+    res.inliers                      # bool mask over the input pairs
+    verify_certificate(f1, f2, res)  # the certificate refers to the pairs res.inliers selects
+
+Residual: the angular Sampson error e_i (rad) of degeneracy.sampson_angular (first-order distance of
+both bearings to the epipolar constraint; e ~ N(0, sigma^2) for tangent-plane noise sigma per axis).
+Default threshold 2.5e-3 rad (~2 px at f = 800 px, ~4 sigma at sigma = 0.5 px).
+
+ransac: 5-point hypotheses (OpenCV's Nister solver run on exactly 5 normalized image points
+p = f / f_z with K = I, after rotating the sample's bearings so every f_z > 0; E is rotated back),
+MSAC scoring sum min(e^2, th^2), local optimization (Riemannian LM on the consensus set's data matrix)
+on every new best, adaptive stopping k = log(1 - p) / log(1 - w^5), seeded RNG. A rotation-only
+model (2-point Kabsch, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
+competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
+E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
+Finally the user's method solves the consensus set once (certified or not, exactly as without robust).
+
+gnc: graduated non-convexity with the truncated-least-squares loss (Yang et al., RA-L 2020, eq. 14):
+w_i = 1 if e^2 <= mu/(mu+1) c^2, 0 if e^2 >= (mu+1)/mu c^2, else c sqrt(mu(mu+1))/|e| - mu; mu
+starts at c^2/(2 max e^2 - c^2) and grows by 1.4. Every inner weighted solve goes through the user's
+method with those weights (and is certified or not by its own bound); the final solve is on the
+inlier set w > 0.5 so the reported certificate refers to res.inliers like ransac's.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .degeneracy import essential, kabsch, rotation_residual_sq, sampson_angular
+from .geometry import cheirality_count
+from .local_solvers import decompose_essential, refine_lm
+from .problem_data import Problem, data_matrix
+from .result import RelPoseResult
+
+MODES = ("ransac", "gnc")
+
+
+@dataclass(frozen=True)
+class RobustOptions:
+    threshold: float = 2.5e-3  # rad, angular Sampson error (inlier if e <= threshold)
+    confidence: float = 0.999
+    max_iterations: int = 2000
+    min_iterations: int = 20
+    seed: int = 0
+    rotation_ratio: float = 0.95  # rotation-only consensus wins if >= this fraction of the epipolar one
+    rotation_threshold_factor: float = 1.7
+    lo_iterations: int = 3
+    gnc_factor: float = 1.4
+    gnc_max_iterations: int = 60
+
+
+# ------------------------------------------------------------------------------------ minimal solvers
+def _to_front(f: np.ndarray) -> np.ndarray:
+    """Rotation Q with (Q f_i)_z > 0 for a small sample (aligns the mean direction with +z)."""
+    m = f.mean(axis=0)
+    m /= max(np.linalg.norm(m), 1e-300)
+    v = np.cross(m, [0.0, 0.0, 1.0])
+    s, c = np.linalg.norm(v), m[2]
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / s
+    ang = np.arctan2(s, c)
+    return np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+
+
+def five_point(f1: np.ndarray, f2: np.ndarray) -> np.ndarray:
+    """Up to 10 essential matrices (k, 3, 3) with f1^T E f2 = 0 from 5 pairs (OpenCV's Nister)."""
+    import cv2
+
+    Q1, Q2 = _to_front(f1), _to_front(f2)
+    g1, g2 = f1 @ Q1.T, f2 @ Q2.T
+    if min(g1[:, 2].min(), g2[:, 2].min()) < 1e-3:
+        return np.zeros((0, 3, 3))
+    p1, p2 = g1[:, :2] / g1[:, 2:], g2[:, :2] / g2[:, 2:]
+    # cv2 convention: x2^T E x1 = 0 for (points1, points2); we pass (camera 2, camera 1).
+    E, _ = cv2.findEssentialMat(p2, p1, np.eye(3), method=cv2.RANSAC, prob=0.999, threshold=1e9)
+    if E is None:
+        return np.zeros((0, 3, 3))
+    E = E.reshape(-1, 3, 3)
+    return np.einsum("ji,kjl,lm->kim", Q1, E, Q2)  # Q1^T E' Q2
+
+
+def sampson_many(f1: np.ndarray, f2: np.ndarray, Es: np.ndarray) -> np.ndarray:
+    """(k, N) angular Sampson errors for k hypotheses at once."""
+    Ef2 = np.einsum("kij,nj->kni", Es, f2)
+    Etf1 = np.einsum("kji,nj->kni", Es, f1)
+    r = np.einsum("ni,kni->kn", f1, Ef2)
+    g1 = Ef2 - r[..., None] * f1
+    g2 = Etf1 - r[..., None] * f2
+    den = np.sum(g1 * g1, -1) + np.sum(g2 * g2, -1)
+    return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
+
+
+# ------------------------------------------------------------------------------------ LO-MSAC
+def _msac(e: np.ndarray, th: float) -> np.ndarray:
+    return np.minimum(e * e, th * th).sum(axis=-1)
+
+
+def _iterations_needed(w: float, sample: int, conf: float) -> float:
+    if w >= 1.0:
+        return 0.0
+    p = w**sample
+    return np.inf if p <= 0 else np.log(1 - conf) / np.log(max(1e-300, 1 - p))
+
+
+def _pose_from_e(problem: Problem, E: np.ndarray, mask: np.ndarray):
+    cands = decompose_essential(E)
+    counts = [cheirality_count(problem.f1[mask], problem.f2[mask], R, t) for R, t in cands]
+    return cands[int(np.argmax(counts))]
+
+
+def _local_opt(problem: Problem, E: np.ndarray, th: float, iters: int):
+    """LO step: LM on the consensus set, re-score, repeat while the MSAC score drops."""
+    e = sampson_angular(problem.f1, problem.f2, E)
+    score = _msac(e, th)
+    for _ in range(iters):
+        mask = e <= th
+        if mask.sum() < 6:
+            break
+        R, t = _pose_from_e(problem, E, mask)
+        sub = Problem(problem.f1[mask], problem.f2[mask], problem.weights[mask])
+        with np.errstate(invalid="ignore"):
+            R, t, _ = refine_lm(data_matrix(sub), R, t, max_iter=20)
+        E2 = essential(R, t)
+        e2 = sampson_angular(problem.f1, problem.f2, E2)
+        s2 = _msac(e2, th)
+        if s2 >= score:
+            break
+        E, e, score = E2, e2, s2
+    return E, e, score
+
+
+def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndarray, np.ndarray, int]:
+    """(E, errors, iterations) of the best LO-MSAC hypothesis."""
+    n, th = problem.num_pairs, opt.threshold
+    best = (np.inf, None, None)
+    k, it = opt.max_iterations, 0
+    while it < min(k, opt.max_iterations):
+        it += 1
+        idx = rng.choice(n, 5, replace=False)
+        Es = five_point(problem.f1[idx], problem.f2[idx])
+        if not len(Es):
+            continue
+        errs = sampson_many(problem.f1, problem.f2, Es)
+        scores = _msac(errs, th)
+        j = int(np.argmin(scores))
+        if scores[j] < best[0]:
+            E, e, s = _local_opt(problem, Es[j], th, opt.lo_iterations)
+            best = (s, E, e)
+            w = float(np.mean(e <= th))
+            k = max(opt.min_iterations, _iterations_needed(w, 5, opt.confidence))
+    return best[1], best[2], it
+
+
+def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) -> np.ndarray:
+    """Inlier mask of the best 2-point rotation-only MSAC (threshold factor * th on |f1 - R f2|)."""
+    n = problem.num_pairs
+    th = opt.threshold * opt.rotation_threshold_factor
+    best, best_mask = np.inf, np.zeros(n, bool)
+    for _ in range(iterations):
+        idx = rng.choice(n, 2, replace=False)
+        R = kabsch(problem.f1[idx], problem.f2[idx], np.ones(2))
+        d2 = rotation_residual_sq(problem.f1, problem.f2, R)
+        s = np.minimum(d2, th * th).sum()
+        if s < best:
+            mask = d2 <= th * th
+            R = kabsch(problem.f1[mask], problem.f2[mask], problem.weights[mask])  # LO: refit
+            d2 = rotation_residual_sq(problem.f1, problem.f2, R)
+            best, best_mask = min(s, np.minimum(d2, th * th).sum()), d2 <= th * th
+    return best_mask
+
+
+# ------------------------------------------------------------------------------------ drivers
+def _finish(res: RelPoseResult, mask: np.ndarray, t0: float, info: dict) -> RelPoseResult:
+    """Express a consensus-set result over the input pairs (certificate refers to mask)."""
+    full_info = dict(res.info)
+    full_info.update(info, num_inliers=int(mask.sum()))
+    return dataclasses.replace(res, inliers=mask.copy(), num_pairs=mask.size,
+                               solve_time_s=time.perf_counter() - t0, info=full_info)
+
+
+def _solve_subset(solve, problem: Problem, mask: np.ndarray, weights) -> RelPoseResult:
+    w = None if weights is None else problem.weights[mask]
+    return solve(problem.f1[mask], problem.f2[mask], weights=w)
+
+
+def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOptions()):
+    """LO-MSAC + rotation-only competitor + the user's solver on the consensus set."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(opt.seed)
+    n = problem.num_pairs
+    if n < 5:
+        return _finish(solve(problem.f1, problem.f2, weights=weights), np.ones(n, bool), t0,
+                       {"robust": "ransac", "robust_note": "fewer than 5 pairs: no sampling"})
+    E, e, iters = ransac_essential(problem, opt, rng)
+    mask_e = np.zeros(n, bool) if e is None else e <= opt.threshold
+    mask_r = ransac_rotation(problem, opt, rng, max(opt.min_iterations, min(iters, 200)))
+    info = {"robust": "ransac", "ransac_iterations": iters, "threshold_rad": opt.threshold,
+            "epipolar_consensus": int(mask_e.sum()), "rotation_consensus": int(mask_r.sum())}
+    if mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0:
+        res = _solve_subset(solve, problem, mask_r, weights)
+        if res.status == "pure_rotation" or mask_e.sum() == 0:
+            return _finish(res, mask_r, t0, dict(info, consensus_model="rotation"))
+    res = _solve_subset(solve, problem, mask_e, weights)
+    return _finish(res, mask_e, t0, dict(info, consensus_model="essential"))
+
+
+def tls_weights(e: np.ndarray, c: float, mu: float) -> np.ndarray:
+    """GNC-TLS weight update (Yang et al. 2020, eq. 14)."""
+    e2, c2 = e * e, c * c
+    w = c / np.maximum(e, 1e-300) * np.sqrt(mu * (mu + 1)) - mu
+    w = np.where(e2 >= (mu + 1) / mu * c2, 0.0, w)
+    return np.clip(np.where(e2 <= mu / (mu + 1) * c2, 1.0, w), 0.0, 1.0)
+
+
+def _residuals(problem: Problem, res: RelPoseResult) -> tuple[np.ndarray, np.ndarray]:
+    """(angular Sampson errors e_i, Sampson denominators d_i with r_alg,i^2 = e_i^2 d_i)."""
+    if res.R is None:
+        return np.full(problem.num_pairs, np.inf), np.ones(problem.num_pairs)
+    e = sampson_angular(problem.f1, problem.f2, essential(res.R, res.t))
+    r = np.abs(np.cross(problem.f1, problem.f2 @ res.R.T) @ res.t)
+    return e, np.clip((r / np.maximum(e, 1e-300)) ** 2, 1e-3, None)
+
+
+def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOptions()):
+    """GNC-TLS on the angular error; each inner solve uses the user's method with weights
+    w_tls,i / d_i (d_i from the previous estimate, so the algebraic objective equals the weighted
+    angular one there: IRLS); final solve on w > 0.5 with the user's weights."""
+    t0 = time.perf_counter()
+    base, c = problem.weights, opt.threshold
+    res = solve(problem.f1, problem.f2, weights=weights)
+    inner = [res]
+    e, d = _residuals(problem, res)
+    e_max2 = float(np.max(e * e)) if np.all(np.isfinite(e)) else np.inf
+    mu = c * c / (2 * e_max2 - c * c) if np.isfinite(e_max2) and e_max2 > c * c else 0.0
+    w = np.ones(problem.num_pairs)
+    for _ in range(opt.gnc_max_iterations if mu > 0 else 0):
+        w_new = tls_weights(e, c, mu)
+        res = solve(problem.f1, problem.f2, weights=base * w_new / d)
+        inner.append(res)
+        e, d = _residuals(problem, res)
+        binary = np.all((w_new < 1e-6) | (w_new > 1 - 1e-6))
+        converged = binary and np.max(np.abs(w_new - w)) < 1e-6
+        w, mu = w_new, mu * opt.gnc_factor
+        if converged:
+            break
+    mask = (w > 0.5) & (e <= c) if len(inner) > 1 else e <= c
+    if mask.all() and len(inner) == 1:
+        final = res
+    else:
+        final = _solve_subset(solve, problem, mask, weights)
+    info = {"robust": "gnc", "threshold_rad": c, "gnc_inner_solves": len(inner),
+            "gnc_inner_certified": int(sum(r.certified for r in inner)), "gnc_final_mu": mu}
+    return _finish(final, mask, t0, info)
+
+
+def run(problem: Problem, mode: str, solve, weights=None, options: RobustOptions | None = None):
+    """Dispatch for solve_relative_pose(robust=mode); solve(f1, f2, weights=...) -> RelPoseResult."""
+    opt = options or RobustOptions()
+    if mode == "ransac":
+        return run_ransac(problem, solve, weights, opt)
+    if mode == "gnc":
+        return run_gnc(problem, solve, weights, opt)
+    raise ValueError(f"unknown robust mode {mode!r}; expected None or one of {MODES}")
+
+
+def solve_robust(f1, f2, mode: str = "ransac", method: str = "auto", weights=None,
+                 options: RobustOptions | None = None, **kw) -> RelPoseResult:
+    """Like solve_relative_pose(..., robust=mode) with explicit RobustOptions (threshold, seed...)."""
+    from functools import partial
+
+    from .core import solve_relative_pose
+    from .problem_data import validate_bearings
+
+    problem = validate_bearings(f1, f2, weights)
+    solve = partial(solve_relative_pose, method=method, robust=None, **kw)
+    return run(problem, mode, solve, weights, options)
