@@ -1,0 +1,407 @@
+"""relpose node on real rclpy + Fast DDS, no launch files.
+
+In-process tests share one Context (its own ROS_DOMAIN_ID) between the node and a test node on one
+executor, spun by the test with polling deadlines. Cross-process tests run .venv/bin/relpose_node.
+Domain ids 10-29 (other engineers use other ranges); discovery restricted to localhost.
+"""
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import PointCloud2
+
+from msg_adapters.pointcloud import INT32
+from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_from_matches,
+                                       diagnostic_values)
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.covariance import UNOBSERVABLE_VARIANCE
+from relpose_ros.geometry import rotation_angle_deg
+from relpose_ros.node import PARAMETERS, RelPoseNode, subsample_indices
+from relpose_ros.synthetic import make_instance
+from relpose_ros.worker import BoundedWorker
+
+REPO = Path(__file__).resolve().parents[1]
+NODE_EXE = Path(sys.executable).parent / "relpose_node"
+TIMEOUT = 60.0  # generous: the machine is shared; every wait polls and returns early
+
+
+@pytest.fixture(autouse=True)
+def _localhost(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+@pytest.fixture(scope="module")
+def inst():
+    return make_instance(0, num_points=100, sigma_px=0.5)
+
+
+def _params(**kw):
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+class Graph:
+    """One Context: optional RelPoseNode + a tester node publishing matches, collecting outputs."""
+
+    def __init__(self, domain_id, node=True, solve_fn=None, **params):
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.node = None
+        if node:
+            self.node = RelPoseNode(context=self.ctx, solve_fn=solve_fn,
+                                    parameter_overrides=_params(**params))
+            self.executor.add_node(self.node)
+        self.tester = rclpy.create_node("tester", context=self.ctx)
+        self.executor.add_node(self.tester)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.poses, self.diags = [], []
+        self.pose_sub = self.tester.create_subscription(PoseWithCovarianceStamped, "relative_pose",
+                                                        self.poses.append, qos)
+        self.diag_sub = self.tester.create_subscription(
+            DiagnosticArray, "/diagnostics", lambda m: self.diags.extend(m.status), qos)
+        self.pub = self.tester.create_publisher(PointCloud2, "matches", qos)
+
+    def spin_until(self, cond, timeout=TIMEOUT) -> bool:
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(cond())
+
+    def wait_connected(self) -> None:
+        assert self.spin_until(lambda: self.pub.get_subscription_count() > 0
+                               and self.pose_sub.get_publisher_count() > 0
+                               and self.diag_sub.get_publisher_count() > 0), "no DDS match"
+
+    def send(self, f1, f2, sec, weights=None, msg=None, frame_id="cam1") -> None:
+        msg = msg or cloud_from_matches(f1, f2, weights)
+        msg.header.stamp, msg.header.frame_id = Time(sec=sec, nanosec=123), frame_id
+        self.pub.publish(msg)
+
+    def diag(self, sec):
+        return next((d for d in self.diags if diagnostic_values(d)["stamp"] == f"{sec}.000000123"), None)
+
+    def pose(self, sec):
+        return next((p for p in self.poses if p.header.stamp.sec == sec), None)
+
+    def close(self) -> None:
+        if self.node is not None:
+            self.node.destroy_node()
+        self.tester.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def graph_factory():
+    made = []
+
+    def make(*args, **kw):
+        made.append(Graph(*args, **kw))
+        return made[-1]
+
+    yield make
+    for g in made:
+        g.close()
+
+
+def _rotation(pose_msg) -> np.ndarray:
+    o = pose_msg.pose.pose.orientation
+    return Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()
+
+
+# ------------------------------------------------------------------------------- 1. in-process
+def test_in_process_certified_pose(graph_factory, inst):
+    g = graph_factory(10)  # defaults: method auto, solver in a child process
+    g.wait_connected()
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: g.pose(1) is not None and g.diag(1) is not None)
+    pose, d = g.pose(1), g.diag(1)
+    assert rotation_angle_deg(_rotation(pose), inst.R) < 0.5
+    p = pose.pose.pose.position
+    t = np.array([p.x, p.y, p.z])
+    assert abs(np.linalg.norm(t) - 1) < 1e-9 and t @ inst.t > 0.95  # unit t, right sign
+    assert pose.header.frame_id == "cam1" and pose.header.stamp.nanosec == 123
+    C = np.array(pose.pose.covariance).reshape(6, 6)
+    assert t @ C[:3, :3] @ t == pytest.approx(UNOBSERVABLE_VARIANCE, rel=1e-3)
+    assert 0 < C[3:, 3:].diagonal().max() < 1e-4
+    v = diagnostic_values(d)
+    assert d.name == "relpose: certificate" and d.level == OK, d.message
+    assert [kv.key for kv in d.values] == list(DIAGNOSTIC_KEYS)
+    assert v["certified"] == "true" and v["status"] == "certified" and v["num_pairs"] == "100"
+    assert float(v["gap"]) <= max(1e-9, 1e-6 * float(v["cost"]))
+    assert g.node.wait_idle(TIMEOUT)
+    s = g.node.stats()
+    assert (s.received, s.published, s.accounted, s.pending) == (1, 1, 1, 0)
+
+
+# ------------------------------------------------------------------------------- 3. bad input
+def _bad_inputs(inst):
+    f1, f2 = inst.f1[:20].copy(), inst.f2[:20].copy()
+
+    def cloud(a=f1, b=f2, w=None):
+        return cloud_from_matches(a, b, w)
+
+    def with_nan(v):
+        a = f1.copy()
+        a[3, 1] = v
+        return cloud(a)
+
+    def zero():
+        b = f2.copy()
+        b[5] = 0
+        return cloud(b=b)
+
+    def missing():
+        m = cloud()
+        m.fields = [f for f in m.fields if f.name != "b1z"]
+        return m
+
+    def int_field():
+        m = cloud()
+        m.fields[3].datatype = INT32
+        return m
+
+    def width():
+        m = cloud()
+        m.width += 1
+        return m
+
+    def height():
+        m = cloud()
+        m.height = 2
+        return m
+
+    def truncated():
+        m = cloud()
+        m.data = bytes(m.data)[:-1]
+        return m
+
+    return [("missing field", missing, "missing fields"), ("wrong datatype", int_field, "datatype"),
+            ("NaN", lambda: with_nan(np.nan), "NaN or inf"), ("inf", lambda: with_nan(np.inf), "NaN or inf"),
+            ("zero vector", zero, "zero vectors"), ("N < min_pairs", lambda: cloud(f1[:5], f2[:5]), "min_pairs"),
+            ("empty", lambda: cloud(f1[:0], f2[:0]), "min_pairs"), ("width mismatch", width, "row_step"),
+            ("height mismatch", height, "bytes"), ("data size mismatch", truncated, "bytes"),
+            ("negative weight", lambda: cloud(w=np.r_[-1.0, np.ones(19)]), "weights")]
+
+
+def test_bad_inputs_error_diagnostics_and_node_keeps_serving(graph_factory, inst):
+    g = graph_factory(11, method="8pt+eig", solver_process=False)
+    g.wait_connected()
+    bad = _bad_inputs(inst)
+    for sec, (what, make, reason) in enumerate(bad, start=1):
+        g.send(None, None, sec=sec, msg=make())
+        assert g.spin_until(lambda: g.diag(sec) is not None), what
+        d = g.diag(sec)
+        assert d.level == ERROR and reason in d.message, (what, d.message)
+        assert diagnostic_values(d)["status"] == "invalid_input"
+    assert g.poses == []
+    g.send(inst.f1, inst.f2, sec=100)  # still serving: 8pt+eig is uncertified -> WARN, pose published
+    assert g.spin_until(lambda: g.pose(100) is not None and g.diag(100) is not None)
+    assert g.diag(100).level == WARN and len(g.poses) == 1
+    assert g.node.wait_idle(TIMEOUT)
+    s = g.node.stats()
+    assert (s.received, s.rejected, s.published, s.accounted) == (len(bad) + 1, len(bad), 1, len(bad) + 1)
+
+
+def test_solver_exception_is_reported_and_uncertified_withheld(graph_factory, inst):
+    calls = []
+
+    def flaky(f1, f2, **kw):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("boom")
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    g = graph_factory(12, solve_fn=flaky, publish_uncertified=False)
+    g.wait_connected()
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: g.diag(1) is not None)
+    assert g.diag(1).level == ERROR and "boom" in g.diag(1).message
+    assert diagnostic_values(g.diag(1))["status"] == "solver_failure"
+    g.send(inst.f1, inst.f2, sec=2)
+    assert g.spin_until(lambda: g.diag(2) is not None)
+    assert g.diag(2).level == WARN and diagnostic_values(g.diag(2))["status"] == "uncertified"
+    assert g.node.wait_idle(TIMEOUT)
+    assert g.poses == []  # publish_uncertified false: WARN diagnostic only
+    s = g.node.stats()
+    assert (s.received, s.failed, s.unpublished, s.published, s.accounted) == (2, 1, 1, 0, 2)
+
+
+# --------------------------------------------------------------------------- 4. responsiveness
+def test_responsive_during_slow_solve_newest_kept_older_dropped(graph_factory, inst):
+    gate, started, calls = threading.Event(), threading.Event(), []
+
+    def slow(f1, f2, **kw):
+        calls.append(len(f1))
+        if len(calls) == 1:
+            started.set()
+            gate.wait(TIMEOUT)
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    g = graph_factory(13, solve_fn=slow, reference_frame="cam_ref", max_pairs=40)
+    try:
+        g.wait_connected()
+        g.send(inst.f1, inst.f2, sec=1)
+        assert g.spin_until(started.is_set)
+        g.send(inst.f1, inst.f2, sec=2)
+        assert g.spin_until(lambda: g.node.stats().received == 2)  # accepted while solving
+        g.send(inst.f1, inst.f2, sec=3)
+        assert g.spin_until(lambda: g.node.stats().received == 3 and g.node.stats().dropped == 1)
+        assert g.poses == [] and not gate.is_set()
+    finally:
+        gate.set()
+    assert g.spin_until(lambda: g.pose(3) is not None and g.diag(3) is not None)
+    assert g.pose(1) is not None and g.pose(2) is None and g.diag(2) is None
+    assert diagnostic_values(g.diag(3))["queue_dropped"] == "1"
+    assert diagnostic_values(g.diag(3))["num_pairs"] == "40" and calls == [40, 40]
+    assert g.pose(3).header.frame_id == "cam_ref"
+    s = g.node.stats()
+    assert (s.received, s.dropped, s.published, s.accounted) == (3, 1, 2, 3)
+
+
+# ------------------------------------------------------------------------------- parameters
+def test_defaults_match_config_yaml():
+    cfg = yaml.safe_load((REPO / "config" / "relpose.yaml").read_text())["/**"]["ros__parameters"]
+    assert cfg == {k: v[0] for k, v in PARAMETERS.items()}
+
+
+def test_parameter_descriptors_and_validation(graph_factory):
+    g = graph_factory(14, solver_process=False)
+    n = g.node
+    assert n.get_parameter("method").value == "auto" and n.get_parameter("robust").value == "none"
+    r = n.describe_parameter("min_pairs").integer_range[0]
+    assert (r.from_value, r.to_value) == (5, 1_000_000)
+    assert n.describe_parameter("rel_tol").floating_point_range[0].to_value == 1e-3
+    assert n.describe_parameter("queue_size").read_only
+    assert not n.set_parameters(_params(method="bogus"))[0].successful
+    assert not n.set_parameters(_params(robust="maybe"))[0].successful
+    assert not n.set_parameters(_params(min_pairs=2))[0].successful
+    assert n.set_parameters(_params(method="8pt", robust="ransac"))[0].successful
+    with pytest.raises(Exception):
+        RelPoseNode("bad", context=g.ctx, parameter_overrides=_params(method="bogus"))
+
+
+def test_subsample_indices_deterministic():
+    assert subsample_indices(100, 0) is None and subsample_indices(100, 100) is None
+    idx = subsample_indices(1000, 300)
+    assert len(idx) == 300 and idx[0] == 0 and idx[-1] == 999 and np.all(np.diff(idx) > 0)
+    np.testing.assert_array_equal(idx, subsample_indices(1000, 300))
+
+
+# ---------------------------------------------------------------------------------- worker
+def test_worker_keeps_newest_and_counts():
+    gate, started, done = threading.Event(), threading.Event(), []
+
+    def proc(x):
+        started.set()
+        gate.wait(TIMEOUT)
+        done.append(x)
+
+    w = BoundedWorker(proc, queue_size=1, on_drop=lambda x: done.append(("drop", x)))
+    w.start()
+    w.submit(1)
+    assert started.wait(TIMEOUT)  # item 1 is being processed, the queue is empty
+    assert w.submit(2) and not w.submit(3)
+    gate.set()
+    assert w.wait_idle(TIMEOUT)
+    assert done == [("drop", 2), 1, 3] and w.stats().dropped == 1 and w.stats().processed == 2
+    assert w.stop()
+
+
+def test_worker_survives_exceptions_and_stop_discards():
+    errors = []
+
+    def proc(x):
+        if x == "bad":
+            raise RuntimeError(x)
+
+    w = BoundedWorker(proc, queue_size=4, on_error=lambda item, e: errors.append(item))
+    w.start()
+    w.submit("bad")
+    w.submit("good")
+    assert w.wait_idle(TIMEOUT) and errors == ["bad"]
+    s = w.stats()
+    assert (s.submitted, s.processed, s.failed, s.pending) == (2, 2, 1, 0)
+    assert w.stop()
+    assert not w.submit("late") and w.stats().dropped == 1
+
+
+def _poll(cond, timeout=TIMEOUT):
+    end = time.monotonic() + timeout
+    while not cond() and time.monotonic() < end:
+        time.sleep(0.01)
+    return bool(cond())
+
+
+# ------------------------------------------------------------------------------ 2. cross-process
+def _session_pids(sid):
+    pids = []
+    for p in Path("/proc").iterdir():
+        try:
+            if p.name.isdigit() and int((p / "stat").read_text().rsplit(")", 1)[1].split()[3]) == sid:
+                pids.append(int(p.name))
+        except (OSError, IndexError, ValueError):
+            pass
+    return pids
+
+
+def _start_node(domain_id, tmp_path, *ros_args):
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"}
+    out, err = open(tmp_path / "out.log", "w+"), open(tmp_path / "err.log", "w+")
+    cmd = [str(NODE_EXE), "--ros-args", *ros_args]
+    return subprocess.Popen(cmd, env=env, stdout=out, stderr=err, start_new_session=True), out, err
+
+
+@pytest.mark.parametrize("sig,domain_id", [(signal.SIGINT, 20), (signal.SIGTERM, 21)])
+def test_cross_process_pose_then_clean_exit(graph_factory, inst, tmp_path, sig, domain_id):
+    proc, out, err = _start_node(domain_id, tmp_path, "-p", "method:=8pt+eig")
+    try:
+        g = graph_factory(domain_id, node=False)
+        g.wait_connected()
+        sec = 0
+        while g.pose(sec) is None or g.diag(sec) is None:  # resend until discovery has settled
+            sec += 1
+            assert sec < 20 and proc.poll() is None, "no pose from relpose_node"
+            g.send(inst.f1, inst.f2, sec=sec)
+            g.spin_until(lambda: g.pose(sec) is not None and g.diag(sec) is not None, timeout=3.0)
+        assert rotation_angle_deg(_rotation(g.pose(sec)), inst.R) < 0.5
+        assert g.diag(sec).name == "relpose: certificate"
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)  # like Ctrl-C: the whole process group, solver child included
+        else:
+            proc.send_signal(sig)
+        rc = proc.wait(TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    out.seek(0), err.seek(0)
+    logs = out.read() + err.read()
+    assert rc == 0, logs
+    assert "Traceback" not in logs and "ready" in logs
+    assert _poll(lambda: not _session_pids(proc.pid)), "solver child process left behind"
+
+
+def test_cross_process_bad_parameter_exits_1_without_traceback(tmp_path):
+    proc, out, err = _start_node(22, tmp_path, "-p", "method:=bogus")
+    rc = proc.wait(TIMEOUT)
+    err.seek(0)
+    text = err.read()
+    assert rc == 1 and "method must be one of" in text and "Traceback" not in text
