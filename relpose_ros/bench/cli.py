@@ -99,6 +99,9 @@ def main(argv=None) -> int:
             real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames)
         except ImportError as exc:
             note(f"note: cannot read bags ({exc}); skipping --bags")
+        except ValueError as exc:  # bag_io.BagError: missing / corrupt / unsuitable bag
+            print(f"relpose_bench: {exc}", file=sys.stderr)
+            return 2
         if real_rows:
             outputs.append(report.write_csv(real_rows, os.path.join(args.out, "real.csv"), report.REAL_FIELDS))
             outputs.append(plots.real_figure(real_rows, names, os.path.join(args.out, "real.png"), dpi=args.dpi))

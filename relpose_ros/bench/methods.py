@@ -80,14 +80,18 @@ SYNTH_FOCAL_PX = FOCAL_PX  # the synthetic generator's focal length
 
 
 def opencv_threshold(flag: str, context: dict | None, default: float) -> float:
-    """Sampson threshold in normalized units. Synthetic (context has sigma_px, outlier-free data):
-    USAC_ACCURATE gets 1.0 (every point is an inlier, so its final polish is a fit to all points);
-    classic RANSAC gets max(5 sigma, 0.5 px) / 800 (a huge threshold makes classic RANSAC return the
-    first 5-point sample's model, as it never refits). Real data: ``default``."""
+    """Sampson threshold in normalized units (pixels / focal).
+
+    Synthetic (context has sigma_px; outlier-free data): USAC_ACCURATE gets max(10 sigma, 0.5 px),
+    which keeps every point, so its local optimization and final polish fit all points (a huge
+    threshold such as 1.0 degrades USAC's polish: 0.13 deg on noise-free data). Classic RANSAC never
+    refits, so it returns its best 5-point sample's model; it gets max(5 sigma, 0.5 px) (about 97-99 %
+    of the points kept), because with a threshold that keeps everything every sample ties and the
+    first one wins (median rotation errors of ~17 deg measured). Real data: ``default``.
+    """
     if context and "sigma_px" in context:
-        if flag == "RANSAC":
-            return max(5.0 * float(context["sigma_px"]), 0.5) / SYNTH_FOCAL_PX
-        return 1.0
+        k = 5.0 if flag == "RANSAC" else 10.0
+        return max(k * float(context["sigma_px"]), 0.5) / SYNTH_FOCAL_PX
     return default
 
 

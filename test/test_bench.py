@@ -1,0 +1,122 @@
+"""relpose_bench: conventions of the adapters, the --quick run end to end, the real-data path."""
+from __future__ import annotations
+
+import csv
+import numpy as np
+import pytest
+
+from relpose_ros import core
+from relpose_ros.bench import cli, methods as M, metrics
+from relpose_ros.geometry import exp_so3
+from relpose_ros.synthetic import make_instance
+
+TOL = 1e-9
+CERTIFIED = "fast" if "fast" in core.METHODS else "sdp"  # the cheapest certifying method available
+
+
+def test_opencv_to_ours_algebra():
+    """OpenCV x2 = Rc x1 + tc -> ours X1 = R X2 + s t."""
+    rng = np.random.default_rng(3)
+    R = exp_so3(rng.normal(size=3))
+    c = rng.normal(size=3)
+    Rc, tc = R.T, -R.T @ c  # the same motion in OpenCV's convention
+    R2, t2 = M.opencv_to_ours(Rc, tc)
+    assert np.allclose(R2, R, atol=1e-12)
+    assert np.allclose(t2, c / np.linalg.norm(c), atol=1e-12)
+    X2 = rng.normal(size=3)
+    assert np.allclose(R2 @ X2 + np.linalg.norm(c) * t2, R @ X2 + c)
+
+
+@pytest.mark.parametrize("name", list(M.OPENCV_VARIANTS))
+def test_opencv_adapter_noise_free(name):
+    m = M.build([name])[0]
+    for seed in range(3):
+        inst = make_instance(seed, num_points=20, sigma_px=0.0)
+        out = m.run(inst.f1, inst.f2, None, {"sigma_px": 0.0})
+        assert out.R is not None
+        assert metrics.rotation_error_deg(out.R, inst.R) < 1e-2  # OpenCV's own accuracy ~1e-3 deg
+        assert metrics.direction_error_deg(out.t, inst.t) < 1e-2  # sign included: a flip is 180 deg
+        assert metrics.epipolar_cost(inst.f1, inst.f2, out.R, out.t) < 1e-10
+
+
+def test_nonmin_adapter_noise_free():
+    if not M.nonmin_available():
+        pytest.skip("nonmin-pose not installed")
+    inst = make_instance(2, num_points=20, sigma_px=0.0)
+    for m in M.build(list(M.NONMIN_MODELS)):
+        out = m.run(inst.f1, inst.f2)
+        assert metrics.rotation_error_deg(out.R, inst.R) < 0.5, m.name
+        assert metrics.direction_error_deg(out.t, inst.t) < 1.0, m.name
+        assert out.certified is False and out.lower_bound is None  # a rank flag is not a certificate
+
+
+def test_missing_peer_is_skipped_with_a_note(monkeypatch):
+    monkeypatch.setattr(M, "make_nonmin", lambda name: None)
+    notes = []
+    ms = M.build(["8pt", "C2P", "EssentialZhao"], note=notes.append)
+    assert [m.name for m in ms] == ["8pt"]
+    assert len(notes) == 1 and "nonmin-pose" in notes[0]
+    with pytest.raises(ValueError):
+        M.build(["no-such-method"])
+
+
+def test_metrics_gap_and_errors():
+    inst = make_instance(0, num_points=12, sigma_px=0.5)
+    R_bad = inst.R @ exp_so3(np.array([0.0, 0.05, 0.0]))
+    good = M.MethodOutput(inst.R, inst.t, "certified", True, 0.0)
+    bad = M.MethodOutput(R_bad, inst.t, "uncertified")
+    rows = metrics.instance_rows(inst.f1, inst.f2, {"a": ("ours", good), "b": ("x", bad)}, inst.R, inst.t)
+    a, b = rows
+    assert a["gap"] == 0.0 and a["rot_err_opt_deg"] == 0.0
+    assert b["gap"] > 0 and abs(b["rot_err_opt_deg"] - np.degrees(0.05)) < 1e-9
+    assert a["f_star"] == b["f_star"] == a["cost"]
+
+
+def _read(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_quick_run_end_to_end(tmp_path):
+    names = [CERTIFIED, "8pt", "8pt+eig", "opencv", "opencv-ransac"] + (
+        list(M.NONMIN_MODELS) if M.nonmin_available() else [])
+    args = ["--out", str(tmp_path), "--quick", "--methods", ",".join(names), "--no-progress"]
+    if CERTIFIED == "sdp":  # ~0.4-2 s per solve: keep the smoke run under a minute
+        args += ["--instances", "2"]
+    assert cli.main(args) == 0  # ~20 s of CPU with sdp (2 instances x 7 settings); wall time is load-bound
+    rows = _read(tmp_path / "synthetic.csv")
+    assert {r["method"] for r in rows} == set(names)
+    for png in ("sweep_sigma_px", "sweep_num_points", "sweep_fov_deg", "sweep_max_t", "timing_vs_N"):
+        p = tmp_path / f"{png}.png"
+        assert p.is_file() and p.stat().st_size > 1000
+    md = (tmp_path / "summary.md").read_text()
+    for n in names:
+        assert f"| {n} |" in md or f"| {n} (" in md
+    cert = [r for r in rows if r["certified"] == "True"]
+    assert cert, "no certified instance in the quick run"
+    for r in cert:
+        assert float(r["gap"]) <= TOL  # certified -> at the certified optimum
+        assert float(r["cost"]) - float(r["lower_bound"]) <= max(TOL, 1e-6 * float(r["cost"]))
+    for r in rows:  # nothing beats a certified optimum
+        if r["f_star"] != "nan" and r["gap"] != "nan":
+            assert float(r["gap"]) >= -TOL, r
+
+
+def test_bags_path(tmp_path):
+    bag_io = pytest.importorskip("relpose_ros.bag_io")
+    from relpose_ros.synth_traj import synth_frames
+
+    bag = tmp_path / "synth_bag"
+    bag_io.write_matches_bag(bag, synth_frames(num_pairs=3, num_points=30, sigma_px=0.5))
+    out = tmp_path / "out"
+    names = [CERTIFIED, "8pt+eig", "opencv"]
+    assert cli.main(["--out", str(out), "--no-synthetic", "--bags", str(bag), "--methods", ",".join(names),
+                     "--no-progress"]) == 0
+    rows = _read(out / "real.csv")
+    assert len(rows) == 3 * len(names)
+    assert {r["bag"] for r in rows} == {"synth_bag"}
+    for r in rows:
+        assert float(r["rot_err_gt_deg"]) < 2.0 and float(r["trans_err_gt_deg"]) < 20.0, r
+        if r["f_star"] != "nan":
+            assert float(r["gap"]) >= -TOL
+    assert (out / "real.png").is_file() and "Real data" in (out / "summary.md").read_text()
