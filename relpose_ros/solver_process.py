@@ -2,9 +2,10 @@
 
 Clarabel holds the GIL for the whole SDP solve (~0.4 s), which would stall an rclpy executor running
 in the same process. ProcessSolver has the signature of solve_relative_pose; the calling thread only
-waits on a pipe. The child is `python -m relpose_ros.solver_process` speaking pickles over
+waits on a pipe. The child is `python -c ...` running _serve(), speaking pickles over
 stdin/stdout (so no __main__ re-import as with multiprocessing "spawn"); it exits on EOF, ignores
-SIGINT (the parent owns shutdown) and is restarted on the next call if it dies (that call raises).
+SIGINT (the parent owns shutdown) and is restarted on the next call if it died (a call during
+which it dies raises SolverProcessError).
 Exceptions raised by the solver are re-raised in the parent with their type (ValueError stays one).
 """
 from __future__ import annotations
@@ -15,6 +16,12 @@ import signal
 import subprocess
 import sys
 import threading
+
+
+# sys.path[0] (the cwd for -c) is replaced by the root this package was imported from, so the child
+# runs the same copy of relpose_ros as the parent whatever the working directory.
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_CHILD = f"import sys; sys.path[0] = {_ROOT!r}; from relpose_ros.solver_process import _serve; _serve()"
 
 
 class SolverProcessError(RuntimeError):
@@ -28,8 +35,8 @@ class ProcessSolver:
 
     @staticmethod
     def _spawn() -> subprocess.Popen:
-        return subprocess.Popen([sys.executable, "-m", "relpose_ros.solver_process"],
-                                stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        return subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE)
 
     def __call__(self, f1, f2, **kwargs):
         with self._lock:

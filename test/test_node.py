@@ -405,3 +405,18 @@ def test_cross_process_bad_parameter_exits_1_without_traceback(tmp_path):
     err.seek(0)
     text = err.read()
     assert rc == 1 and "method must be one of" in text and "Traceback" not in text
+
+
+def test_process_solver_reraises_and_restarts_after_crash(inst):
+    from relpose_ros.solver_process import ProcessSolver
+
+    ps = ProcessSolver()
+    try:
+        assert ps(inst.f1, inst.f2, method="8pt").R is not None
+        with pytest.raises(ValueError):
+            ps(inst.f1[:3], inst.f2, method="8pt")
+        ps._proc.kill()
+        ps._proc.wait()
+        assert ps(inst.f1, inst.f2, method="8pt").R is not None  # a fresh child
+    finally:
+        ps.close()
