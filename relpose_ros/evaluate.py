@@ -6,7 +6,9 @@ diagnostic, or drops it (counted in queue_dropped). outcome per input:
   diagnostic no pose, but a diagnostic (ERROR: rejected/failed; WARN: uncertified, not published)
   dropped    nothing arrived and the node's drop counter accounts for it
   missing    nothing arrived and no drop accounts for it (replay exits nonzero)
-certified_fraction = certified / inputs that were not dropped.
+certified_fraction = certified / inputs that were not dropped (the node's `certified`, which also
+requires a non-degenerate status); tight_fraction = inputs whose reported gap is within the default
+certificate tolerance (gap <= max(1e-9, 1e-6 cost)) whatever the status, over the same inputs.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .core import DEFAULT_ABS_TOL, DEFAULT_REL_TOL
 from .geometry import direction_angle_deg, rotation_angle_deg
 
 LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
@@ -82,8 +85,14 @@ def _stat(fn, xs):
     return float(fn(xs)) if xs else math.nan
 
 
+def is_tight(r: PairRow) -> bool:
+    """Gap within the default certificate tolerance (independent of the degeneracy status)."""
+    return math.isfinite(r.gap) and r.gap <= max(DEFAULT_ABS_TOL, DEFAULT_REL_TOL * r.cost)
+
+
 def summarize(rows: list[PairRow], dropped: int) -> dict:
     solved = [r for r in rows if r.outcome != "dropped"]
+    frac = (lambda n: n / len(solved) if solved else math.nan)
     rot, trans = [r.rot_err_deg for r in rows], [r.trans_err_deg for r in rows]
     return {
         "inputs": len(rows), "poses": sum(r.outcome == "pose" for r in rows),
@@ -91,7 +100,9 @@ def summarize(rows: list[PairRow], dropped: int) -> dict:
         "errors": sum(r.level == "ERROR" for r in rows), "dropped": dropped,
         "missing": sum(r.outcome == "missing" for r in rows),
         "certified": sum(r.certified for r in rows),
-        "certified_fraction": (sum(r.certified for r in solved) / len(solved)) if solved else math.nan,
+        "certified_fraction": frac(sum(r.certified for r in solved)),
+        "tight_fraction": frac(sum(is_tight(r) for r in solved)),
+        "statuses": {k: sum(r.status == k for r in rows) for k in sorted({r.status for r in rows})},
         "rot_err_deg_median": _stat(np.median, rot), "rot_err_deg_max": _stat(max, rot),
         "trans_err_deg_median": _stat(np.median, trans), "trans_err_deg_max": _stat(max, trans),
         "gap_median": _stat(np.median, [r.gap for r in rows]),
@@ -120,6 +131,8 @@ def format_summary(s: dict) -> str:
         f"certified {s['certified']}/{s['inputs'] - s['dropped']} "
         f"({100 * s['certified_fraction']:.1f}%)  median gap {s['gap_median']:.3g}  "
         f"median solve time {s['solve_time_ms_median']:.1f} ms",
+        f"gap within tolerance {100 * s['tight_fraction']:.1f}%  statuses "
+        + " ".join(f"{k}={v}" for k, v in s["statuses"].items()),
     ])
 
 

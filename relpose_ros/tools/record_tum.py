@@ -40,8 +40,8 @@ def _main(argv) -> int:
         raise CliError("--gt-filter must be > 0 (degrees)")
     if not 0 < a.ratio <= 1:
         raise CliError("--ratio must be in (0, 1]")
-    camera = tum.camera_for(a.seq_dir, a.camera, a.intrinsics, a.distortion)
     seq = tum.load_sequence(a.seq_dir)
+    camera = tum.camera_for(a.seq_dir, a.camera, a.intrinsics, a.distortion)
     pairs = tum.frame_pairs(len(seq.stamps), a.step, a.stride, a.max_pairs)
     if not pairs:
         raise CliError(f"{len(seq.stamps)} frames give no pair with --step {a.step}")
