@@ -1,0 +1,94 @@
+"""Pure rotation and ambiguity detection (issue 7). Seeded; SDP only where certification matters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.degeneracy import classify, kabsch, parallax_test
+from relpose_ros.geometry import exp_so3, rotation_angle_deg
+from relpose_ros.local_solvers import eigensolver, eight_point
+from relpose_ros.problem_data import data_matrix, validate_bearings
+from relpose_ros.synthetic import make_instance
+
+PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)  # 0.5 mm at ~4 m
+
+
+def _local(inst):
+    p = validate_bearings(inst.f1, inst.f2)
+    C = data_matrix(p)
+    R, t = eigensolver(C, eight_point(p)[0])
+    return p, C, R, t
+
+
+def test_kabsch_is_the_global_minimizer():
+    rng = np.random.default_rng(0)
+    inst = make_instance(0, 50, **PURE)
+    w = rng.uniform(0.5, 2, 50)
+    R = kabsch(inst.f1, inst.f2, w)
+    f = lambda Q: float(w @ np.sum((inst.f1 - inst.f2 @ Q.T) ** 2, axis=1))  # noqa: E731
+    assert all(f(R) <= f(R @ exp_so3(rng.normal(scale=s, size=3))) for s in (1e-4, 1e-2, 1) for _ in range(20))
+    assert abs(np.linalg.det(R) - 1) < 1e-12
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_pure_rotation_flagged_not_certified(seed):
+    inst = make_instance(seed, 100, **PURE)
+    res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig")
+    assert res.status == "pure_rotation" and not res.certified
+    assert res.info["translation_observable"] is False
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+def test_pure_rotation_sdp_never_certified_with_translation():
+    inst = make_instance(3, 60, **PURE)
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert res.status == "pure_rotation" and not res.certified
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+def test_pure_rotation_with_outliers_via_ransac():
+    inst = make_instance(4, 200, outlier_ratio=0.3, **PURE)
+    res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig", robust="ransac")
+    assert res.status == "pure_rotation" and not res.certified
+    assert res.info["consensus_model"] == "rotation"
+    assert np.sum(res.inliers & inst.outliers) <= 1
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_generic_motion_not_flagged(seed):
+    inst = make_instance(seed, 100)
+    res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig")
+    assert res.status == "uncertified"
+    assert res.info["parallax_F"] > 10 * res.info["parallax_F_threshold"]
+
+
+def test_generic_sdp_still_certified():
+    inst = make_instance(1, 10)
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert res.status == "certified" and res.certified
+
+
+def test_parallax_statistic_near_one_under_pure_rotation():
+    for s in range(3):
+        p, _, R, t = _local(make_instance(s, 200, **PURE))
+        assert 0.7 < parallax_test(p, R, t)["parallax_F"] < 1.3
+
+
+def test_planar_noise_free_is_ambiguous_not_certified():
+    inst = make_instance(3, 30, sigma_px=0.0, planar=True)  # its two plane solutions both fit exactly
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert res.status == "ambiguous" and not res.certified
+
+
+def test_five_pairs_ambiguous():
+    inst = make_instance(2, 5)
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp", min_pairs=5)
+    assert res.status == "ambiguous" and not res.certified
+
+
+def test_moment_rank_above_four_is_ambiguous():
+    p, C, R, t = _local(make_instance(1, 30))
+    assert classify(p, C, R, t, moment_rank=4).status is None
+    assert classify(p, C, R, t, moment_rank=6).status == "ambiguous"
