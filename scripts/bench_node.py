@@ -1,0 +1,179 @@
+#!/usr/bin/env python3
+"""End-to-end benchmark of relpose_node over real DDS (node in its own process, as deployed).
+
+Per method: latency publish -> pose received (N = 100, one message in flight, median; next to it the
+median solve_time_ms the node reports, so latency - solve = node + DDS overhead), then the
+sustained input rate the node keeps up with at N = 100 and N = 1000: first the throughput under
+saturation (inputs published faster than solved, queue_size 1), then a check run at 80 % of it that
+reports how many inputs were dropped or got no pose. Figures are medians / rates on this machine.
+
+    .venv/bin/python scripts/bench_node.py [--methods sdp auto 8pt] [--duration 5] [--domain 39]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+
+from msg_adapters.ros_messages import cloud_from_matches, diagnostic_values
+from relpose_ros.core import METHODS
+from relpose_ros.synthetic import make_instance
+
+NODE_EXE = Path(sys.executable).parent / "relpose_node"
+
+
+class Client:
+    """Publishes matches, records when each pose (by stamp) arrives and the node's drop counter."""
+
+    def __init__(self, domain_id: int):
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node("bench_client", context=self.ctx)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = self.node.create_publisher(PointCloud2, "matches", qos)
+        self.arrived: dict[int, float] = {}
+        self.solve_ms: dict[int, float] = {}
+        self.dropped = 0
+        self.node.create_subscription(PoseWithCovarianceStamped, "relative_pose", self._on_pose, qos)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, qos)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.seq = 0
+
+    def _on_pose(self, msg):
+        self.arrived[msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = time.perf_counter()
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            v = diagnostic_values(st)
+            self.dropped = max(self.dropped, int(v.get("queue_dropped", 0)))
+            if v.get("stamp"):
+                sec, ns = v["stamp"].split(".")
+                self.solve_ms[int(sec) * 10**9 + int(ns)] = float(v["solve_time_ms"])
+
+    def spin_for(self, seconds: float, until=lambda: False) -> None:
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end and not until():
+            self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.perf_counter())))
+
+    def send(self, msg) -> int:
+        self.seq += 1
+        msg.header.stamp = Time(sec=self.seq // 10**9, nanosec=self.seq % 10**9)
+        self.pub.publish(msg)
+        return self.seq
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def start_node(domain_id: int, method: str, solver_process: bool) -> subprocess.Popen:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    cmd = [str(NODE_EXE), "--ros-args", "-p", f"method:={method}", "-p",
+           f"solver_process:={'true' if solver_process else 'false'}", "--log-level", "warn"]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, start_new_session=True)
+
+
+def warm_up(c: Client, msg, timeout=60.0) -> bool:
+    """Resend until a pose comes back (discovery settled, solver child imported)."""
+    end = time.perf_counter() + timeout
+    while time.perf_counter() < end:
+        k = c.send(msg)
+        c.spin_for(3.0, until=lambda: k in c.arrived)
+        if k in c.arrived:
+            return True
+    return False
+
+
+def latency(c: Client, msg, count: int, budget: float) -> tuple[float, float]:
+    """Median publish -> pose latency and median solve_time_ms reported by the node (both in ms)."""
+    samples, solve, end = [], [], time.perf_counter() + budget
+    while len(samples) < count and time.perf_counter() < end:
+        t0 = time.perf_counter()
+        k = c.send(msg)
+        c.spin_for(30.0, until=lambda: k in c.arrived and k in c.solve_ms)
+        if k in c.arrived:
+            samples.append(1e3 * (c.arrived[k] - t0))
+            solve.append(c.solve_ms.get(k, float("nan")))
+    return (float(np.median(samples)), float(np.median(solve))) if samples else (float("nan"),) * 2
+
+
+def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, float]:
+    """Publish at `rate` for `duration`; returns (sent, posed, dropped, pose rate over the run)."""
+    sent, d0, t_next = [], c.dropped, time.perf_counter()
+    end = t_next + duration
+    while time.perf_counter() < end:
+        if time.perf_counter() >= t_next:
+            sent.append(c.send(msg))
+            t_next += 1.0 / rate
+        c.spin_for(max(0.0, min(t_next, end) - time.perf_counter()))
+    c.spin_for(30.0, until=lambda: sent[-1] in c.arrived)  # the newest input is never dropped
+    c.spin_for(0.5)
+    got = sorted(c.arrived[k] for k in sent if k in c.arrived)
+    span = got[-1] - got[0] if len(got) > 1 else float("nan")
+    return len(sent), len(got), c.dropped - d0, (len(got) - 1) / span if len(got) > 1 else float("nan")
+
+
+def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
+    proc = start_node(args.domain, method, solver_process)
+    c = Client(args.domain)
+    row = {"method": method + ("" if solver_process else " (in-thread solver)")}
+    try:
+        if not warm_up(c, msgs[100]):
+            raise RuntimeError(f"no pose from relpose_node (method {method})")
+        row["latency_ms_N100"], row["solve_ms_N100"] = latency(c, msgs[100], args.count,
+                                                               args.duration * 2)
+        for n in (100, 1000):
+            warm_up(c, msgs[n])
+            *_, capacity = drive(c, msgs[n], rate=args.max_rate, duration=args.duration)
+            sent, got, dropped, _ = drive(c, msgs[n], rate=0.8 * capacity, duration=args.duration)
+            row[f"rate_hz_N{n}"] = capacity
+            row[f"check_N{n}"] = f"{0.8 * capacity:.1f} Hz: {got}/{sent} posed, {dropped} dropped"
+    finally:
+        c.close()
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(30)
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--methods", nargs="+", default=list(METHODS))
+    ap.add_argument("--duration", type=float, default=5.0, help="seconds per rate phase")
+    ap.add_argument("--count", type=int, default=20, help="latency samples per method")
+    ap.add_argument("--max-rate", type=float, default=400.0, help="saturation input rate (Hz)")
+    ap.add_argument("--domain", type=int, default=39)
+    ap.add_argument("--no-in-thread", action="store_true", help="skip the in-thread solver row")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(0, num_points=n)),
+                                  frame_id="cam1") for n in (100, 1000)}
+    runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("8pt", False)])
+    print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
+    print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'rate N=100':>11s} {'rate N=1000':>12s}"
+          "  checks at 80 %")
+    for method, isolated in runs:
+        r = bench_method(args, method, isolated, msgs)
+        print(f"{r['method']:28s} {r['latency_ms_N100']:11.1f} ms {r['solve_ms_N100']:7.1f} ms "
+              f"{r['rate_hz_N100']:8.1f} Hz "
+              f"{r['rate_hz_N1000']:9.1f} Hz  N=100 {r['check_N100']}; N=1000 {r['check_N1000']}",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
