@@ -263,14 +263,14 @@ def _spin_until_stopped(node: Node, stop: threading.Event) -> None:
 
 def main(args=None) -> int:
     """rclpy init, spin until SIGINT/SIGTERM, stop and join the worker, shut down; exit code 0."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     node, code = None, 0
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = RelPoseNode()
         _spin_until_stopped(node, stop)
-    except Exception as exc:  # noqa: BLE001 - e.g. an invalid parameter override: one line, exit 1
+    except Exception as exc:  # noqa: BLE001 - bad arguments or parameter overrides: one line, exit 1
         print(f"relpose_node: {exc}", file=sys.stderr)
         code = 1
     finally:

@@ -13,9 +13,9 @@ from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_f
                                        diagnostic_error, diagnostic_from_result, diagnostic_values,
                                        level_for_status, matches_from_cloud, pose_from_result)
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.covariance import (UNOBSERVABLE_VARIANCE, relative_pose_covariance,
-                                    rotation_only_covariance)
-from relpose_ros.geometry import log_so3
+from relpose_ros.covariance import (UNOBSERVABLE_VARIANCE, epipolar_jacobian, relative_pose_covariance,
+                                    rotation_only_covariance, tangent_basis)
+from relpose_ros.geometry import exp_so3, log_so3
 from relpose_ros.synthetic import add_pixel_noise, make_instance
 
 
@@ -133,18 +133,28 @@ def test_pose_without_rotation_raises(result):
                          np.eye(3), np.eye(3))
 
 
+def _gauss_newton(f1, f2, R, t, iters=6):
+    """Local minimum of the epipolar cost near (R, t) (independent of the solvers under test)."""
+    for _ in range(iters):
+        r, J = epipolar_jacobian(f1, f2, R, t)
+        d = -np.linalg.lstsq(J, r, rcond=None)[0]
+        R, t = exp_so3(d[:3]) @ R, t + tangent_basis(t) @ d[3:]
+        t = t / np.linalg.norm(t)
+    return R, t
+
+
 def test_rotation_covariance_matches_monte_carlo():
-    """GN covariance vs the empirical spread of the estimate (σ = 0.5 px, fixed geometry)."""
+    """GN covariance vs the empirical spread of the optimum (σ = 0.5 px, fixed geometry)."""
     base = make_instance(3, num_points=100, sigma_px=0.0)
     rng = np.random.default_rng(0)
     errs, covs = [], []
-    for _ in range(60):
+    for _ in range(100):
         g1, g2 = add_pixel_noise(base.f1, 0.5, rng), add_pixel_noise(base.f2, 0.5, rng)
-        res = solve_relative_pose(g1, g2, method="8pt+eig")
-        errs.append(log_so3(res.R @ base.R.T))
-        covs.append(relative_pose_covariance(g1, g2, res.R, res.t)[3:, 3:])
+        R, t = _gauss_newton(g1, g2, base.R, base.t)
+        errs.append(log_so3(R @ base.R.T))
+        covs.append(relative_pose_covariance(g1, g2, R, t)[3:, 3:])
     ratio = np.trace(np.cov(np.array(errs).T)) / np.trace(np.mean(covs, axis=0))
-    assert 0.5 < ratio < 2.0
+    assert 0.6 < ratio < 1.6
 
 
 def test_rotation_only_covariance_is_finite():

@@ -243,6 +243,23 @@ def test_solver_exception_is_reported_and_uncertified_withheld(graph_factory, in
     assert (s.received, s.failed, s.unpublished, s.published, s.accounted) == (2, 1, 1, 0, 2)
 
 
+def test_pure_rotation_is_warn_with_unobservable_translation(graph_factory, inst):
+    import dataclasses
+
+    def pure(f1, f2, **kw):
+        res = solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+        return dataclasses.replace(res, status="pure_rotation", certified=False)
+
+    g = graph_factory(15, solve_fn=pure)
+    g.wait_connected()
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: g.pose(1) is not None and g.diag(1) is not None)
+    assert g.diag(1).level == WARN and diagnostic_values(g.diag(1))["status"] == "pure_rotation"
+    C = np.array(g.pose(1).pose.covariance).reshape(6, 6)
+    np.testing.assert_allclose(C[:3, :3], UNOBSERVABLE_VARIANCE * np.eye(3))
+    assert 0 < C[3:, 3:].diagonal().max() < 1e-2
+
+
 # --------------------------------------------------------------------------- 4. responsiveness
 def test_responsive_during_slow_solve_newest_kept_older_dropped(graph_factory, inst):
     gate, started, calls = threading.Event(), threading.Event(), []
