@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="relpose_bench", description=__doc__.split("\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=f"methods known here: {', '.join(M.known_names())} "
-                                       "(groups: all, ours, nonmin, cheap = all but sdp)")
+                                       "(groups: all, ours, nonmin, cheap = all but sdp; ours also as NAME+ransac, NAME+gnc)")
     p.add_argument("--out", required=True, help="output directory (created)")
     p.add_argument("--instances", type=int, default=None,
                    help=f"instances per setting (default {DEFAULT_INSTANCES}; --quick: {QUICK_INSTANCES})")
@@ -46,6 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dpi", type=int, default=72, help="PNG resolution (default 72: small files)")
     return p
+
+
+def _load() -> str:
+    try:
+        return "%.1f" % os.getloadavg()[0]
+    except OSError:  # pragma: no cover
+        return "?"
 
 
 def main(argv=None) -> int:
@@ -76,6 +83,7 @@ def main(argv=None) -> int:
     k = args.instances if args.instances is not None else (QUICK_INSTANCES if args.quick else DEFAULT_INSTANCES)
     progress = not args.no_progress
     t0 = time.perf_counter()
+    load0 = _load()
     outputs = []
 
     synth_rows = []
@@ -108,7 +116,9 @@ def main(argv=None) -> int:
 
     cmd = "relpose_bench " + " ".join(shlex.quote(a) for a in argv_list)
     notes.append(f"{len(synth_rows) // max(len(methods), 1)} synthetic instances, "
-                 f"{len(real_rows) // max(len(methods), 1)} real frames, {time.perf_counter() - t0:.0f} s wall time")
+                 f"{len(real_rows) // max(len(methods), 1)} real frames, {time.perf_counter() - t0:.0f} s wall time; "
+                 f"load average {load0} at start, {_load()} at end on {os.cpu_count()} cores "
+                 "(timings scale with the load)")
     md = report.summary_markdown(synth_rows, names, grid if synth_rows else None, real_rows, cmd, notes)
     path = os.path.join(args.out, "summary.md")
     with open(path, "w") as fh:

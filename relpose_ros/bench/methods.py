@@ -3,7 +3,8 @@
 Conventions (GUIDE §1): f1[i] in camera 1, f2[i] in camera 2, unit rows; (R, t) is camera 2 in
 camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention to ours.
 
-- ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose.
+- ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose;
+  "<method>+ransac" / "<method>+gnc" run core's robust mode first (real data with outliers).
 - "opencv" (USAC_ACCURATE: RANSAC + local optimization + final polish on the inliers) and
   "opencv-ransac" (classic RANSAC, no refit): cv2.findEssentialMat (5-point) on normalized image points f / f_z with focal 1
   and principal point (0, 0), then cv2.recoverPose. OpenCV returns x2 = Rc x1 + tc (camera-1 points
@@ -41,7 +42,8 @@ class MethodOutput:
     lower_bound: float | None = None  # a valid lower bound on the global minimum, if any
     self_optimal: bool | None = None  # a peer's own optimality flag (not a certificate)
     time_s: float = float("nan")  # wall time of the call (conversion included)
-    n_used: int = 0  # pairs the estimate used (OpenCV: RANSAC inliers)
+    n_used: int = 0  # pairs the estimate used (OpenCV / robust: inliers)
+    on_subset: bool = False  # solved (and certified) on an inlier subset: not a candidate for f*
     path: str = ""  # the path that produced it (ours: res.method, e.g. auto -> sdp)
     info: dict = field(default_factory=dict)
 
@@ -55,15 +57,32 @@ class Method:
 
 
 # ------------------------------------------------------------------------------------------ ours
-def _ours(method: str) -> Method:
+ROBUST_MODES = ("ransac", "gnc")
+
+
+def _ours(name: str) -> Method:
+    """name: a core method, optionally with a robust suffix ("auto+ransac", "sdp+gnc"): then the
+    consensus runs first and the certificate refers to the inlier subset (on_subset=True)."""
+    method, _, robust = name.partition("+") if name.split("+")[-1] in ROBUST_MODES else (name, "", "")
+    robust = robust or None
+
     def run(f1, f2, weights=None, context=None):
         t0 = time.perf_counter()
-        res = core.solve_relative_pose(f1, f2, method=method, weights=weights)
+        res = core.solve_relative_pose(f1, f2, method=method, weights=weights, robust=robust)
         dt = time.perf_counter() - t0
-        return MethodOutput(res.R, res.t, res.status, bool(res.certified), res.lower_bound, None, dt,
-                            int(res.num_pairs), res.method, {"cost": res.cost})
+        used = int(res.num_pairs if res.inliers is None else np.count_nonzero(res.inliers))
+        return MethodOutput(res.R, res.t, res.status, certified=bool(res.certified),
+                            lower_bound=res.lower_bound, time_s=dt, n_used=used, path=res.method,
+                            on_subset=robust is not None, info={"cost": res.cost})
 
-    return Method(method, "ours", method not in ("8pt", "8pt+eig"), run)
+    return Method(name, "ours", method not in ("8pt", "8pt+eig"), run)
+
+
+def _is_ours(name: str) -> bool:
+    base, _, robust = name.rpartition("+")
+    if robust in ROBUST_MODES and base in core.METHODS:
+        return True
+    return name in core.METHODS
 
 
 # ---------------------------------------------------------------------------------------- OpenCV
@@ -165,8 +184,8 @@ def make_nonmin(model: str) -> Method | None:
         t = np.asarray(sol["t01"], float).reshape(3)
         t = t / np.linalg.norm(t)
         status = "pure_rotation" if sol.get("is_pure_rot") else "uncertified"
-        return MethodOutput(R, t, status, False, None, bool(sol.get("is_optimal")), dt, f0.shape[1],
-                            model)
+        return MethodOutput(R, t, status, self_optimal=bool(sol.get("is_optimal")), time_s=dt,
+                            n_used=f0.shape[1], path=model)
 
     return Method(model, "nonmin-pose", False, run)
 
@@ -203,13 +222,13 @@ def parse_names(spec: list[str] | str | None) -> list[str]:
 def build(names: list[str], opencv_threshold: float = 1.5e-3,
           note: Callable[[str], None] = print) -> list[Method]:
     """Adapters for names; unknown names raise ValueError, an absent optional peer prints a note."""
-    unknown = [n for n in names if n not in known_names()]
+    unknown = [n for n in names if n not in known_names() and not _is_ours(n)]
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}; known: {known_names()}")
     methods: list[Method] = []
     nonmin_missing = False
     for n in names:
-        if n in core.METHODS:
+        if _is_ours(n):
             methods.append(_ours(n))
         elif n in OPENCV_VARIANTS:
             m = make_opencv(n, opencv_threshold)

@@ -3,7 +3,8 @@
 On one instance with outputs {method: MethodOutput}:
 - cost f(R, t) = sum_i w_i (t . (f1_i x R f2_i))^2, recomputed here for every method from its (R, t)
   (the same objective for all methods, seed §6: "fair to compare ... the attained objective value").
-- f* = the lowest cost among certified outputs (None if none is certified); (R*, t*) its pose.
+- f* = the lowest cost among certified outputs on all pairs (NaN if none; robust variants, certified
+  on their inlier subset, do not count); (R*, t*) its pose.
 - gap = f - f*  (<= tolerance for certified methods; a baseline below -tolerance would mean a
   certificate was wrong).
 - d* = the highest valid lower bound any output carries (certified or not: a bound is a bound);
@@ -77,13 +78,14 @@ def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=Non
     for name, (_, out) in outputs.items():
         ok = out.R is not None and out.t is not None and np.all(np.isfinite(out.R))
         costs[name] = epipolar_cost(f1, f2, out.R, out.t, weights) if ok else NAN
-    cert = [(costs[n], n) for n, (_, o) in outputs.items() if o.certified and math.isfinite(costs[n])]
+    cert = [(costs[n], n) for n, (_, o) in outputs.items()
+            if o.certified and not o.on_subset and math.isfinite(costs[n])]
     f_star, R_star, t_star = NAN, None, None
     if cert:
         f_star, best = min(cert)
         R_star, t_star = outputs[best][1].R, outputs[best][1].t
-    bounds = [o.lower_bound for _, o in outputs.values()
-              if o.lower_bound is not None and math.isfinite(o.lower_bound)]
+    bounds = [o.lower_bound for _, o in outputs.values()  # a subset's bound is weaker: left out
+              if o.lower_bound is not None and not o.on_subset and math.isfinite(o.lower_bound)]
     d_star = max(bounds) if bounds else NAN
     rows = []
     for name, (family, out) in outputs.items():
