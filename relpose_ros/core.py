@@ -13,13 +13,15 @@ import numpy as np
 
 from .certificate import SEED_NORM_SQ, bound_from_multipliers, is_certified
 from .degeneracy import apply as apply_degeneracy
-from .geometry import cheirality_count, symmetric_candidates
+from .essential_form import essential_data_matrix
+from .fast import solve_fast, verify_essential
+from .geometry import cheirality_count, reflect_about, symmetric_candidates
 from .local_solvers import eigensolver, eight_point
 from .problem_data import MIN_PAIRS, data_matrix, objective_matrix, validate_bearings
 from .result import RelPoseResult
 from .seed_pipeline import Certified, solve_seed_sdp
 
-METHODS = ("sdp", "auto", "8pt", "8pt+eig")
+METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
 DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
 DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
 
@@ -29,8 +31,9 @@ def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, 
                         min_pairs: int = MIN_PAIRS) -> RelPoseResult:
     """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
 
-    method: "sdp" (the seed's certified relaxation), "auto" (fastest certified path; res.method
-    names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
+    method: "sdp" (the seed's certified relaxation), "fast" (local solve + dual certificate of
+    the 16-variable essential form, ~1 ms), "auto" (fast, then extra local starts, then sdp;
+    res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
     Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
     Returns status "insufficient_data" below min_pairs (default 8) pairs.
@@ -49,9 +52,13 @@ def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, 
         return run_robust(problem, robust, lambda a, b, weights=None: solve_relative_pose(
             a, b, method, weights, abs_tol=abs_tol, rel_tol=rel_tol, min_pairs=min_pairs), weights)
     n = problem.num_pairs
-    if n < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
-        return _empty(method, n, "insufficient_data", t0, f"{n} pairs < minimum {max(min_pairs, 5)}")
+    n_eff = int(np.count_nonzero(problem.weights > 0))  # zero-weight pairs carry no information
+    if n_eff < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
+        return _empty(method, n, "insufficient_data", t0,
+                      f"{n_eff} pairs with positive weight < minimum {max(min_pairs, 5)}")
     C = data_matrix(problem)
+    if method in ("fast", "auto"):
+        return _solve_fast_or_fallback(problem, C, method, t0, abs_tol, rel_tol, weights)
     R8, t8 = eight_point(problem)
     if method == "8pt":
         return _result(problem, C, R8, t8, None, method, t0)
@@ -75,6 +82,8 @@ def verify_certificate(f1, f2, res: RelPoseResult) -> float:
     if res.inliers is not None:
         f1, f2 = f1[res.inliers], f2[res.inliers]
     problem = validate_bearings(f1, f2, cert.weights)
+    if cert.formulation == "essential16":
+        return verify_essential(essential_data_matrix(problem.f1, problem.f2, problem.weights), cert)
     if cert.formulation != "seed40":
         raise ValueError(f"unknown certificate formulation {cert.formulation!r}")
     Q0 = objective_matrix(data_matrix(problem))
@@ -82,6 +91,37 @@ def verify_certificate(f1, f2, res: RelPoseResult) -> float:
 
 
 # ------------------------------------------------------------------------------------------ helpers
+def _solve_fast_or_fallback(problem, C, method, t0, abs_tol, rel_tol, weights):
+    """fast: one local solve + certificate. auto: that, then extra starts (8pt, its reflection,
+    random rotations), then the seed's SDP; res.method says which path produced the result."""
+    CE = essential_data_matrix(problem.f1, problem.f2, problem.weights)
+    w = _w(weights, problem)
+    out = solve_fast(CE, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
+    res = _result(problem, C, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)
+    if method == "fast" or res.certified or res.status in ("pure_rotation", "ambiguous"):
+        return res
+    starts = _extra_starts(problem, out.R, out.t)
+    out2 = solve_fast(CE, starts=starts, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
+    res2 = _result(problem, C, out2.R, out2.t, out2, "fast+starts", t0, abs_tol, rel_tol)
+    if res2.certified or res2.status in ("pure_rotation", "ambiguous"):
+        return res2
+    try:
+        sdp = solve_seed_sdp(C, extra_starts=[(out2.R, out2.t), (out.R, out.t)], weights=w)
+    except Exception as exc:  # keep the best local answer, uncertified
+        return _replace(res2, info=dict(res2.info, sdp_error=repr(exc)))
+    return _result(problem, C, sdp.R, sdp.t, sdp, "sdp", t0, abs_tol, rel_tol)
+
+
+def _extra_starts(problem, R, t, n_random: int = 4):
+    """Local starts for a second try: 8pt, the reflected rotation, seeded random rotations."""
+    from scipy.spatial.transform import Rotation
+
+    R8, t8 = eight_point(problem)
+    starts = [(R8, t8), (reflect_about(t) @ R, t)]
+    rots = Rotation.random(n_random, random_state=12345).as_matrix()
+    return starts + [(Rr @ R, t) for Rr in rots]
+
+
 def _w(weights, problem):
     return None if weights is None else problem.weights.copy()
 

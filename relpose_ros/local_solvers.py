@@ -95,50 +95,75 @@ def eigensolver(C: np.ndarray, R0: np.ndarray, max_iter: int = 200) -> tuple[np.
 
 # ---------------------------------------------------------------------------- joint Riemannian LM
 def _tangent_basis(t: np.ndarray) -> np.ndarray:
-    a = np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0])
-    b1 = np.cross(t, a)
-    b1 /= np.linalg.norm(b1)
-    return np.stack([b1, np.cross(t, b1)], axis=1)
+    """Orthonormal basis (3x2) of the tangent plane of S^2 at t."""
+    x, y, z = t
+    b1 = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])  # t x e1 or e2 x t
+    b1 /= np.sqrt(b1 @ b1)
+    b2 = np.array([y * b1[2] - z * b1[1], z * b1[0] - x * b1[2], x * b1[1] - y * b1[0]])
+    return np.stack([b1, b2], axis=1)
 
 
-def _jacobian_x(R: np.ndarray, t: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """d x / d(omega, delta) (27 x 5) for x = t (x) vec(R), R <- R exp(omega), t <- t + B delta."""
+def _seed_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = True):
+    """x = t (x) vec(R) (seed eq. 6) and d x / d(omega, delta) (27 x 5), R <- R exp(omega),
+    t <- t + B delta."""
     r = R.reshape(-1, order="F")
+    x = np.kron(t, r)
+    if not with_jac:
+        return x, None
     cols = [np.kron(t, (R @ skew(e)).reshape(-1, order="F")) for e in np.eye(3)]
     cols += [np.kron(B[:, j], r) for j in range(2)]
-    return np.stack(cols, axis=1)
+    return x, np.stack(cols, axis=1)
+
+
+def _essential_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = True):
+    """e = vec([t]x R) (column-major) and d e / d(omega, delta) (9 x 5)."""
+    T = skew(t)
+    e = (T @ R).reshape(-1, order="F")
+    if not with_jac:
+        return e, None
+    TR = T @ R
+    cols = [(TR @ skew(k)).reshape(-1, order="F") for k in np.eye(3)]
+    cols += [(skew(B[:, j]) @ R).reshape(-1, order="F") for j in range(2)]
+    return e, np.stack(cols, axis=1)
 
 
 def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
-              grad_tol: float = 1e-15) -> tuple[np.ndarray, np.ndarray, int]:
-    """Gauss-Newton / Levenberg-Marquardt on SO(3) x S^2 for f = x^T C x; returns (R, t, iterations)."""
+              grad_tol: float = 1e-15, param=_seed_param) -> tuple[np.ndarray, np.ndarray, int]:
+    """Gauss-Newton / Levenberg-Marquardt on SO(3) x S^2 for f = x(R, t)^T C x(R, t), with C the
+    seed's 27x27 data matrix (param=_seed_param) or the 9x9 essential one (param=_essential_param);
+    O(1) per iteration. Returns (R, t, iterations)."""
     scale = max(np.trace(C), 1e-300)
     Cs = C / scale
-    x = np.kron(t, R.reshape(-1, order="F"))
+    x, _ = param(R, t, None, False)
     f = x @ Cs @ x
     mu = 1e-6
     for it in range(max_iter):
         B = _tangent_basis(t)
-        J = _jacobian_x(R, t, B)
+        x, J = param(R, t, B)
         g = J.T @ (Cs @ x)
-        if np.linalg.norm(g) <= grad_tol * max(1.0, np.sqrt(f)):
-            return R, t, it
+        if np.linalg.norm(g) <= grad_tol * max(1.0, np.sqrt(max(f, 0.0))):  # f may round below 0
+            return project_so3(R), t, it
         H = J.T @ Cs @ J
         while True:
             step = -np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-12), g)
             R_new = R @ exp_so3(step[:3])
             t_new = t + B @ step[3:]
             t_new /= np.linalg.norm(t_new)
-            x_new = np.kron(t_new, R_new.reshape(-1, order="F"))
+            x_new, _ = param(R_new, t_new, None, False)
             f_new = x_new @ Cs @ x_new
             if f_new <= f or mu > 1e8:
                 break
             mu *= 10.0
         if f_new > f:
-            return R, t, it
+            return project_so3(R), t, it
         done = f - f_new <= 1e-16 * max(f, 1e-300) and np.linalg.norm(step) < 1e-12
-        R, t, x, f = project_so3(R_new), t_new, x_new, f_new
+        R, t, f = R_new, t_new, f_new  # exp_so3 keeps R orthonormal; projected once at the end
         mu = max(mu / 10.0, 1e-12)
         if done:
-            return R, t, it + 1
-    return R, t, max_iter
+            return project_so3(R), t, it + 1
+    return project_so3(R), t, max_iter
+
+
+def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50):
+    """refine_lm on the 9x9 essential data matrix (same objective, cheaper per step)."""
+    return refine_lm(CE, R, t, max_iter, param=_essential_param)

@@ -1,0 +1,55 @@
+"""Fast certifiable path (issue 5): local solve on the 9x9 essential data matrix + dual certificate.
+
+Stages: data (O(N): C_E) -> start (smallest eigenvector of C_E projected to the essential manifold,
+or given starts) -> Riemannian LM on SO(3) x S^2 (O(1) per step) -> certificate of
+fast_certificate.certify_local (stationarity in closed form + a tiny eigenvalue problem).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import essential_form as ef
+from .certificate import Certificate
+from .fast_certificate import bound, certify_local
+from .local_solvers import decompose_essential, refine_lm_essential
+from .seed_pipeline import Certified
+
+
+def essential_start(CE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear estimate from C_E (unit bearings need no Hartley normalization), decomposed."""
+    w, V = np.linalg.eigh(CE)
+    E = V[:, 0].reshape(3, 3, order="F")
+    return decompose_essential(E)[0]
+
+
+def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
+    e = ef.lift(R, t)[1:10]
+    return float(e @ CE @ e)
+
+
+def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float = 1e-6,
+               weights=None) -> Certified:
+    """Best certified local solution over the starts (default: the linear start); stops at the first
+    certified one. The bound is valid whatever happens; certification is decided by the caller."""
+    s = 1.0 / max(float(np.trace(CE)), 1e-300)
+    CEs = CE * s
+    best = None
+    for R0, t0 in (list(starts) or [essential_start(CE)]):
+        R, t, iters = refine_lm_essential(CEs, R0, t0)
+        f_s = essential_cost(CEs, R, t)
+        target = max(abs_tol * s, rel_tol * f_s) / (2.0 * ef.NORM_SQ)
+        fc = certify_local(CEs, R, t, target=target)
+        cand = (f_s - fc.lower_bound, R, t, f_s, fc, iters)
+        if best is None or cand[0] < best[0]:
+            best = cand
+        if cand[0] <= 2.0 * target * ef.NORM_SQ:
+            break
+    _, R, t, f_s, fc, iters = best
+    cert = Certificate("essential16", fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights)
+    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations}
+    return Certified(R, t, f_s / s, fc.lower_bound / s, cert, info)
+
+
+def verify_essential(CE: np.ndarray, cert: Certificate) -> float:
+    """Lower bound recomputed from the 9x9 data matrix and the certificate's multipliers."""
+    return bound(ef.objective(CE), cert.rho, np.asarray(cert.multipliers))[0]
