@@ -3,9 +3,11 @@
 With z~ = t~ (x) r~ (supp. eq. 25), a product of a quadratic form in t~ (4x4 matrix T) and one in r~
 (10x10 matrix P) is the quadratic form z~^T (T (x) P) z~. All three families are of this shape:
 - lifted sphere  (eq. 86): T = diag(-1, 1, 1, 1),  P = sym(e_ij) in Sym_10            (55)
-- lifted SO(3)   (eq. 87): T = sym(e_ij) in Sym_4,  P = P_k, the 20 rotation forms      (200)
+- lifted SO(3)   (eq. 87): T = sym(e_ij) in Sym_4,  P = P_k, the 21 rotation forms      (210)
 - rank-1 minors  (eq. 88): T = skew(e_jj') in Skew_4, P = skew(e_ii') in Skew_10        (270)
-The 525 matrices span a space of dimension 505; `independent_constraints()` keeps a pivoted-QR subset.
+The 535 matrices span a space of dimension 505 (the 21 rotation forms hold 20 independent ones,
+the seed's count: the column and row orthonormality traces coincide);
+`independent_constraints()` keeps a pivoted-QR subset.
 """
 from __future__ import annotations
 
@@ -32,7 +34,8 @@ def _skew(n: int, i: int, j: int) -> np.ndarray:
 
 
 def rotation_forms() -> list[np.ndarray]:
-    """The 20 quadratic forms P_k on r~ = [1; vec(R)] defining SO(3) (supp. eq. 41, 44, 48)."""
+    """The 21 quadratic forms P_k (20 independent) on r~ = [1; vec(R)] defining SO(3)
+    (supp. eq. 41, 44, 48)."""
     forms = []
     for i in range(3):  # columns: R^T R = I (eq. 41)
         for j in range(i, 3):
@@ -64,7 +67,7 @@ def _cross_form(i: int, j: int, k: int, alpha: int) -> np.ndarray:
 
 
 def all_constraints() -> list[np.ndarray]:
-    """The 525 symmetric 40x40 matrices of supp. eq. 86-88 (each vanishes on every feasible z~)."""
+    """The 535 symmetric 40x40 matrices of supp. eq. 86-88 (each vanishes on every feasible z~)."""
     Ts = np.diag([-1.0, 1.0, 1.0, 1.0])
     mats = [np.kron(Ts, _sym(10, i, j)) for i in range(10) for j in range(i, 10)]
     mats += [np.kron(_sym(4, i, j), P) for i in range(4) for j in range(i, 4) for P in rotation_forms()]
