@@ -102,7 +102,7 @@ def summarize(rows: list[PairRow], dropped: int) -> dict:
         "certified": sum(r.certified for r in rows),
         "certified_fraction": frac(sum(r.certified for r in solved)),
         "tight_fraction": frac(sum(is_tight(r) for r in solved)),
-        "statuses": {k: sum(r.status == k for r in rows) for k in sorted({r.status for r in rows})},
+        "statuses": {k: sum(r.status == k for r in solved) for k in sorted({r.status for r in solved})},
         "rot_err_deg_median": _stat(np.median, rot), "rot_err_deg_max": _stat(max, rot),
         "trans_err_deg_median": _stat(np.median, trans), "trans_err_deg_max": _stat(max, trans),
         "gap_median": _stat(np.median, [r.gap for r in rows]),
@@ -172,6 +172,7 @@ def write_plot(path, rows, title: str = "") -> None:
     cert = np.array([r.certified for r in rows])
     a2.semilogy(idx, np.abs(gaps), "k.-", label="|gap|")
     a2.semilogy(np.array(idx)[~cert], np.abs(gaps[~cert]), "rx", label="not certified")
+    a2.axhline(DEFAULT_ABS_TOL, color="gray", ls="--", lw=1, label="abs tolerance")
     a2.set_xlabel("pair")
     a2.set_ylabel("certificate gap")
     a2.legend()
