@@ -13,7 +13,11 @@ noise units estimated from the epipolar fit itself:
 
 Under pure rotation and isotropic bearing noise F ~ F(2n-3, n-5) (approximately); parallax p adds
 about p^2 / (4 sigma^2). We flag "pure_rotation" when F is below the (1 - alpha) quantile: the data
-cannot distinguish the motion from a rotation, so the translation is not determined by it.
+cannot distinguish the motion from a rotation. info["m_eig_ratio"] = lambda_2/lambda_1 of M(R*)
+(seed eq. 1) is reported but not used: measured at n = 10 it overlaps between pure rotation
+(median 15, 95%: 56) and generic motion (min 12.8), while the F test flags 98% of pure rotations
+at n = 10 and 100% at n >= 30, and 1/60 generic default-config instances (whose translation
+direction, re-drawn over noise, errs by 27 deg median: it is indeed not determined).
 
 Rotation-only estimate: R_o = argmin_R sum_i w_i |f1_i - R f2_i|^2 over SO(3), the weighted
 orthogonal Procrustes problem, solved exactly by one SVD (Kabsch/Umeyama with the det fix). It is
@@ -106,8 +110,11 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
     F = _f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5)
     q = f_quantile(1 - alpha, 2 * n - 3, n - 5) if n > 5 else float("nan")
+    ev = np.linalg.eigvalsh(_m_of(problem, R))
+    ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
-            "parallax_F": F, "parallax_F_threshold": q, "pure_rotation": bool(F <= q)}
+            "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
+            "pure_rotation": bool(F <= q)}
 
 
 def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
