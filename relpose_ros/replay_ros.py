@@ -128,7 +128,10 @@ def run_replay(msgs, *, external=False, node_name="relpose", params=(), fast=Tru
         if not external:
             from .node import RelPoseNode
 
-            node = RelPoseNode(node_name, context=ctx, parameter_overrides=list(params))
+            try:
+                node = RelPoseNode(node_name, context=ctx, parameter_overrides=list(params))
+            except Exception as exc:  # noqa: BLE001 - e.g. an invalid parameter value
+                raise ReplayError(f"node refused its parameters: {exc}") from None
             spinners.append(_Spinner(node, ctx))
         col = Collector(node_name, len(msgs), "/relative_pose", context=ctx)
         spinners.append(_Spinner(col, ctx))

@@ -110,3 +110,12 @@ def test_replay_bad_bag_subprocess_no_traceback(tmp_path):
     p = subprocess.run([sys.executable, "-m", "relpose_ros.tools.replay", str(tmp_path / "bag")],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "Traceback" not in p.stderr and p.stderr.count("\n") == 1
+
+
+def test_replay_invalid_method_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", "44")
+    write_matches_bag(tmp_path / "bag", synth_frames(1, 20))
+    code = replay.main([str(tmp_path / "bag"), "--method", "bogus", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[-1].startswith("relpose_replay: error: node refused its parameters")

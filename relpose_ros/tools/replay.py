@@ -49,6 +49,8 @@ def _main(argv) -> int:
         print(f"relpose_replay: warning: {a.bag} has no ground truth; errors are not computed",
               file=sys.stderr)
     msgs = [(f.stamp_ns, raw) for f, (_, raw) in zip(frames, read_raw(a.bag)[MATCHES_TOPIC])]
+    if len({s for s, _ in msgs}) < len(msgs):
+        raise CliError(f"{a.bag}: /matches stamps are not unique; answers are paired by stamp")
     data = _replay(a, msgs)
     rows = ev.evaluate(frames, data.poses, data.diags, data.dropped)
     summary = ev.summarize(rows, data.dropped)
