@@ -10,8 +10,8 @@ Default threshold 2.5e-3 rad (~2 px at f = 800 px, ~4 sigma at sigma = 0.5 px).
 
 ransac: 5-point hypotheses (OpenCV's Nister solver run on exactly 5 normalized image points
 p = f / f_z with K = I, after rotating the sample's bearings so every f_z > 0; E is rotated back),
-MSAC scoring sum min(e^2, th^2), local optimization (Riemannian LM on the consensus set's data matrix)
-on every new best, adaptive stopping k = log(1 - p) / log(1 - w^5), seeded RNG. A rotation-only
+MSAC scoring sum min(e^2, th^2) (the best of a sample's roots picked on a random 50-pair preview),
+local optimization (linear non-minimal refit on the consensus set, iterated) on every new best, adaptive stopping k = log(1 - p) / log(1 - w^5), seeded RNG. A rotation-only
 model (2-point Kabsch, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
 competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
 E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
@@ -32,12 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .degeneracy import essential, kabsch, rotation_residual_sq, sampson_angular
-from .geometry import cheirality_count
-from .local_solvers import decompose_essential, refine_lm
-from .problem_data import Problem, data_matrix
+from .problem_data import Problem
 from .result import RelPoseResult
 
 MODES = ("ransac", "gnc")
+PREVIEW = 50  # pairs used to pick the best of the up-to-10 five-point roots before full scoring
 
 
 @dataclass(frozen=True)
@@ -72,7 +71,10 @@ def five_point(f1: np.ndarray, f2: np.ndarray) -> np.ndarray:
     """Up to 10 essential matrices (k, 3, 3) with f1^T E f2 = 0 from 5 pairs (OpenCV's Nister)."""
     import cv2
 
-    Q1, Q2 = _to_front(f1), _to_front(f2)
+    if min(f1[:, 2].min(), f2[:, 2].min()) > 0.1:  # usual case: already in front of both cameras
+        Q1 = Q2 = np.eye(3)
+    else:
+        Q1, Q2 = _to_front(f1), _to_front(f2)
     g1, g2 = f1 @ Q1.T, f2 @ Q2.T
     if min(g1[:, 2].min(), g2[:, 2].min()) < 1e-3:
         return np.zeros((0, 3, 3))
@@ -108,25 +110,25 @@ def _iterations_needed(w: float, sample: int, conf: float) -> float:
     return np.inf if p <= 0 else np.log(1 - conf) / np.log(max(1e-300, 1 - p))
 
 
-def _pose_from_e(problem: Problem, E: np.ndarray, mask: np.ndarray):
-    cands = decompose_essential(E)
-    counts = [cheirality_count(problem.f1[mask], problem.f2[mask], R, t) for R, t in cands]
-    return cands[int(np.argmax(counts))]
+def essential_linear_unit(f1: np.ndarray, f2: np.ndarray) -> np.ndarray:
+    """Least-squares E (f1^T E f2 = 0, unit bearings, |E|_F fixed) projected to singular values
+    (1, 1, 0): the non-minimal linear fit used in the LO step."""
+    A = np.einsum("ni,nj->nij", f1, f2).reshape(-1, 9)
+    E = np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
+    U, _, Vt = np.linalg.svd(E)
+    return U @ np.diag([1.0, 1.0, 0.0]) @ Vt
 
 
 def _local_opt(problem: Problem, E: np.ndarray, th: float, iters: int):
-    """LO step: LM on the consensus set, re-score, repeat while the MSAC score drops."""
+    """LO step: linear non-minimal refit on the consensus set, re-score, repeat while the MSAC
+    score drops (the final model comes from the user's solver on the consensus set anyway)."""
     e = sampson_angular(problem.f1, problem.f2, E)
     score = _msac(e, th)
     for _ in range(iters):
         mask = e <= th
-        if mask.sum() < 6:
+        if mask.sum() < 8:
             break
-        R, t = _pose_from_e(problem, E, mask)
-        sub = Problem(problem.f1[mask], problem.f2[mask], problem.weights[mask])
-        with np.errstate(invalid="ignore"):
-            R, t, _ = refine_lm(data_matrix(sub), R, t, max_iter=20)
-        E2 = essential(R, t)
+        E2 = essential_linear_unit(problem.f1[mask], problem.f2[mask])
         e2 = sampson_angular(problem.f1, problem.f2, E2)
         s2 = _msac(e2, th)
         if s2 >= score:
@@ -146,11 +148,12 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
         Es = five_point(problem.f1[idx], problem.f2[idx])
         if not len(Es):
             continue
-        errs = sampson_many(problem.f1, problem.f2, Es)
-        scores = _msac(errs, th)
-        j = int(np.argmin(scores))
-        if scores[j] < best[0]:
-            E, e, s = _local_opt(problem, Es[j], th, opt.lo_iterations)
+        if len(Es) > 1 and n > 4 * PREVIEW:  # preemptive: rank the roots on a random preview
+            pv = rng.choice(n, PREVIEW, replace=False)
+            Es = Es[[int(np.argmin(_msac(sampson_many(problem.f1[pv], problem.f2[pv], Es), th)))]]
+        score = _msac(sampson_many(problem.f1, problem.f2, Es), th)[0]
+        if score < best[0]:
+            E, e, s = _local_opt(problem, Es[0], th, opt.lo_iterations)
             best = (s, E, e)
             w = float(np.mean(e <= th))
             k = max(opt.min_iterations, _iterations_needed(w, 5, opt.confidence))
@@ -162,7 +165,9 @@ def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) 
     n = problem.num_pairs
     th = opt.threshold * opt.rotation_threshold_factor
     best, best_mask = np.inf, np.zeros(n, bool)
-    for _ in range(iterations):
+    k, it = iterations, 0
+    while it < min(k, iterations):
+        it += 1
         idx = rng.choice(n, 2, replace=False)
         R = kabsch(problem.f1[idx], problem.f2[idx], np.ones(2))
         d2 = rotation_residual_sq(problem.f1, problem.f2, R)
@@ -172,6 +177,7 @@ def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) 
             R = kabsch(problem.f1[mask], problem.f2[mask], problem.weights[mask])  # LO: refit
             d2 = rotation_residual_sq(problem.f1, problem.f2, R)
             best, best_mask = min(s, np.minimum(d2, th * th).sum()), d2 <= th * th
+            k = max(opt.min_iterations, _iterations_needed(float(best_mask.mean()), 2, opt.confidence))
     return best_mask
 
 
@@ -199,7 +205,11 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = Robus
                        {"robust": "ransac", "robust_note": "fewer than 5 pairs: no sampling"})
     E, e, iters = ransac_essential(problem, opt, rng)
     mask_e = np.zeros(n, bool) if e is None else e <= opt.threshold
-    mask_r = ransac_rotation(problem, opt, rng, max(opt.min_iterations, min(iters, 200)))
+    # the rotation model matters only if it reaches rotation_ratio of the epipolar consensus:
+    # enough samples to find such a model with the requested confidence
+    w_needed = opt.rotation_ratio * float(mask_e.mean())
+    k_rot = min(opt.max_iterations, _iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
+    mask_r = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))))
     info = {"robust": "ransac", "ransac_iterations": iters, "threshold_rad": opt.threshold,
             "epipolar_consensus": int(mask_e.sum()), "rotation_consensus": int(mask_r.sum())}
     if mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0:
