@@ -1,12 +1,12 @@
 """Run solve_relative_pose in one child process (no ROS).
 
-Clarabel holds the GIL for the whole SDP solve (~0.4 s), which would stall an rclpy executor running
-in the same process. ProcessSolver has the signature of solve_relative_pose; the calling thread only
-waits on a pipe. The child is `python -c ...` running _serve(), speaking pickles over
-stdin/stdout (so no __main__ re-import as with multiprocessing "spawn"); it exits on EOF, ignores
-SIGINT (the parent owns shutdown) and is restarted on the next call if it died (a call during
-which it dies raises SolverProcessError).
-Exceptions raised by the solver are re-raised in the parent with their type (ValueError stays one).
+An rclpy executor shares the GIL with the solver; C stages that keep the GIL (measured up to
+~0.1-0.4 s per SDP solve here) would stall it. ProcessSolver has the signature of
+solve_relative_pose; the calling thread only waits on a pipe, and a solver crash cannot take the
+node down. The child is `python -c ...` running _serve(), speaking pickles over stdin/stdout (no
+__main__ re-import as with multiprocessing "spawn"). It ignores SIGINT/SIGTERM (the parent owns
+shutdown), exits on EOF, and is replaced on the next call if it died (a call during which it dies
+raises SolverProcessError). Solver exceptions are re-raised in the parent with their type.
 """
 from __future__ import annotations
 
@@ -65,7 +65,8 @@ class ProcessSolver:
 
 
 def _serve() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for sig in (signal.SIGINT, signal.SIGTERM):  # a group-wide signal must not cut a solve short
+        signal.signal(sig, signal.SIG_IGN)
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # stray prints of the solver go to stderr, not into the protocol
     from relpose_ros.core import solve_relative_pose

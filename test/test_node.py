@@ -400,6 +400,7 @@ def test_cross_process_pose_then_clean_exit(graph_factory, inst, tmp_path, sig, 
             g.spin_until(lambda: g.pose(sec) is not None and g.diag(sec) is not None, timeout=3.0)
         assert rotation_angle_deg(_rotation(g.pose(sec)), inst.R) < 0.5
         assert g.diag(sec).name == "relpose: certificate"
+        g.send(inst.f1, inst.f2, sec=sec + 1)  # possibly still in flight when the signal lands
         if sig == signal.SIGINT:
             os.killpg(proc.pid, sig)  # like Ctrl-C: the whole process group, solver child included
         else:
