@@ -63,7 +63,8 @@ def test_colcon_build_installs_executable_and_it_starts(tmp_path):
     with open(log, "w") as fh:
         proc = subprocess.Popen([str(exe), "--ros-args", "--params-file",
                                  str(prefix / "share" / "relpose_ros" / "config" / "relpose.yaml")],
-                                env=run_env, cwd=tmp_path, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+                                env=run_env, cwd=tmp_path, stdout=fh, stderr=subprocess.STDOUT,
+                                start_new_session=True)
     try:
         assert _wait_for(log, "ready", proc), log.read_text()
         os.killpg(proc.pid, signal.SIGINT)

@@ -194,7 +194,8 @@ def _bad_inputs(inst):
 
     return [("missing field", missing, "missing fields"), ("wrong datatype", int_field, "datatype"),
             ("NaN", lambda: with_nan(np.nan), "NaN or inf"), ("inf", lambda: with_nan(np.inf), "NaN or inf"),
-            ("zero vector", zero, "zero vectors"), ("N < min_pairs", lambda: cloud(f1[:5], f2[:5]), "min_pairs"),
+            ("zero vector", zero, "zero vectors"),
+            ("N < min_pairs", lambda: cloud(f1[:5], f2[:5]), "min_pairs"),
             ("empty", lambda: cloud(f1[:0], f2[:0]), "min_pairs"), ("width mismatch", width, "row_step"),
             ("height mismatch", height, "bytes"), ("data size mismatch", truncated, "bytes"),
             ("negative weight", lambda: cloud(w=np.r_[-1.0, np.ones(19)]), "weights")]
