@@ -15,7 +15,9 @@ local optimization (linear non-minimal refit on the consensus set, iterated) on 
 model (2-point Kabsch, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
 competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
 E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
-Finally the user's method solves the consensus set once (certified or not, exactly as without robust).
+Finally the user's method solves the consensus set (certified or not, exactly as without robust);
+its solution re-selects the inliers and the set is re-solved while the MSAC score improves (at most
+`reconsensus` = 2 more solves): res.inliers is the set of the returned solve.
 
 gnc: graduated non-convexity with the truncated-least-squares loss (Yang et al., RA-L 2020, eq. 14):
 w_i = 1 if e^2 <= mu/(mu+1) c^2, 0 if e^2 >= (mu+1)/mu c^2, else c sqrt(mu(mu+1))/|e| - mu; mu
@@ -49,6 +51,7 @@ class RobustOptions:
     rotation_ratio: float = 0.95  # rotation-only consensus wins if >= this fraction of the epipolar one
     rotation_threshold_factor: float = 1.7
     lo_iterations: int = 3
+    reconsensus: int = 2  # extra solves re-selecting inliers with the solver's own solution
     gnc_factor: float = 1.4
     gnc_max_iterations: int = 60
 
@@ -151,9 +154,10 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
         if len(Es) > 1 and n > 4 * PREVIEW:  # preemptive: rank the roots on a random preview
             pv = rng.choice(n, PREVIEW, replace=False)
             Es = Es[[int(np.argmin(_msac(sampson_many(problem.f1[pv], problem.f2[pv], Es), th)))]]
-        score = _msac(sampson_many(problem.f1, problem.f2, Es), th)[0]
-        if score < best[0]:
-            E, e, s = _local_opt(problem, Es[0], th, opt.lo_iterations)
+        scores = _msac(sampson_many(problem.f1, problem.f2, Es), th)
+        j = int(np.argmin(scores))
+        if scores[j] < best[0]:
+            E, e, s = _local_opt(problem, Es[j], th, opt.lo_iterations)
             best = (s, E, e)
             w = float(np.mean(e <= th))
             k = max(opt.min_iterations, _iterations_needed(w, 5, opt.confidence))
@@ -216,8 +220,30 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = Robus
         res = _solve_subset(solve, problem, mask_r, weights)
         if res.status == "pure_rotation" or mask_e.sum() == 0:
             return _finish(res, mask_r, t0, dict(info, consensus_model="rotation"))
-    res = _solve_subset(solve, problem, mask_e, weights)
-    return _finish(res, mask_e, t0, dict(info, consensus_model="essential"))
+    res, mask, rounds = _reconsensus(problem, solve, weights, mask_e, opt)
+    return _finish(res, mask, t0, dict(info, consensus_model="essential", reconsensus_rounds=rounds))
+
+
+def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: RobustOptions):
+    """Solve the consensus set; re-select inliers with that solution and re-solve while the MSAC
+    score improves (at most opt.reconsensus solves more). Returns (result, its mask, rounds)."""
+    res = _solve_subset(solve, problem, mask, weights)
+    score = _score(problem, res, opt.threshold)
+    for k in range(opt.reconsensus):
+        e = _residuals(problem, res)[0]
+        new = e <= opt.threshold
+        if np.array_equal(new, mask) or new.sum() < 5:
+            return res, mask, k
+        res2 = _solve_subset(solve, problem, new, weights)
+        s2 = _score(problem, res2, opt.threshold)
+        if not s2 < score:
+            return res, mask, k
+        res, mask, score = res2, new, s2
+    return res, mask, opt.reconsensus
+
+
+def _score(problem: Problem, res: RelPoseResult, th: float) -> float:
+    return float(_msac(_residuals(problem, res)[0], th)) if res.R is not None else np.inf
 
 
 def tls_weights(e: np.ndarray, c: float, mu: float) -> np.ndarray:

@@ -1,0 +1,128 @@
+#!/usr/bin/env python3
+"""Acceptance figures of issue 7 (robust mode, pure rotation), seeded; prints one line per figure.
+
+    .venv/bin/python scripts/bench_robust.py                 # full: 200 instances per figure
+    .venv/bin/python scripts/bench_robust.py --instances 20  # quick
+
+Figures: (1) 30% outliers, sigma 0.5 px, N 200: median rotation error, certified fraction, inlier
+mask precision/recall; OpenCV findEssentialMat + recoverPose on the same data for reference.
+(2) the same at 60% outliers. (3) pure rotation (|t| = 0.5 mm, depths 3.5-4.5 m, N 200), without
+and with 30% outliers (ransac): flagged fraction, rotation error, number certified (must be 0).
+(4) time of robust "ransac" at N 500, 30% outliers, and of cv2.findEssentialMat, same run.
+(5) GNC-TLS breakdown (small sample).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+
+from relpose_ros.core import METHODS, solve_relative_pose
+from relpose_ros.geometry import rotation_angle_deg
+from relpose_ros.synthetic import FOCAL_PX, make_instance
+
+PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)
+THRESHOLD_RAD = 2.5e-3  # RobustOptions default; also OpenCV's threshold (normalized coordinates)
+
+
+def opencv_pose(inst, threshold=THRESHOLD_RAD):
+    """cv2.findEssentialMat (RANSAC) + recoverPose on normalized image points; (R, seconds)."""
+    import cv2
+
+    p1 = inst.f1[:, :2] / inst.f1[:, 2:]
+    p2 = inst.f2[:, :2] / inst.f2[:, 2:]
+    t0 = time.perf_counter()
+    E, mask = cv2.findEssentialMat(p2, p1, np.eye(3), method=cv2.RANSAC, prob=0.999, threshold=threshold)
+    dt = time.perf_counter() - t0
+    if E is None:
+        return None, dt
+    _, R, _, _ = cv2.recoverPose(E[:3], p2, p1, np.eye(3), mask=mask)
+    return R, dt  # cv2's R maps camera-2 points into camera 1 (x1 = R x2 + t): our convention
+
+
+def mask_quality(res, inst):
+    m = res.inliers
+    tp = np.sum(m & ~inst.outliers)
+    return tp / max(1, m.sum()), tp / max(1, np.sum(~inst.outliers))
+
+
+def outlier_figure(k, ratio, method, seed0):
+    errs, cert, prec, rec, cv_errs = [], [], [], [], []
+    for s in range(seed0, seed0 + k):
+        inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio)
+        res = solve_relative_pose(inst.f1, inst.f2, method=method, robust="ransac")
+        errs.append(rotation_angle_deg(res.R, inst.R))
+        cert.append(res.certified)
+        p, r = mask_quality(res, inst)
+        prec.append(p)
+        rec.append(r)
+        Rc, _ = opencv_pose(inst)
+        cv_errs.append(np.inf if Rc is None else rotation_angle_deg(Rc, inst.R))
+    print(f"[{int(ratio * 100)}% outliers, sigma 0.5 px, N 200, {k} instances, method {method}] "
+          f"median rot err {np.median(errs):.4f} deg (p90 {np.percentile(errs, 90):.4f}, max {np.max(errs):.3f}); "
+          f"certified {np.mean(cert) * 100:.1f}%; inlier precision {np.mean(prec):.4f} recall {np.mean(rec):.4f}; "
+          f"OpenCV findEssentialMat+recoverPose median {np.median(cv_errs):.4f} deg")
+
+
+def pure_rotation_figure(k, method, seed0, ratio, robust):
+    flagged, errs, cert_t = [], [], 0
+    for s in range(seed0, seed0 + k):
+        inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio, **PURE)
+        res = solve_relative_pose(inst.f1, inst.f2, method=method, robust=robust)
+        flagged.append(res.status == "pure_rotation")
+        errs.append(rotation_angle_deg(res.R, inst.R))
+        cert_t += int(res.certified)
+    print(f"[pure rotation |t| 0.5 mm at 3.5-4.5 m, N 200, {int(ratio * 100)}% outliers, robust {robust}, "
+          f"{k} instances, method {method}] flagged pure_rotation {np.mean(flagged) * 100:.1f}%; "
+          f"median rot err {np.median(errs):.4f} deg (max {np.max(errs):.4f}); certified with a translation: {cert_t}")
+
+
+def timing_figure(k, method, seed0):
+    ours, cv = [], []
+    for s in range(seed0, seed0 + k):
+        inst = make_instance(s, 500, sigma_px=0.5, outlier_ratio=0.3)
+        t0 = time.perf_counter()
+        solve_relative_pose(inst.f1, inst.f2, method=method, robust="ransac")
+        ours.append(time.perf_counter() - t0)
+        cv.append(opencv_pose(inst)[1])
+    mo, mc = np.median(ours), np.median(cv)
+    print(f"[timing N 500, 30% outliers, {k} instances, method {method}] robust ransac median {mo * 1e3:.1f} ms; "
+          f"cv2.findEssentialMat median {mc * 1e3:.2f} ms; ratio {mo / mc:.1f}x")
+
+
+def gnc_figure(k, method, seed0):
+    for ratio in (0.05, 0.1, 0.3):
+        errs, cert, inner = [], [], []
+        for s in range(seed0, seed0 + k):
+            inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio)
+            res = solve_relative_pose(inst.f1, inst.f2, method=method, robust="gnc")
+            errs.append(rotation_angle_deg(res.R, inst.R))
+            cert.append(res.certified)
+            inner.append(res.info["gnc_inner_certified"] / res.info["gnc_inner_solves"])
+        print(f"[gnc {int(ratio * 100)}% outliers, N 200, {k} instances, method {method}] median rot err "
+              f"{np.median(errs):.4f} deg; within 0.5 deg {np.mean(np.array(errs) < 0.5) * 100:.0f}%; "
+              f"final certified {np.mean(cert) * 100:.0f}%; inner solves certified {np.mean(inner) * 100:.0f}%")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--instances", type=int, default=200, help="instances per figure (default 200)")
+    ap.add_argument("--timing-instances", type=int, default=None, help="default: min(instances, 50)")
+    ap.add_argument("--gnc-instances", type=int, default=None, help="default: min(instances, 20)")
+    ap.add_argument("--method", default="fast" if "fast" in METHODS else "sdp")
+    a = ap.parse_args()
+    warnings.simplefilter("ignore", RuntimeWarning)
+    k = a.instances
+    print(f"# bench_robust: method {a.method}, focal {FOCAL_PX:.0f} px, threshold {THRESHOLD_RAD} rad")
+    outlier_figure(k, 0.3, a.method, 0)
+    outlier_figure(k, 0.6, a.method, 10_000)
+    pure_rotation_figure(k, a.method, 20_000, 0.0, None)
+    pure_rotation_figure(k, a.method, 30_000, 0.3, "ransac")
+    timing_figure(a.timing_instances or min(k, 50), a.method, 40_000)
+    gnc_figure(a.gnc_instances or min(k, 20), a.method, 50_000)
+
+
+if __name__ == "__main__":
+    main()
