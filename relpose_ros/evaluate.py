@@ -39,6 +39,7 @@ class PairRow:
     relative_gap: float
     cost: float
     solve_time_ms: float
+    message: str = ""
 
 
 def _f(values: dict, key: str) -> float:
@@ -77,7 +78,7 @@ def _row(k, fr, pose, diag, outcome) -> PairRow:
     return PairRow(k, fr.stamp_ns, len(fr.f1), outcome, LEVEL_NAMES.get(level, "-"),
                    values.get("status", "-"), values.get("certified") == "true", rot, trans,
                    _f(values, "gap"), _f(values, "relative_gap"), _f(values, "cost"),
-                   _f(values, "solve_time_ms"))
+                   _f(values, "solve_time_ms"), values.get("message", ""))
 
 
 def _stat(fn, xs):

@@ -28,7 +28,7 @@ class ReplayError(RuntimeError):
 @dataclass
 class Collected:
     poses: dict = field(default_factory=dict)  # stamp_ns -> (R, t)
-    diags: dict = field(default_factory=dict)  # stamp_ns -> (level int, values dict)
+    diags: dict = field(default_factory=dict)  # stamp_ns -> (level int, KeyValues + "message")
     dropped: int = 0
 
 
@@ -73,7 +73,7 @@ class Collector(Node):
             level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
             with self.cond:
                 if stamp is not None:
-                    self.data.diags[stamp] = (level, values)
+                    self.data.diags[stamp] = (level, {**values, "message": st.message})
                 try:
                     self.data.dropped = max(self.data.dropped, int(values.get("queue_dropped", "0")))
                 except ValueError:

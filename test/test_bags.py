@@ -69,7 +69,7 @@ def test_replay_through_real_node(tmp_path, monkeypatch, capsys):
     assert code == 0, out
     doc = json.loads(report.read_text())
     assert [p["outcome"] for p in doc["pairs"]] == ["pose", "pose", "diagnostic"]
-    assert doc["pairs"][2]["level"] == "ERROR"
+    assert doc["pairs"][2]["level"] == "ERROR" and "min_pairs" in doc["pairs"][2]["message"]
     s = doc["summary"]
     assert s["poses"] == 2 and s["missing"] == 0 and s["dropped"] == 0 and s["certified"] == 2
     assert s["rot_err_deg_max"] < 0.5 and s["trans_err_deg_max"] < 10
