@@ -48,6 +48,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _provenance() -> str:
+    """Commit of the checkout the solver was imported from, and whether solver files were modified."""
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    try:
+        head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--", "relpose_ros"],
+                               capture_output=True, text=True, timeout=10).stdout.split("\n")
+    except (OSError, subprocess.SubprocessError):
+        return "solver version: unknown (no git)"
+    dirty = [ln[3:] for ln in dirty if ln.strip() and "bench/" not in ln]
+    from .. import core
+
+    text = f"solver from commit {head or '?'}; core.METHODS = {core.METHODS}"
+    return text + (f"; uncommitted changes in {', '.join(dirty)}" if dirty else "")
+
+
 def _load() -> str:
     try:
         return "%.1f" % os.getloadavg()[0]
@@ -84,6 +103,7 @@ def main(argv=None) -> int:
     progress = not args.no_progress
     t0 = time.perf_counter()
     load0 = _load()
+    notes.append(_provenance())
     outputs = []
 
     synth_rows = []

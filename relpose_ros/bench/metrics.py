@@ -4,7 +4,10 @@ On one instance with outputs {method: MethodOutput}:
 - cost f(R, t) = sum_i w_i (t . (f1_i x R f2_i))^2, recomputed here for every method from its (R, t)
   (the same objective for all methods, seed §6: "fair to compare ... the attained objective value").
 - f* = the lowest cost among certified outputs on all pairs (NaN if none; robust variants, certified
-  on their inlier subset, do not count); (R*, t*) its pose.
+  on their inlier subset, do not count); (R*, t*) its pose. If no output is certified (e.g. core
+  reports pure_rotation / ambiguous although its bound is tight) but some cost is within core's
+  tolerance of d*, f* is the lowest such cost (f_star_source = "bound"): that cost is provably
+  optimal by the same argument.
 - gap = f - f*  (<= tolerance for certified methods; a baseline below -tolerance would mean a
   certificate was wrong).
 - d* = the highest valid lower bound any output carries (certified or not: a bound is a bound);
@@ -21,8 +24,10 @@ import numpy as np
 from ..geometry import direction_angle_deg, rotation_angle_deg
 from .methods import MethodOutput
 
+BOUND_ABS_TOL = 1e-9  # core's defaults (the seed's 1e-9; relative 1e-6)
+BOUND_REL_TOL = 1e-6
 FIELDS = ("method", "family", "status", "path", "certified", "self_optimal", "cost", "lower_bound",
-          "f_star", "d_star", "gap", "gap_bound", "rot_err_opt_deg", "trans_err_opt_deg",
+          "f_star", "f_star_source", "d_star", "gap", "gap_bound", "rot_err_opt_deg", "trans_err_opt_deg",
           "rot_err_gt_deg", "trans_err_gt_deg", "time_ms", "n_used")
 
 NAN = float("nan")
@@ -80,13 +85,21 @@ def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=Non
         costs[name] = epipolar_cost(f1, f2, out.R, out.t, weights) if ok else NAN
     cert = [(costs[n], n) for n, (_, o) in outputs.items()
             if o.certified and not o.on_subset and math.isfinite(costs[n])]
+    bounds = [o.lower_bound for _, o in outputs.values()  # a subset's bound is weaker: left out
+              if o.lower_bound is not None and not o.on_subset and math.isfinite(o.lower_bound)]
+    d_star = max(bounds) if bounds else NAN
+    source = "certified"
+    if not cert and bounds:  # e.g. status pure_rotation / ambiguous: the bound is still a bound
+        cert = [(costs[n], n) for n, (_, o) in outputs.items()
+                if not o.on_subset and math.isfinite(costs[n])
+                and costs[n] - d_star <= max(BOUND_ABS_TOL, BOUND_REL_TOL * costs[n])]
+        source = "bound"
     f_star, R_star, t_star = NAN, None, None
     if cert:
         f_star, best = min(cert)
         R_star, t_star = outputs[best][1].R, outputs[best][1].t
-    bounds = [o.lower_bound for _, o in outputs.values()  # a subset's bound is weaker: left out
-              if o.lower_bound is not None and not o.on_subset and math.isfinite(o.lower_bound)]
-    d_star = max(bounds) if bounds else NAN
+    else:
+        source = ""
     rows = []
     for name, (family, out) in outputs.items():
         f = costs[name]
@@ -95,7 +108,7 @@ def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=Non
             "certified": bool(out.certified),
             "self_optimal": "" if out.self_optimal is None else bool(out.self_optimal),
             "cost": f, "lower_bound": NAN if out.lower_bound is None else out.lower_bound,
-            "f_star": f_star, "d_star": d_star, "gap": f - f_star, "gap_bound": f - d_star,
+            "f_star": f_star, "f_star_source": source, "d_star": d_star, "gap": f - f_star, "gap_bound": f - d_star,
             "rot_err_opt_deg": _angle_R(out.R, R_star), "trans_err_opt_deg": _angle_t(out.t, t_star),
             "rot_err_gt_deg": _angle_R(out.R, R_gt), "trans_err_gt_deg": _angle_t(out.t, t_gt),
             "time_ms": 1e3 * out.time_s, "n_used": out.n_used,

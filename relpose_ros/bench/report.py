@@ -49,6 +49,14 @@ def _g(x, digits=2):
     return f"{x:.{digits}g}" if abs(x) < 1e-3 or abs(x) >= 1e4 else f"{x:.{digits + 1}g}"
 
 
+def _status_counts(rows) -> str:
+    counts: dict = {}
+    for r in rows:
+        if r["status"] not in ("certified", "uncertified"):
+            counts[r["status"]] = counts.get(r["status"], 0) + 1
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+
+
 def method_stats(rows) -> dict:
     """Aggregates over a set of rows of one method."""
     n = len(rows)
@@ -67,6 +75,7 @@ def method_stats(rows) -> dict:
         "rot_gt_p95": _pct(_vals(rows, "rot_err_gt_deg"), 95),
         "t_gt_med": _pct(_vals(rows, "trans_err_gt_deg"), 50),
         "time_med": _pct(_vals(rows, "time_ms"), 50),
+        "statuses": _status_counts(rows),
         "failures": sum(r["status"] in ("solver_failure", "insufficient_data", "invalid_input") for r in rows),
     }
 
@@ -77,7 +86,7 @@ HEADER = ("| {key} | method | n | cert. % | self-opt. % | at f* % | gap med | ga
 
 def _row(keyval, m, s):
     so = "–" if s["self_optimal_pct"] is None else f"{s['self_optimal_pct']:.0f}"
-    fail = f" ({s['failures']} failed)" if s["failures"] else ""
+    fail = f" ({s['statuses']})" if s["statuses"] else ""
     below = f" **{s['below_opt']} below f\\***" if s["below_opt"] else ""
     return (f"| {keyval} | {m}{fail} | {s['n']} | {s['certified_pct']:.0f} | {so} | {s['at_opt_pct']:.0f}{below} | "
             f"{_g(s['gap_med'])} | {_g(s['gap_max'])} | {_g(s['rot_opt_med'])} / {_g(s['rot_opt_p95'])} | "
@@ -94,9 +103,11 @@ def _table(rows, methods, key, keyname, values):
     return lines
 
 
-LEGEND = """Columns: *cert. %* = certified by a recomputable lower bound (ours only); *self-opt. %* = a peer's own
+LEGEND = """Columns: *cert. %* = certified by a recomputable lower bound (ours only; other statuses such as
+`pure_rotation` or `ambiguous` are counted in brackets after the method and are not certified); *self-opt. %* = a peer's own
 optimality flag (nonmin-pose's rank test, not a certificate); *at f\\* %* = |f − f\\*| ≤ 1e-9 where f\\* is the
-lowest certified cost on the instance; *gap* = f − f\\* (cost units; the seed's Δ uses d\\*, the CSV has both as
+lowest certified cost on the instance (or, when no method certified, the lowest cost within tolerance of the
+best valid lower bound: CSV column `f_star_source`); *gap* = f − f\\* (cost units; the seed's Δ uses d\\*, the CSV has both as
 `gap` and `gap_bound`); rotation errors are geodesic angles to the certified optimum's R\\* and to ground truth;
 *t-dir* = angle between translation directions (sign included); times are wall time per call on this machine
 (2 shared cores). A **k below f\\*** mark would mean a certificate was wrong (a method beat a certified cost by

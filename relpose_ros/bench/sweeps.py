@@ -107,13 +107,13 @@ class Progress:
         if self._tty:
             if now - self._last < 0.2 and not final:
                 return
-        elif not final and pct // 10 == self._last_pct // 10:
-            return
+        elif not final and pct // 10 == self._last_pct // 10 and now - self._last < 60:
+            return  # not a terminal (log file): a line per 10 % or per minute
         self._last, self._last_pct = now, pct
         eta = el / frac * (1 - frac) if frac > 0 else float("nan")
         bar = "#" * int(self.width * frac) + "." * (self.width - int(self.width * frac))
         line = (f"{self.label} [{bar}] {self.done}/{self.total} {pct:3d}%  elapsed {self._fmt(el)}"
-                f"  eta {self._fmt(eta) if final is False else '0m00s'}  {note}")
+                f"  eta {'0m00s' if final else self._fmt(eta)}  {note}")
         if self._tty:
             self.stream.write("\r" + line[:150].ljust(150) + ("\n" if final else ""))
         else:
