@@ -112,8 +112,8 @@ def latency(c: Client, msg, count: int, budget: float) -> tuple[float, float]:
     return (float(np.median(samples)), float(np.median(solve))) if samples else (float("nan"),) * 2
 
 
-def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, float]:
-    """Publish at `rate` for `duration`; returns (sent, posed, dropped, pose rate over the run)."""
+def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, float, float]:
+    """Publish at `rate` for `duration`: (sent, posed, dropped, pose rate, median solve_time_ms)."""
     sent, d0, t_next = [], c.dropped, time.perf_counter()
     end = t_next + duration
     while time.perf_counter() < end:
@@ -124,8 +124,9 @@ def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, 
     c.spin_for(30.0, until=lambda: sent[-1] in c.arrived)  # the newest input is never dropped
     c.spin_for(0.5)
     got = sorted(c.arrived[k] for k in sent if k in c.arrived)
-    span = got[-1] - got[0] if len(got) > 1 else float("nan")
-    return len(sent), len(got), c.dropped - d0, (len(got) - 1) / span if len(got) > 1 else float("nan")
+    rate_out = (len(got) - 1) / (got[-1] - got[0]) if len(got) > 1 else float("nan")
+    solve = [c.solve_ms[k] for k in sent if k in c.solve_ms]
+    return len(sent), len(got), c.dropped - d0, rate_out, float(np.median(solve)) if solve else float("nan")
 
 
 def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
@@ -137,11 +138,12 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
             raise RuntimeError(f"no pose from relpose_node (method {method})")
         row["latency_ms_N100"], row["solve_ms_N100"] = latency(c, msgs[100], args.count,
                                                                args.duration * 2)
+        phase = max(args.duration, 5e-3 * row["latency_ms_N100"])  # >= ~5 solves per phase
         for n in (100, 1000):
             warm_up(c, msgs[n])
-            *_, capacity = drive(c, msgs[n], rate=args.max_rate, duration=args.duration)
-            sent, got, dropped, _ = drive(c, msgs[n], rate=0.8 * capacity, duration=args.duration)
-            row[f"rate_hz_N{n}"] = capacity
+            *_, capacity, solve = drive(c, msgs[n], rate=args.max_rate, duration=phase)
+            sent, got, dropped, *_ = drive(c, msgs[n], rate=0.8 * capacity, duration=phase)
+            row[f"rate_hz_N{n}"], row[f"solve_ms_N{n}"] = capacity, solve
             row[f"check_N{n}"] = f"{0.8 * capacity:.1f} Hz: {got}/{sent} posed, {dropped} dropped"
     finally:
         c.close()
@@ -155,22 +157,23 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=list(METHODS))
     ap.add_argument("--duration", type=float, default=5.0, help="seconds per rate phase")
     ap.add_argument("--count", type=int, default=20, help="latency samples per method")
-    ap.add_argument("--max-rate", type=float, default=400.0, help="saturation input rate (Hz)")
+    ap.add_argument("--max-rate", type=float, default=1000.0, help="saturation input rate (Hz)")
     ap.add_argument("--domain", type=int, default=39)
     ap.add_argument("--no-in-thread", action="store_true", help="skip the in-thread solver row")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(0, num_points=n)),
                                   frame_id="cam1") for n in (100, 1000)}
-    runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("8pt", False)])
+    runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("auto", False)])
     print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
     print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'rate N=100':>11s} {'rate N=1000':>12s}"
-          "  checks at 80 %")
+          f" {'(solve)':>10s}  checks at 80 % of the rate")
     for method, isolated in runs:
         r = bench_method(args, method, isolated, msgs)
         print(f"{r['method']:28s} {r['latency_ms_N100']:11.1f} ms {r['solve_ms_N100']:7.1f} ms "
               f"{r['rate_hz_N100']:8.1f} Hz "
-              f"{r['rate_hz_N1000']:9.1f} Hz  N=100 {r['check_N100']}; N=1000 {r['check_N1000']}",
+              f"{r['rate_hz_N1000']:9.1f} Hz {r['solve_ms_N1000']:7.1f} ms  "
+              f"N=100 {r['check_N100']}; N=1000 {r['check_N1000']}",
               flush=True)
     return 0
 
