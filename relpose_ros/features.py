@@ -1,6 +1,7 @@
 """Feature matching and bearing vectors for real image pairs (OpenCV, no ROS).
 
-detect() -> Features; match() -> index pairs (ratio test in both directions + mutual check);
+detect() -> Features; match() -> index pairs (ratio test in both directions + mutual check), unique_locations() drops
+repeated keypoint locations;
 bearings() -> unit vectors in the optical frame (z forward) from undistorted keypoints;
 epipolar_error_deg() -> the angular epipolar error w.r.t. a known relative pose, used by --gt-filter.
 """
@@ -57,6 +58,20 @@ def match(a: Features, b: Features, ratio: float = 0.8) -> np.ndarray:
     bwd = _ratio_best(matcher.knnMatch(b.descriptors, a.descriptors, k=2), ratio)
     pairs = [(q, t) for q, t in fwd.items() if bwd.get(t) == q]
     return np.array(sorted(pairs), dtype=int).reshape(-1, 2)
+
+
+def unique_locations(a: Features, b: Features, idx: np.ndarray, tol_px: float = 0.01) -> np.ndarray:
+    """Drop matches that repeat a keypoint location in either image (SIFT emits one keypoint per
+    dominant orientation at the same place); the first match of a location is kept."""
+    if len(idx) == 0:
+        return idx
+    keep = np.ones(len(idx), bool)
+    for pts in (a.points[idx[:, 0]], b.points[idx[:, 1]]):
+        _, first = np.unique(np.round(pts / tol_px).astype(np.int64), axis=0, return_index=True)
+        mask = np.zeros(len(idx), bool)
+        mask[first] = True
+        keep &= mask
+    return idx[keep]
 
 
 def _ratio_best(knn, ratio: float) -> dict:

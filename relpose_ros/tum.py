@@ -173,7 +173,7 @@ def match_pairs(seq: TumSequence, camera: Camera, pairs, detector: str = "sift",
     out = []
     for i, j in progress(pairs, label="matching", enabled=show_progress):
         a, b = (_features(seq, k, det, camera, cache) for k in (i, j))
-        idx = ft.match(a[0], b[0], ratio)
+        idx = ft.unique_locations(a[0], b[0], ft.match(a[0], b[0], ratio))
         f1, f2 = a[1][idx[:, 0]], b[1][idx[:, 1]]
         T = seq.relative_pose(i, j)
         if gt_filter_deg is not None and len(f1):

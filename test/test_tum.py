@@ -116,3 +116,9 @@ def test_bad_input_subprocess_no_traceback(tmp_path):
     p = subprocess.run([sys.executable, "-m", "relpose_ros.tools.record_tum", str(d), str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "Traceback" not in p.stderr and "groundtruth.txt" in p.stderr
+
+
+def test_matches_have_unique_locations(seq):
+    fr = tum.match_pairs(seq, tum.CAMERAS["freiburg1"], [(0, 3)])[0]
+    assert len(np.unique(fr.f1.round(9), axis=0)) == len(fr.f1) > 100
+    assert len(np.unique(fr.f2.round(9), axis=0)) == len(fr.f2)
