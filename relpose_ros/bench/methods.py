@@ -17,6 +17,9 @@ camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention t
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -153,6 +156,25 @@ def make_opencv(name: str = OPENCV, default_threshold: float = 1.5e-3, prob: flo
 
 
 # ----------------------------------------------------------------------------------- nonmin-pose
+@contextlib.contextmanager
+def _c_stdout_to_devnull():
+    """SDPA prints 'Strange behavior : primal < dual ...' on C stdout; keep it out of the bar/logs."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real fd 1 (e.g. captured): nothing to silence
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 def nonmin_available() -> bool:
     try:
         import nonmin_pose  # noqa: F401
@@ -175,7 +197,8 @@ def make_nonmin(model: str) -> Method | None:
         g1 = np.ascontiguousarray(np.asarray(f2, float).T)
         w = None if weights is None else np.asarray(weights, float).reshape(-1)
         try:
-            sol = solver(f0, g1, w)
+            with _c_stdout_to_devnull():
+                sol = solver(f0, g1, w)
         except Exception as exc:  # SDPA failures surface as assertion/numerical errors
             return MethodOutput(None, None, "solver_failure", time_s=time.perf_counter() - t0,
                                 info={"error": repr(exc)[:200]})
