@@ -22,8 +22,10 @@ its solution re-selects the inliers and the set is re-solved while the MSAC scor
 gnc: graduated non-convexity with the truncated-least-squares loss (Yang et al., RA-L 2020, eq. 14):
 w_i = 1 if e^2 <= mu/(mu+1) c^2, 0 if e^2 >= (mu+1)/mu c^2, else c sqrt(mu(mu+1))/|e| - mu; mu
 starts at c^2/(2 max e^2 - c^2) and grows by 1.4. Every inner weighted solve goes through the user's
-method with those weights (and is certified or not by its own bound); the final solve is on the
-inlier set w > 0.5 so the reported certificate refers to res.inliers like ransac's.
+method with weights w_i / d_i (d_i = r_alg^2 / e^2 at the previous estimate: IRLS on the angular
+error) and is certified or not by its own bound; the final solve is on the inlier set w > 0.5 so the
+reported certificate refers to res.inliers like ransac's. Measured (docs/robust.md): GNC from the
+all-pairs start is unreliable here (30% outliers: 1 of 20 within 0.5 deg); prefer ransac.
 """
 from __future__ import annotations
 

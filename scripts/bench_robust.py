@@ -109,8 +109,8 @@ def gnc_figure(k, method, seed0):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=200, help="instances per figure (default 200)")
-    ap.add_argument("--timing-instances", type=int, default=None, help="default: min(instances, 50)")
-    ap.add_argument("--gnc-instances", type=int, default=None, help="default: min(instances, 20)")
+    ap.add_argument("--timing-instances", type=int, default=None, help="default: min(instances, 50); 0 skips")
+    ap.add_argument("--gnc-instances", type=int, default=None, help="default: min(instances, 20); 0 skips")
     ap.add_argument("--method", default="fast" if "fast" in METHODS else "sdp")
     a = ap.parse_args()
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -120,8 +120,12 @@ def main():
     outlier_figure(k, 0.6, a.method, 10_000)
     pure_rotation_figure(k, a.method, 20_000, 0.0, None)
     pure_rotation_figure(k, a.method, 30_000, 0.3, "ransac")
-    timing_figure(a.timing_instances or min(k, 50), a.method, 40_000)
-    gnc_figure(a.gnc_instances or min(k, 20), a.method, 50_000)
+    kt = min(k, 50) if a.timing_instances is None else a.timing_instances
+    kg = min(k, 20) if a.gnc_instances is None else a.gnc_instances
+    if kt > 0:
+        timing_figure(kt, a.method, 40_000)
+    if kg > 0:
+        gnc_figure(kg, a.method, 50_000)
 
 
 if __name__ == "__main__":
