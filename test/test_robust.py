@@ -137,3 +137,12 @@ def test_gnc_inner_solves_are_certified_with_sdp():
     if res.certified:
         lb = verify_certificate(inst.f1, inst.f2, res)
         assert abs(lb - res.lower_bound) <= 1e-12 + 1e-9 * abs(res.lower_bound)
+
+
+def test_ransac_uses_the_method_passed_fast():
+    inst = make_instance(14, 200, outlier_ratio=0.3)
+    res = solve_relative_pose(inst.f1, inst.f2, method="fast", robust="ransac")
+    assert res.method.startswith("fast") and res.status == "certified"
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+    lb = verify_certificate(inst.f1, inst.f2, res)
+    assert abs(lb - res.lower_bound) <= 1e-12 + 1e-9 * abs(res.lower_bound)
