@@ -66,7 +66,7 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tup
     best, best_l = mu, np.linalg.eigvalsh(A0)[0]
     if best_l > -target:
         return mu, 0
-    s = best_l - 1.0
+    s = 2.0 * best_l  # strictly below lambda_min, on its own scale
     tau = 1.0 / max(abs(best_l), 1e-300)
     idx = np.arange(n)
     for it in range(1, max_iter + 1):
