@@ -59,7 +59,7 @@ SDP_TOL = 1e-11  # seed_pipeline.solve_seed_sdp's default
 
 
 def ours(f1, f2):
-    """The staged pipeline; returns (times dict, sol.rho scaled, cost, lower bound)."""
+    """The staged pipeline; returns (times dict, SdpSolution, Certified, scale s, scaled Q0)."""
     t0 = time.perf_counter()
     problem = validate_bearings(f1, f2)
     C = data_matrix(problem)
@@ -75,7 +75,8 @@ def ours(f1, f2):
     out = certify_multipliers(C, R, t, [(sol.rho, sol.lam)])
     np.linalg.eigvalsh(sol.Z)  # seed_pipeline's moment-rank info
     t3 = time.perf_counter()
-    return {"build": t1 - t0, "solve": t2 - t1, "rec+cert": t3 - t2, "total": t3 - t0}, sol.rho, out, s, Q0s
+    times = {"build": t1 - t0, "solve": t2 - t1, "rec+cert": t3 - t2, "total": t3 - t0}
+    return times, sol, out, s, Q0s
 
 
 def naive_cvxpy(Q0s, cons):
@@ -133,9 +134,13 @@ def main(argv=None) -> int:
     for n in args.sizes:
         T = {k: [] for k in ("build", "solve", "rec+cert", "total", "api", "naive", "compile", "clarabel")}
         rel_diffs, rel_vs_bound, abs_diffs, certified, statuses = [], [], [], 0, []
+        iters, sdp_status = [], []
         for k in range(args.seed0, args.seed0 + args.instances):
             inst = make_instance(seed=k, num_points=n)
-            times, rho, out, s, Q0s = ours(inst.f1, inst.f2)
+            times, sol, out, s, Q0s = ours(inst.f1, inst.f2)
+            rho = sol.rho
+            iters.append(sol.iterations)
+            sdp_status.append(sol.status)
             for key, v in times.items():
                 T[key].append(v)
             ta = time.perf_counter()
@@ -158,14 +163,16 @@ def main(argv=None) -> int:
         print(f"{n:>5} | {m['build']:7.2f} {m['solve']:7.1f} {m['rec+cert']:8.2f} {m['total']:7.1f} | "
               f"{m['api']:7.1f} | {m['naive']:7.0f} {m['compile']:7.0f} {m['clarabel']:8.0f} | "
               f"{ratio:6.1f} | {rd:19.2e} | {certified}/{args.instances}")
-        summary.append((n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses))
+        summary.append((n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses, iters, sdp_status))
     print()
-    for n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses in summary:
+    for n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses, iters, sdp_status in summary:
         share = {k: m[k] / m["total"] for k in ("build", "solve", "rec+cert")}
         dom = max(share, key=share.get)
         line = (f"N={n}: ours {m['total']:.1f} ms, dominated by {dom} ({100 * share[dom]:.0f}%; build "
                 f"{100 * share['build']:.1f}%, solve {100 * share['solve']:.1f}%, rec+cert "
-                f"{100 * share['rec+cert']:.1f}%)")
+                f"{100 * share['rec+cert']:.1f}%); Clarabel iterations median {med(iters)} "
+                f"({m['solve'] / med(iters):.0f} ms each), statuses "
+                f"{ {k: sdp_status.count(k) for k in sorted(set(sdp_status))} }")
         if rel_diffs:
             line += (f"; naive cvxpy {m['naive']:.0f} ms ({100 * m['compile'] / m['naive']:.0f}% compile), "
                      f"ratio {m['naive'] / m['total']:.1f}x; dual value -y(Z00==1) vs ours: median rel diff "
