@@ -40,6 +40,8 @@ class Problem:
 
 def validate_bearings(f1, f2, weights=None) -> Problem:
     """Check shapes and values, normalize rows; raise ValueError with the reason."""
+    if any(np.iscomplexobj(a) for a in (f1, f2, weights) if a is not None):
+        raise ValueError("bearing vectors and weights must be real (got complex values)")
     f1 = np.asarray(f1, dtype=float)
     f2 = np.asarray(f2, dtype=float)
     if f1.ndim != 2 or f1.shape[1] != 3:

@@ -337,6 +337,10 @@ def test_bad_input_raises_value_error_with_reason(case, method):
 
 def test_unconvertible_input_raises_value_error():
     f1, f2 = _good()
+    with pytest.raises(ValueError, match="complex"):
+        solve_relative_pose(f1 + 1e-3j, f2)  # would otherwise drop the imaginary part silently
+    with pytest.raises(ValueError, match="complex"):
+        solve_relative_pose(f1, f2, weights=np.ones(10) * (1 + 1j))
     with pytest.raises(ValueError):
         solve_relative_pose([["a", "b", "c"]] * 10, f2)
     with pytest.raises(ValueError):
