@@ -136,7 +136,7 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
     try:
         if not warm_up(c, msgs[100]):
             raise RuntimeError(f"no pose from relpose_node (method {method})")
-        row["latency_ms_N100"], row["solve_ms_N100"] = latency(c, msgs[100], args.count,
+        row["latency_ms_N100"], row["latency_solve_ms"] = latency(c, msgs[100], args.count,
                                                                args.duration * 2)
         phase = max(args.duration, 5e-3 * row["latency_ms_N100"])  # >= ~5 solves per phase
         for n in (100, 1000):
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
           f" {'(solve)':>10s}  checks at 80 % of the rate")
     for method, isolated in runs:
         r = bench_method(args, method, isolated, msgs)
-        print(f"{r['method']:28s} {r['latency_ms_N100']:11.1f} ms {r['solve_ms_N100']:7.1f} ms "
+        print(f"{r['method']:28s} {r['latency_ms_N100']:11.1f} ms {r['latency_solve_ms']:7.1f} ms "
               f"{r['rate_hz_N100']:8.1f} Hz "
               f"{r['rate_hz_N1000']:9.1f} Hz {r['solve_ms_N1000']:7.1f} ms  "
               f"N=100 {r['check_N100']}; N=1000 {r['check_N1000']}",
