@@ -8,7 +8,7 @@
     abs_tol: 1.0e-09          # certified iff gap <= max(abs_tol, rel_tol * cost)
     rel_tol: 1.0e-06
     queue_size: 1             # read-only; 1 = keep only the newest input, drops counted
-    qos_depth: 10             # read-only; reliable keep-last depth of the matches subscription
+    qos_depth: 10             # read-only; reliable keep-last depth of the matches subscription (outputs >= 100)
     reference_frame: ""       # frame_id of relative_pose; empty = the input's frame_id
     max_pairs: 2000           # above it, evenly spaced pairs are kept (0 = no limit)
     publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)

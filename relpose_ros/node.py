@@ -36,6 +36,7 @@ from .problem_data import validate_bearings
 from .worker import BoundedWorker
 
 ROBUST_MODES = ("none", "ransac", "gnc")
+OUTPUT_DEPTH = 100  # keep-last depth of relative_pose and /diagnostics (at least qos_depth)
 
 
 def _int_range(lo, hi):
@@ -56,7 +57,7 @@ PARAMETERS = {
     "rel_tol": (1e-6, "certificate relative tolerance", _float_range(1e-15, 1e-3)),
     "queue_size": (1, "inputs waiting for the worker; the oldest is dropped when full",
                    {**_int_range(1, 1000), "read_only": True}),
-    "qos_depth": (10, "keep-last depth of the reliable matches subscription",
+    "qos_depth": (10, "keep-last depth of the reliable matches subscription (outputs: max(qos_depth, 100))",
                   {**_int_range(1, 1000), "read_only": True}),
     "reference_frame": ("", "frame_id of relative_pose; empty = the input's frame_id", {}),
     "max_pairs": (2000, "above it, evenly spaced pairs are kept (0 = no limit)", _int_range(0, 10_000_000)),
@@ -108,6 +109,10 @@ class NodeStats:
         return self.rejected + self.dropped + self.published + self.unpublished + self.failed
 
 
+def _reliable(depth: int) -> QoSProfile:
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=depth)
+
+
 def subsample_indices(n: int, max_pairs: int) -> np.ndarray | None:
     """Deterministic subsampling: max_pairs evenly spaced indices (first and last kept), None if n fits."""
     if max_pairs <= 0 or n <= max_pairs:
@@ -135,12 +140,11 @@ class RelPoseNode(Node):
         self._worker = BoundedWorker(self._process, self._param("queue_size"),
                                      on_error=self._on_worker_error, name=f"{node_name}-worker")
         depth = self._param("qos_depth")
-        qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                         depth=depth)
-        self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, "relative_pose", qos)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        out_qos = _reliable(max(depth, OUTPUT_DEPTH))
+        self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, "relative_pose", out_qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", out_qos)
         self._worker.start()
-        self._sub = self.create_subscription(PointCloud2, "matches", self._on_matches, qos)
+        self._sub = self.create_subscription(PointCloud2, "matches", self._on_matches, _reliable(depth))
         self.get_logger().info(f"ready: method={self._param('method')} robust={self._param('robust')} "
                                f"input={self._sub.topic_name} output={self._pose_pub.topic_name}")
 

@@ -293,6 +293,23 @@ def test_responsive_during_slow_solve_newest_kept_older_dropped(graph_factory, i
     assert (s.received, s.dropped, s.published, s.accounted) == (3, 1, 2, 3)
 
 
+def test_burst_every_input_accounted(graph_factory, inst):
+    """What the bag replay relies on: each input ends in a pose, a counted drop or an ERROR."""
+    g = graph_factory(16, method="8pt", solver_process=False)
+    g.wait_connected()
+    bad = cloud_from_matches(inst.f1[:3], inst.f2[:3])
+    for sec in range(1, 21):
+        g.send(inst.f1, inst.f2, sec=sec, msg=bad if sec % 5 == 0 else None)
+    g.send(inst.f1, inst.f2, sec=21)
+    assert g.spin_until(lambda: g.pose(21) is not None)  # the newest input is never dropped
+    assert g.node.wait_idle(TIMEOUT)
+    s = g.node.stats()
+    assert g.spin_until(lambda: len(g.diags) == s.received - s.dropped)  # one diagnostic per input
+    assert s.pending == 0 and s.received == s.accounted  # (DDS keep-last may lose some of the burst)
+    assert sum(d.level == ERROR for d in g.diags) == s.rejected
+    assert len(g.poses) == s.published and s.published + s.dropped + s.rejected == s.received
+
+
 # ------------------------------------------------------------------------------- parameters
 def test_defaults_match_config_yaml():
     cfg = yaml.safe_load((REPO / "config" / "relpose.yaml").read_text())["/**"]["ros__parameters"]
