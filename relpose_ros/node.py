@@ -57,7 +57,7 @@ PARAMETERS = {
     "rel_tol": (1e-6, "certificate relative tolerance", _float_range(1e-15, 1e-3)),
     "queue_size": (1, "inputs waiting for the worker; the oldest is dropped when full",
                    {**_int_range(1, 1000), "read_only": True}),
-    "qos_depth": (10, "keep-last depth of the reliable matches subscription (outputs: max(qos_depth, 100))",
+    "qos_depth": (10, "keep-last depth of the reliable matches subscription (outputs: >= 100)",
                   {**_int_range(1, 1000), "read_only": True}),
     "reference_frame": ("", "frame_id of relative_pose; empty = the input's frame_id", {}),
     "max_pairs": (2000, "above it, evenly spaced pairs are kept (0 = no limit)", _int_range(0, 10_000_000)),

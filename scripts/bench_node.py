@@ -4,7 +4,8 @@
 Per method: latency publish -> pose received (N = 100, one message in flight, median; next to it the
 median solve_time_ms the node reports, so latency - solve = node + DDS overhead), then the
 sustained input rate the node keeps up with at N = 100 and N = 1000: first the throughput under
-saturation (inputs published faster than solved, queue_size 1), then a check run at 80 % of it that
+saturation (inputs published at twice the one-in-flight rate, queue_size 1, so the node always has
+work without the flood eating the CPU), then a check run at 80 % of it that
 reports how many inputs were dropped or got no pose. Figures are medians / rates on this machine.
 
     .venv/bin/python scripts/bench_node.py [--methods sdp auto 8pt] [--duration 5] [--domain 39]
@@ -141,7 +142,9 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
         phase = max(args.duration, 5e-3 * row["latency_ms_N100"])  # >= ~5 solves per phase
         for n in (100, 1000):
             warm_up(c, msgs[n])
-            *_, capacity, solve = drive(c, msgs[n], rate=args.max_rate, duration=phase)
+            lat_n, _ = latency(c, msgs[n], 3, phase)
+            flood = min(args.max_rate, 2e3 / lat_n)  # 2x the one-in-flight rate: saturated, no waste
+            *_, capacity, solve = drive(c, msgs[n], rate=flood, duration=phase)
             sent, got, dropped, *_ = drive(c, msgs[n], rate=0.8 * capacity, duration=phase)
             row[f"rate_hz_N{n}"], row[f"solve_ms_N{n}"] = capacity, solve
             row[f"check_N{n}"] = f"{0.8 * capacity:.1f} Hz: {got}/{sent} posed, {dropped} dropped"
@@ -157,7 +160,7 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=list(METHODS))
     ap.add_argument("--duration", type=float, default=5.0, help="seconds per rate phase")
     ap.add_argument("--count", type=int, default=20, help="latency samples per method")
-    ap.add_argument("--max-rate", type=float, default=1000.0, help="saturation input rate (Hz)")
+    ap.add_argument("--max-rate", type=float, default=1000.0, help="cap of the saturation input rate (Hz)")
     ap.add_argument("--domain", type=int, default=39)
     ap.add_argument("--no-in-thread", action="store_true", help="skip the in-thread solver row")
     args = ap.parse_args(argv)
