@@ -24,7 +24,8 @@ w_i = 1 if e^2 <= mu/(mu+1) c^2, 0 if e^2 >= (mu+1)/mu c^2, else c sqrt(mu(mu+1)
 starts at c^2/(2 max e^2 - c^2) and grows by 1.4. Every inner weighted solve goes through the user's
 method with weights w_i / d_i (d_i = r_alg^2 / e^2 at the previous estimate: IRLS on the angular
 error) and is certified or not by its own bound; the final solve is on the inlier set w > 0.5 so the
-reported certificate refers to res.inliers like ransac's. Measured (docs/robust.md): GNC from the
+reported certificate refers to res.inliers like ransac's; the same rotation-only competitor as
+ransac's runs on the result (pure rotation). Measured (docs/robust.md): GNC from the
 all-pairs start is unreliable here (30% outliers: 1 of 20 within 0.5 deg); prefer ransac.
 """
 from __future__ import annotations
@@ -211,19 +212,32 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = Robus
                        {"robust": "ransac", "robust_note": "fewer than 5 pairs: no sampling"})
     E, e, iters = ransac_essential(problem, opt, rng)
     mask_e = np.zeros(n, bool) if e is None else e <= opt.threshold
-    # the rotation model matters only if it reaches rotation_ratio of the epipolar consensus:
-    # enough samples to find such a model with the requested confidence
+    info = {"robust": "ransac", "ransac_iterations": iters, "threshold_rad": opt.threshold,
+            "epipolar_consensus": int(mask_e.sum())}
+    alt = rotation_alternative(problem, solve, weights, mask_e, opt, rng, info)
+    if alt is not None:
+        return _finish(alt[0], alt[1], t0, info)
+    res, mask, rounds = _reconsensus(problem, solve, weights, mask_e, opt)
+    return _finish(res, mask, t0, dict(info, consensus_model="essential", reconsensus_rounds=rounds))
+
+
+def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, opt: RobustOptions,
+                         rng, info: dict):
+    """(result, mask) of the rotation-only consensus when it reaches rotation_ratio of the epipolar
+    one and its solve is classified pure_rotation, else None. Only then can the parallax test run on
+    a set free of the outliers an arbitrary E = [t]x R admits. Updates info."""
+    # enough 2-point samples to find a model of that size with the requested confidence
     w_needed = opt.rotation_ratio * float(mask_e.mean())
     k_rot = min(opt.max_iterations, _iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
     mask_r = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))))
-    info = {"robust": "ransac", "ransac_iterations": iters, "threshold_rad": opt.threshold,
-            "epipolar_consensus": int(mask_e.sum()), "rotation_consensus": int(mask_r.sum())}
-    if mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0:
-        res = _solve_subset(solve, problem, mask_r, weights)
-        if res.status == "pure_rotation" or mask_e.sum() == 0:
-            return _finish(res, mask_r, t0, dict(info, consensus_model="rotation"))
-    res, mask, rounds = _reconsensus(problem, solve, weights, mask_e, opt)
-    return _finish(res, mask, t0, dict(info, consensus_model="essential", reconsensus_rounds=rounds))
+    info.update(rotation_consensus=int(mask_r.sum()), consensus_model="essential")
+    if not (mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0):
+        return None
+    res = _solve_subset(solve, problem, mask_r, weights)
+    if res.status == "pure_rotation" or mask_e.sum() == 0:
+        info["consensus_model"] = "rotation"
+        return res, mask_r
+    return None
 
 
 def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: RobustOptions):
@@ -288,12 +302,12 @@ def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOp
         if converged:
             break
     mask = (w > 0.5) & (e <= c) if len(inner) > 1 else e <= c
-    if mask.all() and len(inner) == 1:
-        final = res
-    else:
-        final = _solve_subset(solve, problem, mask, weights)
     info = {"robust": "gnc", "threshold_rad": c, "gnc_inner_solves": len(inner),
             "gnc_inner_certified": int(sum(r.certified for r in inner)), "gnc_final_mu": mu}
+    alt = rotation_alternative(problem, solve, weights, mask, opt, np.random.default_rng(opt.seed), info)
+    if alt is not None:
+        return _finish(alt[0], alt[1], t0, info)
+    final = res if mask.all() and len(inner) == 1 else _solve_subset(solve, problem, mask, weights)
     return _finish(final, mask, t0, info)
 
 

@@ -92,3 +92,12 @@ def test_moment_rank_above_four_is_ambiguous():
     p, C, R, t = _local(make_instance(1, 30))
     assert classify(p, C, R, t, moment_rank=4).status is None
     assert classify(p, C, R, t, moment_rank=6).status == "ambiguous"
+
+
+@pytest.mark.parametrize("robust", ["ransac", "gnc"])
+def test_pure_rotation_with_outliers_never_certified_fast(robust):
+    for seed in range(2):
+        inst = make_instance(seed, 200, outlier_ratio=0.2, **PURE)
+        res = solve_relative_pose(inst.f1, inst.f2, method="fast", robust=robust)
+        assert res.status == "pure_rotation" and not res.certified
+        assert rotation_angle_deg(res.R, inst.R) < 0.1
