@@ -173,7 +173,8 @@ def second_minimum(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray
         if min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t)) < 1.0:
             continue  # the same minimum (or one of its symmetric copies)
         f2c = cost(C, R2, t2)
-        front = max(cheirality_count(problem.f1, problem.f2, Rk, tk) for Rk, tk in symmetric_candidates(R2, t2))
+        front = max(cheirality_count(problem.f1, problem.f2, Rk, tk)
+                    for Rk, tk in symmetric_candidates(R2, t2))
         if f2c <= tol and front >= 0.9 * front0 and (best is None or f2c < best[0]):
             best = (f2c, R2, t2)
     return {"second_minimum_cost": None if best is None else best[0], "ambiguous": best is not None}
@@ -193,7 +194,7 @@ def classify(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, mome
         info.update(degeneracy="pure rotation: rotation-only model explains the data",
                     rotation_globally_optimal="Kabsch minimizer of sum w |f1 - R f2|^2 (closed form)",
                     translation_observable=False)
-        w_, V = np.linalg.eigh(_m_of(problem, R_o))
+        _, V = np.linalg.eigh(_m_of(problem, R_o))
         return Degeneracy("pure_rotation", R_o, V[:, 0], info)
     if moment_rank is not None and moment_rank > MAX_MOMENT_RANK:
         info["degeneracy"] = f"moment matrix rank {moment_rank} > {MAX_MOMENT_RANK}"

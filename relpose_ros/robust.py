@@ -9,9 +9,10 @@ both bearings to the epipolar constraint; e ~ N(0, sigma^2) for tangent-plane no
 Default threshold 2.5e-3 rad (~2 px at f = 800 px, ~4 sigma at sigma = 0.5 px).
 
 ransac: 5-point hypotheses (OpenCV's Nister solver run on exactly 5 normalized image points
-p = f / f_z with K = I, after rotating the sample's bearings so every f_z > 0; E is rotated back),
-MSAC scoring sum min(e^2, th^2) (the best of a sample's roots picked on a random 50-pair preview),
-local optimization (linear non-minimal refit on the consensus set, iterated) on every new best, adaptive stopping k = log(1 - p) / log(1 - w^5), seeded RNG. A rotation-only
+p = f / f_z with K = I; a sample with some f_z <= 0.1 is first rotated so its mean direction is +z
+and E rotated back), MSAC scoring sum min(e^2, th^2) (the best of a sample's roots picked on a
+random 50-pair preview when N > 200), local optimization (linear non-minimal refit on the consensus
+set, iterated) on every new best, adaptive stopping k = log(1 - p) / log(1 - w^5), seeded RNG. A rotation-only
 model (2-point Kabsch, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
 competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
 E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
