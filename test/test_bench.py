@@ -100,6 +100,11 @@ def test_quick_run_end_to_end(tmp_path):
     for r in rows:  # nothing beats a certified optimum
         if r["f_star"] != "nan" and r["gap"] != "nan":
             assert float(r["gap"]) >= -TOL, r
+    # --from-csv redraws the same tables without running anything
+    assert cli.main(["--out", str(tmp_path / "redraw"), "--quick", "--from-csv",
+                     str(tmp_path / "synthetic.csv")]) == 0
+    tables = lambda text: text[text.index("## Synthetic"):]  # noqa: E731
+    assert tables((tmp_path / "redraw" / "summary.md").read_text()) == tables(md)
 
 
 def test_bags_path(tmp_path):

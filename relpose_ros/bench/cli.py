@@ -43,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--opencv-threshold", type=float, default=1.5e-3,
                    help="OpenCV Sampson threshold on real data, normalized units (default 1.5e-3 ~ 0.8 px "
                         "at f=517); synthetic runs set it per setting so that all points are kept")
+    p.add_argument("--from-csv", nargs="+", default=None, metavar="CSV",
+                   help="no run: redraw figures and summary from synthetic.csv / real.csv of an earlier run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dpi", type=int, default=72, help="PNG resolution (default 72: small files)")
     return p
@@ -106,14 +108,24 @@ def main(argv=None) -> int:
     notes.append(_provenance())
     outputs = []
 
-    synth_rows = []
-    if not args.no_synthetic:
+    synth_rows, real_rows = [], []
+    if args.from_csv:
+        for path in args.from_csv:
+            rows = report.read_csv(path)
+            (real_rows if rows and "bag" in rows[0] else synth_rows).extend(rows)
+        present = {r["method"] for r in synth_rows + real_rows}
+        names = [n for n in names if n in present] + sorted(present - set(names))
+        if synth_rows:
+            grid = {p: v for p, v in grid.items() if any(sweeps.in_sweep(r, p) for r in synth_rows)}
+        notes.append("redrawn from " + ", ".join(args.from_csv))
+    elif not args.no_synthetic:
         n_set = len(sweeps.settings_for(grid))
         print(f"relpose_bench: {n_set} settings x {k} instances x {len(methods)} methods "
               f"({', '.join(names)}) -> {args.out}", file=sys.stderr)
         synth_rows = sweeps.run_synthetic(methods, grid, k, args.seed, progress)
         outputs.append(report.write_csv(synth_rows, os.path.join(args.out, "synthetic.csv"),
                                         report.SYNTH_FIELDS))
+    if synth_rows:
         for param in grid:
             outputs.append(plots.sweep_figure(synth_rows, param, names,
                                               os.path.join(args.out, f"sweep_{param}.png"), dpi=args.dpi))
@@ -121,8 +133,7 @@ def main(argv=None) -> int:
             outputs.append(plots.timing_figure(synth_rows, names, os.path.join(args.out, "timing_vs_N.png"),
                                                dpi=args.dpi))
 
-    real_rows = []
-    if args.bags:
+    if args.bags and not args.from_csv:
         try:
             real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames)
         except ImportError as exc:
@@ -132,11 +143,12 @@ def main(argv=None) -> int:
             return 2
         if real_rows:
             outputs.append(report.write_csv(real_rows, os.path.join(args.out, "real.csv"), report.REAL_FIELDS))
-            outputs.append(plots.real_figure(real_rows, names, os.path.join(args.out, "real.png"), dpi=args.dpi))
+    if real_rows:
+        outputs.append(plots.real_figure(real_rows, names, os.path.join(args.out, "real.png"), dpi=args.dpi))
 
     cmd = "relpose_bench " + " ".join(shlex.quote(a) for a in argv_list)
-    notes.append(f"{len(synth_rows) // max(len(methods), 1)} synthetic instances, "
-                 f"{len(real_rows) // max(len(methods), 1)} real frames, {time.perf_counter() - t0:.0f} s wall time; "
+    notes.append(f"{len(synth_rows) // max(len(names), 1)} synthetic instances, "
+                 f"{len(real_rows) // max(len(names), 1)} real frames, {time.perf_counter() - t0:.0f} s wall time; "
                  f"load average {load0} at start, {_load()} at end on {os.cpu_count()} cores "
                  "(timings scale with the load)")
     md = report.summary_markdown(synth_rows, names, grid if synth_rows else None, real_rows, cmd, notes)

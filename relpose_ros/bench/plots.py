@@ -9,6 +9,7 @@ import numpy as np
 
 GAP_FLOOR = 1e-16  # gaps <= this (including 0 and tiny negatives) are drawn on the floor line
 ERR_FLOOR = 1e-8  # degrees
+MAX_POINTS = 60  # points overlaid per box (a random subset; the box uses all values)
 
 
 def _plt():
@@ -22,8 +23,11 @@ def _plt():
 
 def _colors(methods):
     plt = _plt()
-    cmap = plt.get_cmap("tab10")
-    return {m: cmap(i % 10) for i, m in enumerate(methods)}
+    if len(methods) <= 10:
+        cmap, n = plt.get_cmap("tab10"), 10
+    else:
+        cmap, n = plt.get_cmap("tab20"), 20
+    return {m: cmap(i % n) for i, m in enumerate(methods)}
 
 
 def _finite(vals):
@@ -45,7 +49,8 @@ def _grouped_boxes(ax, groups, methods, values, floor, colors, ylabel, log=True)
             x = gi + (j - (M - 1) / 2) * w
             pos.append(x)
             data.append(v)
-            ax.scatter(x + rng.uniform(-0.3, 0.3, v.size) * w, v, s=5, color=colors[m], alpha=0.6,
+            pts = v if v.size <= MAX_POINTS else rng.choice(v, MAX_POINTS, replace=False)  # file size
+            ax.scatter(x + rng.uniform(-0.3, 0.3, pts.size) * w, pts, s=4, color=colors[m], alpha=0.6,
                        linewidths=0, zorder=4)
         if data:
             bp = ax.boxplot(data, positions=pos, widths=0.75 * w, showfliers=False, patch_artist=True,
@@ -82,8 +87,8 @@ def sweep_figure(rows, param, methods, path, label=None, dpi=72):
     panels = [("gap", GAP_FLOOR, "gap f - f* (cost)"),
               ("rot_err_opt_deg", ERR_FLOOR, "rot. err. vs certified opt. [deg]"),
               ("rot_err_gt_deg", ERR_FLOOR, "rot. err. vs ground truth [deg]")]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(7.0, 1.2 * len(groups) * max(1, len(methods)) / 4 + 4), 8.5),
-                             sharex=True)
+    width = min(16.0, max(8.0, 0.2 * len(groups) * max(1, len(methods)) + 3))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(width, 8.5), sharex=True)
     for ax, (key, floor, ylabel) in zip(axes, panels):
         values = {}
         for r in rows:
@@ -91,9 +96,9 @@ def sweep_figure(rows, param, methods, path, label=None, dpi=72):
         _grouped_boxes(ax, labels, methods, values, floor, colors, ylabel)
     axes[-1].set_xlabel(label or PARAM_LABELS.get(param, param))
     others = ", ".join(f"{k}={_fmt_value(v)}" for k, v in DEFAULTS.items() if k != param)
-    n_inst = len({(r[param], r["instance"]) for r in rows})
-    axes[0].set_title(f"sweep over {PARAM_LABELS.get(param, param)} ({others}); {n_inst} instances; "
-                      f"values <= floor drawn on the dotted line", fontsize=9)
+    n_inst = len({r["instance"] for r in rows})
+    axes[0].set_title(f"sweep over {PARAM_LABELS.get(param, param)} ({others}); {n_inst} instances per "
+                      f"setting; values <= floor drawn on the dotted line", fontsize=9)
     handles = [plt.Line2D([], [], color=colors[m], marker="s", ls="", label=m) for m in methods]
     fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
                bbox_to_anchor=(0.5, 1.0), frameon=False)
@@ -143,7 +148,8 @@ def real_figure(rows, methods, path, dpi=72):
               ("rot_err_opt_deg", ERR_FLOOR, "rot. err. vs certified opt. [deg]"),
               ("rot_err_gt_deg", 1e-3, "rot. err. vs ground truth [deg]"),
               ("trans_err_gt_deg", 1e-2, "t-direction err. vs GT [deg]")]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(7.0, 2.0 * len(groups) + 4), 10), sharex=True)
+    width = min(16.0, max(8.0, 0.2 * len(groups) * max(1, len(methods)) + 3))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(width, 10), sharex=True)
     for ax, (key, floor, ylabel) in zip(axes, panels):
         values = {}
         for r in rows:

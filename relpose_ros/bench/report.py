@@ -22,6 +22,30 @@ def write_csv(rows, path, fields):
     return path
 
 
+def read_csv(path) -> list[dict]:
+    """Rows written by write_csv, with numbers, booleans and NaN restored (for --from-csv)."""
+    text_cols = {"method", "family", "status", "path", "f_star_source", "bag", "frame_id"}
+    out = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            row = {}
+            for k, v in r.items():
+                if k in text_cols:
+                    row[k] = v
+                elif v in ("True", "False"):
+                    row[k] = v == "True"
+                elif v == "":
+                    row[k] = ""
+                else:
+                    try:
+                        row[k] = int(v) if k in ("instance", "seed", "num_points", "n_used", "frame",
+                                                 "stamp_ns", "num_pairs") else float(v)
+                    except ValueError:
+                        row[k] = v
+            out.append(row)
+    return out
+
+
 def _cell(v):
     if isinstance(v, float):
         return "nan" if math.isnan(v) else repr(v)
