@@ -310,6 +310,25 @@ def test_burst_every_input_accounted(graph_factory, inst):
     assert len(g.poses) == s.published and s.published + s.dropped + s.rejected == s.received
 
 
+def test_parameters_reach_the_solver_and_change_at_runtime(graph_factory, inst):
+    seen = []
+
+    def spy(f1, f2, **kw):
+        seen.append(kw)
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt", "robust": None})
+
+    g = graph_factory(17, solve_fn=spy, method="sdp", abs_tol=1e-8, rel_tol=1e-5, min_pairs=10)
+    g.wait_connected()
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: g.diag(1) is not None)
+    assert g.node.set_parameters(_params(robust="gnc", method="auto"))[0].successful
+    g.send(inst.f1, inst.f2, sec=2)
+    assert g.spin_until(lambda: g.diag(2) is not None)
+    assert seen[0] == {"method": "sdp", "weights": None, "robust": None, "abs_tol": 1e-8, "rel_tol": 1e-5,
+                       "min_pairs": 10}
+    assert (seen[1]["robust"], seen[1]["method"]) == ("gnc", "auto")
+
+
 # ------------------------------------------------------------------------------- parameters
 def test_defaults_match_config_yaml():
     cfg = yaml.safe_load((REPO / "config" / "relpose.yaml").read_text())["/**"]["ros__parameters"]
