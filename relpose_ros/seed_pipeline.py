@@ -54,15 +54,33 @@ def certify_multipliers(C: np.ndarray, R: np.ndarray, t: np.ndarray, rho_lams, w
     return Certified(R, t, f_s / s, lb / s, cert, {})
 
 
-def solve_seed_sdp(C: np.ndarray, extra_starts=(), weights=None, tol: float = 1e-11) -> Certified:
-    """Seed Alg. 1: SDP, recovery of candidates (plus extra_starts), LM refinement, certificate."""
+def _retry_factors(C: np.ndarray) -> tuple[float, ...]:
+    """Objective scalings tried in turn (relative to trace(C) = 1). Measured on real TUM pairs:
+    Clarabel stalled at 1-3% relative gap on some instances with trace scaling and converged with
+    lambda_max scaling or x100 (README, "SDP numerics")."""
+    return (1.0, float(np.trace(C) / max(np.linalg.eigvalsh(C)[-1], 1e-300)), 100.0)
+
+
+def solve_seed_sdp(C: np.ndarray, extra_starts=(), weights=None, tol: float = 1e-11,
+                   abs_tol: float = 1e-9, rel_tol: float = 1e-6) -> Certified:
+    """Seed Alg. 1: SDP, recovery of candidates (plus extra_starts), LM refinement, certificate.
+    A return whose bound does not certify is retried with other objective scalings; the tightest
+    valid bound is kept."""
     s = data_scale(C)
-    sol = solve_relaxation(objective_matrix(C) * s, tol=tol)
-    cands = candidates_from_moment(sol.Z) + list(extra_starts)
-    R, t = best_candidate(C, cands)
-    R, t, _ = refine_lm(C, R, t)
-    out = certify_multipliers(C, R, t, [(sol.rho, sol.lam)], weights)
-    ev = np.linalg.eigvalsh(sol.Z)[::-1]
-    info = {"sdp_status": sol.status, "sdp_iterations": sol.iterations, "sdp_value": sol.rho / s,
-            "moment_rank": int(np.sum(ev > 1e-6 * ev[0])), "moment_eigenvalues": ev[:6].tolist()}
-    return Certified(out.R, out.t, out.cost, out.lower_bound, out.certificate, info)
+    best = None
+    for attempt, k in enumerate(_retry_factors(C)):
+        sol = solve_relaxation(objective_matrix(C) * (s * k), tol=tol)
+        cands = candidates_from_moment(sol.Z) + list(extra_starts)
+        R, t = best_candidate(C, cands)
+        R, t, _ = refine_lm(C, R, t)
+        out = certify_multipliers(C, R, t, [(sol.rho / k, sol.lam / k)], weights)
+        ev = np.linalg.eigvalsh(sol.Z)[::-1]
+        info = {"sdp_status": sol.status, "sdp_iterations": sol.iterations,
+                "sdp_value": sol.rho / (s * k), "sdp_attempts": attempt + 1,
+                "moment_rank": int(np.sum(ev > 1e-6 * ev[0])), "moment_eigenvalues": ev[:6].tolist()}
+        out = Certified(out.R, out.t, out.cost, out.lower_bound, out.certificate, info)
+        if best is None or out.cost - out.lower_bound < best.cost - best.lower_bound:
+            best = out
+        if best.cost - best.lower_bound <= max(abs_tol, rel_tol * best.cost):
+            break
+    return best
