@@ -1,7 +1,7 @@
 """Run solve_relative_pose in one child process (no ROS).
 
-An rclpy executor shares the GIL with the solver; C stages that keep the GIL (measured up to
-~0.1-0.4 s per SDP solve here) would stall it. ProcessSolver has the signature of
+An rclpy executor shares the GIL with the solver; C stages that keep the GIL (executor gaps of up
+to 0.1 s, once 0.4 s, measured with the SDP in a thread) would stall it. ProcessSolver has the signature of
 solve_relative_pose; the calling thread only waits on a pipe, and a solver crash cannot take the
 node down. The child is `python -c ...` running _serve(), speaking pickles over stdin/stdout (no
 __main__ re-import as with multiprocessing "spawn"). It ignores SIGINT/SIGTERM (the parent owns
