@@ -1,9 +1,9 @@
 """Run solve_relative_pose in one child process (no ROS).
 
 An rclpy executor shares the GIL with the solver; C stages that keep the GIL (executor gaps of up
-to 0.1 s, once 0.4 s, measured with the SDP in a thread) would stall it. ProcessSolver has the signature of
-solve_relative_pose; the calling thread only waits on a pipe, and a solver crash cannot take the
-node down. The child is `python -c ...` running _serve(), speaking pickles over stdin/stdout (no
+to 0.1 s, once 0.4 s, measured with the SDP in a thread) would stall it. ProcessSolver has the
+signature of solve_relative_pose; the calling thread only waits on a pipe, and a solver crash
+cannot take the node down. The child is `python -c ...` running _serve(), speaking pickles over stdin/stdout (no
 __main__ re-import as with multiprocessing "spawn"). It ignores SIGINT/SIGTERM (the parent owns
 shutdown), exits on EOF, and is replaced on the next call if it died (a call during which it dies
 raises SolverProcessError). Solver exceptions are re-raised in the parent with their type.
