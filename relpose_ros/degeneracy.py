@@ -25,7 +25,8 @@ globally optimal by construction for that chordal cost; it carries no dual certi
 claimed for t.
 
 Ambiguity: (a) n <= 5 pairs (the 5-point problem has up to 10 exact solutions); (b) the SDP moment
-matrix has rank > 4 (a tight solution with 4 symmetric minima has rank <= 4, supp. eq. 105);
+matrix has rank > 4 counting eigenvalues above RANK_TOL of the largest (a tight solution with the 4
+symmetric minima has rank <= 4, supp. eq. 105; an interior-point solution mixes all global minima);
 (c) a plane explains the data (same F test with a homography, 8 dof) and its twofold decomposition
 gives a second physically valid (R, t) whose refined cost is statistically equal to the optimum.
 """
@@ -41,10 +42,13 @@ from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, s
 from .problem_data import Problem, cost
 
 ALPHA = 1e-2  # significance of the parallax / plane tests
+PURE_ROTATION_F_CAP = 2.0  # rotation-only residual per dof at most 2x the epipolar one
 SIGMA_FLOOR = 1e-9  # rad: noise floor so noise-free data does not divide by zero
 MAX_MOMENT_RANK = 4
-RANK_TOL = 1e-4  # relative eigenvalue threshold on the SDP moment matrix (measured: generic tight
-#                  solutions <= 1e-5, planar twofold ~4e-4; seed_pipeline's own 1e-6 count is noisier)
+RANK_TOL = 5e-2  # relative eigenvalue threshold on the SDP moment matrix. Measured: synthetic generic
+#  tight solutions <= 1e-5; real TUM fr1_xyz pairs with a unique minimum (next distinct local minimum
+#  at >= 6.5x the optimal cost, multi-start LM) up to 9.5e-3; noise-free planar, two exact minima: 0.34.
+#  Smaller eigenvalues are interior-point residue, not a second minimum (1e-4 flagged 6/32 TUM pairs).
 
 
 @dataclass(frozen=True)
@@ -109,7 +113,9 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     s_rot = float(w @ rotation_residual_sq(f1, f2, R_o))
     s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
     F = _f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5)
-    q = f_quantile(1 - alpha, 2 * n - 3, n - 5) if n > 5 else float("nan")
+    # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes
+    # (27 at n = 8), which flagged 22% of the seed's sigma=2 px, N=8 instances with baselines up to 1 m
+    q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
     ev = np.linalg.eigvalsh(_m_of(problem, R))
     ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
@@ -211,12 +217,45 @@ def classify(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, mome
 
 
 def moment_rank(info: dict):
-    """Rank of the SDP moment matrix from info["moment_eigenvalues"] (top 6, descending), else None."""
+    """Rank of the SDP moment matrix from info["moment_eigenvalues"] (top 6, descending), else None.
+    Information only: an inaccurate IPM return (Clarabel "AlmostSolved") shows the same 1e-4
+    eigenvalues as a true twofold solution, so apply() uses certificate_solution_rank() instead."""
     ev = info.get("moment_eigenvalues")
     if not ev:
         return info.get("moment_rank")
     ev = np.asarray(ev, float)
     return int(np.sum(ev > RANK_TOL * ev[0]))
+
+
+NULL_TOL = 1e-12  # relative: unique optima measured >= 1e-9, noise-free planar twofold <= 1e-13
+
+
+def certificate_solution_rank(problem: Problem, C: np.ndarray, res):
+    """Dimension of the certified optimal face, from the certificate matrix S (None if uncertified).
+
+    Every global minimizer z satisfies z^T S z = 0 with S PSD, so it lies in null(S). At a unique
+    optimum null(S) is spanned by the 4 symmetric solutions (seed eq. 21): dimension 4 in the seed's
+    40-variable form, 3 in the 16-variable form (the 4 lifts span 3 dimensions there). A larger
+    numerical null space means the certificate cannot exclude other global minima. Returned in the
+    seed's units (4 = unique up to symmetry), so classify()'s rank test applies unchanged.
+    """
+    cert = res.certificate
+    if cert is None or not res.certified:
+        return None
+    from .certificate import certificate_matrix
+    from .essential_form import constraints, essential_data_matrix, objective
+    from .problem_data import objective_matrix
+
+    if cert.formulation == "essential16":
+        S = objective(essential_data_matrix(problem.f1, problem.f2, problem.weights))
+        S = S + np.tensordot(np.asarray(cert.multipliers), constraints(), 1)
+        S[0, 0] -= cert.rho
+        offset = 1
+    else:
+        S = certificate_matrix(objective_matrix(C), cert.rho, np.asarray(cert.multipliers))
+        offset = 0
+    ev = np.linalg.eigvalsh(0.5 * (S + S.T))
+    return int(np.sum(ev <= NULL_TOL * ev[-1])) + offset
 
 
 def _m_of(problem: Problem, R: np.ndarray) -> np.ndarray:
@@ -236,7 +275,7 @@ def apply(problem: Problem, C: np.ndarray, res):
 
     if res.R is None or res.status in ("insufficient_data", "invalid_input", "solver_failure"):
         return res
-    d = classify(problem, C, res.R, res.t, moment_rank(res.info))
+    d = classify(problem, C, res.R, res.t, certificate_solution_rank(problem, C, res))
     info = dict(res.info, **d.info)
     if d.status is None:
         return dataclasses.replace(res, info=info)
