@@ -8,7 +8,9 @@ For N in --sizes (default 10 100 1000) and K seeded instances of the seed's defa
   build     validate_bearings + data matrix C (27x27, O(N)) + scaled Q0 (40x40)
   solve     sdp.solve_relaxation: Clarabel on the dual SDP (constraint operator cached, only b changes)
   rec+cert  8pt extra starts, candidates_from_moment, best candidate, LM refinement, polished
-            certificate (the rest of seed_pipeline.solve_seed_sdp, same calls in the same order)
+            certificate (the rest of seed_pipeline.solve_seed_sdp's first attempt, same calls in the
+            same order; solve_seed_sdp retries with other objective scalings only when the bound does
+            not certify: the api column includes those retries, the summary counts them)
   api       solve_relative_pose(f1, f2, method="sdp") end to end (adds degeneracy labelling etc.)
 and the same relaxation built naively per call with cvxpy (Variable Z 40x40 PSD, trace(A_k Z) == 0
 for the 505 independent A_k, Z[0,0] == 1, minimize trace(s Q0 Z), same s = 1/trace(C) and the same
@@ -134,7 +136,7 @@ def main(argv=None) -> int:
     for n in args.sizes:
         T = {k: [] for k in ("build", "solve", "rec+cert", "total", "api", "naive", "compile", "clarabel")}
         rel_diffs, rel_vs_bound, abs_diffs, certified, statuses = [], [], [], 0, []
-        iters, sdp_status = [], []
+        iters, sdp_status, retries = [], [], 0
         for k in range(args.seed0, args.seed0 + args.instances):
             inst = make_instance(seed=k, num_points=n)
             times, sol, out, s, Q0s = ours(inst.f1, inst.f2)
@@ -147,6 +149,7 @@ def main(argv=None) -> int:
             res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
             T["api"].append(time.perf_counter() - ta)
             certified += bool(res.certified)
+            retries += int(res.info.get("sdp_attempts", 1)) > 1
             if not args.no_naive:
                 nt, rho_naive, _, status = naive_cvxpy(Q0s, cons)
                 statuses.append(status)
@@ -163,16 +166,17 @@ def main(argv=None) -> int:
         print(f"{n:>5} | {m['build']:7.2f} {m['solve']:7.1f} {m['rec+cert']:8.2f} {m['total']:7.1f} | "
               f"{m['api']:7.1f} | {m['naive']:7.0f} {m['compile']:7.0f} {m['clarabel']:8.0f} | "
               f"{ratio:6.1f} | {rd:19.2e} | {certified}/{args.instances}")
-        summary.append((n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses, iters, sdp_status))
+        summary.append((n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses, iters, sdp_status, retries))
     print()
-    for n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses, iters, sdp_status in summary:
+    for n, m, rel_diffs, rel_vs_bound, abs_diffs, statuses, iters, sdp_status, retries in summary:
         share = {k: m[k] / m["total"] for k in ("build", "solve", "rec+cert")}
         dom = max(share, key=share.get)
         line = (f"N={n}: ours {m['total']:.1f} ms, dominated by {dom} ({100 * share[dom]:.0f}%; build "
                 f"{100 * share['build']:.1f}%, solve {100 * share['solve']:.1f}%, rec+cert "
                 f"{100 * share['rec+cert']:.1f}%); Clarabel iterations median {med(iters)} "
                 f"({m['solve'] / med(iters):.0f} ms each), statuses "
-                f"{ {k: sdp_status.count(k) for k in sorted(set(sdp_status))} }")
+                f"{ {k: sdp_status.count(k) for k in sorted(set(sdp_status))} }; api retried the SDP on "
+                f"{retries}/{len(iters)}")
         if rel_diffs:
             line += (f"; naive cvxpy {m['naive']:.0f} ms ({100 * m['compile'] / m['naive']:.0f}% compile), "
                      f"ratio {m['naive'] / m['total']:.1f}x; dual value -y(Z00==1) vs ours: median rel diff "
