@@ -1,7 +1,9 @@
 """Tests of the certified core (issue 2): constraints, objective, SDP + recovery + certificate,
 baselines, bad input and solver failure. Deterministic (all randomness is seeded).
 
-The 100-instance statistical test (seed default configuration) costs ~45-60 s; everything else is fast.
+The 100-instance statistical tests (seed default configuration: 100 SDP solves, then 20 eigensolver
+starts per instance) cost ~60-90 s on a 2-core machine with OPENBLAS_NUM_THREADS=1 (several minutes
+when the machine is oversubscribed and OpenBLAS spins 2 threads); everything else takes ~10 s.
 """
 from __future__ import annotations
 
