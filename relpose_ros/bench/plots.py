@@ -21,6 +21,22 @@ def _plt():
     return plt
 
 
+def _save(fig, path, dpi):
+    """savefig, then a 128-colour palette PNG (about a third of the size) when Pillow is there."""
+    plt = _plt()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            q = im.convert("RGB").quantize(colors=128)
+        q.save(path, optimize=True)
+    except Exception:  # Pillow missing or an odd backend: keep matplotlib's file
+        pass
+    return path
+
+
 def _colors(methods):
     plt = _plt()
     if len(methods) <= 10:
@@ -103,9 +119,7 @@ def sweep_figure(rows, param, methods, path, label=None, dpi=72):
     fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
                bbox_to_anchor=(0.5, 1.0), frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi)
 
 
 def timing_figure(rows, methods, path, dpi=72):
@@ -134,9 +148,7 @@ def timing_figure(rows, methods, path, dpi=72):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi)
 
 
 def real_figure(rows, methods, path, dpi=72):
@@ -160,6 +172,4 @@ def real_figure(rows, methods, path, dpi=72):
     fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
                bbox_to_anchor=(0.5, 1.0), frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi)
