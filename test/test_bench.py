@@ -125,3 +125,9 @@ def test_bags_path(tmp_path):
         if r["f_star"] != "nan":
             assert float(r["gap"]) >= -TOL
     assert (out / "real.png").is_file() and "Real data" in (out / "summary.md").read_text()
+
+
+def test_cli_rejects_unknown_names(tmp_path, capsys):
+    assert cli.main(["--out", str(tmp_path), "--methods", "nope", "--quick"]) == 2
+    assert cli.main(["--out", str(tmp_path), "--sweeps", "nope", "--quick"]) == 2
+    assert "unknown" in capsys.readouterr().err
