@@ -1,0 +1,35 @@
+"""Pure-rotation flag rates at small N (the cap on the F threshold in relpose_ros/degeneracy.py).
+
+    .venv/bin/python scripts/bench_pure_rotation_flag.py [--instances 60]
+
+Prints, per setting, the fraction of instances that solve_relative_pose(method="fast") labels
+"pure_rotation": true pure rotations (|t| = 0.5 mm at 3.5-4.5 m) should be flagged, generic motions
+(the seed's default and sigma = 2 px, N = 8, FOV 60) should not.
+"""
+import relpose_ros  # noqa: F401  (single-threaded BLAS before numpy)
+import argparse
+
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.synthetic import make_instance
+
+PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)
+SETTINGS = {"pure rotation, N=10": dict(num_points=10, **PURE),
+            "pure rotation, N=30": dict(num_points=30, **PURE),
+            "pure rotation, N=8, 2 px, FOV 60": dict(sigma_px=2.0, num_points=8, fov_deg=60, **PURE),
+            "generic: seed default (N=10)": {},
+            "generic: 2 px, N=8, FOV 60": dict(sigma_px=2.0, num_points=8, fov_deg=60)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--instances", type=int, default=60)
+    k = ap.parse_args(argv).instances
+    for name, cfg in SETTINGS.items():
+        flagged = sum(solve_relative_pose(i.f1, i.f2, method="fast").status == "pure_rotation"
+                      for i in (make_instance(s, **cfg) for s in range(k)))
+        print(f"{name:36s} flagged pure_rotation {flagged}/{k} ({100 * flagged / k:.0f}%)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
