@@ -3,7 +3,7 @@
 /**:
   ros__parameters:
     method: auto              # auto | sdp | 8pt | 8pt+eig (| fast when available)
-    robust: none              # none | ransac | gnc
+    robust: ransac            # none | ransac | gnc (ransac: LO-MSAC consensus, then the certified solve on it)
     min_pairs: 8              # fewer pairs -> ERROR diagnostic, no pose
     abs_tol: 1.0e-09          # certified iff gap <= max(abs_tol, rel_tol * cost)
     rel_tol: 1.0e-06

@@ -29,7 +29,7 @@ def essential_linear(problem: Problem) -> np.ndarray:
         p1, p2, T1, T2 = f1, f2, np.eye(3), np.eye(3)
     q1, q2 = p1 @ T1.T, p2 @ T2.T
     A = np.einsum("ni,nj->nij", q1, q2).reshape(-1, 9) * w[:, None]  # row-major vec(E): q1^T E q2
-    _, _, Vt = np.linalg.svd(A, full_matrices=True)
+    _, _, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < 9)  # thin SVD unless N < 9
     En = Vt[-1].reshape(3, 3)
     E = T1.T @ En @ T2
     U, _, Vt = np.linalg.svd(E)

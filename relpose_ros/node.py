@@ -50,7 +50,7 @@ def _float_range(lo, hi):
 # name: (default, description, extra descriptor fields). Mirrored in config/relpose.yaml.
 PARAMETERS = {
     "method": ("auto", "solver: " + " | ".join(METHODS), {}),
-    "robust": ("none", "outlier handling: none | ransac | gnc", {}),
+    "robust": ("ransac", "outlier handling: none | ransac | gnc", {}),
     "min_pairs": (8, "inputs with fewer pairs are rejected (ERROR)", _int_range(5, 1_000_000)),
     "abs_tol": (1e-9, "certificate: certified iff gap <= max(abs_tol, rel_tol * cost)",
                 _float_range(0.0, 1e-3)),

@@ -324,7 +324,7 @@ def test_parameters_reach_the_solver_and_change_at_runtime(graph_factory, inst):
     assert g.node.set_parameters(_params(robust="gnc", method="auto"))[0].successful
     g.send(inst.f1, inst.f2, sec=2)
     assert g.spin_until(lambda: g.diag(2) is not None)
-    assert seen[0] == {"method": "sdp", "weights": None, "robust": None, "abs_tol": 1e-8, "rel_tol": 1e-5,
+    assert seen[0] == {"method": "sdp", "weights": None, "robust": "ransac", "abs_tol": 1e-8, "rel_tol": 1e-5,
                        "min_pairs": 10}
     assert (seen[1]["robust"], seen[1]["method"]) == ("gnc", "auto")
 
@@ -338,7 +338,7 @@ def test_defaults_match_config_yaml():
 def test_parameter_descriptors_and_validation(graph_factory):
     g = graph_factory(14, solver_process=False)
     n = g.node
-    assert n.get_parameter("method").value == "auto" and n.get_parameter("robust").value == "none"
+    assert n.get_parameter("method").value == "auto" and n.get_parameter("robust").value == "ransac"
     r = n.describe_parameter("min_pairs").integer_range[0]
     assert (r.from_value, r.to_value) == (5, 1_000_000)
     assert n.describe_parameter("rel_tol").floating_point_range[0].to_value == 1e-3
