@@ -82,9 +82,12 @@ class Client:
         rclpy.shutdown(context=self.ctx)
 
 
+ROBUST = "none"  # set by --robust
+
+
 def start_node(domain_id: int, method: str, solver_process: bool) -> subprocess.Popen:
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    cmd = [str(NODE_EXE), "--ros-args", "-p", f"method:={method}", "-p",
+    cmd = [str(NODE_EXE), "--ros-args", "-p", f"method:={method}", "-p", f"robust:={ROBUST}", "-p",
            f"solver_process:={'true' if solver_process else 'false'}", "--log-level", "warn"]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, start_new_session=True)
 
@@ -163,7 +166,11 @@ def main(argv=None) -> int:
     ap.add_argument("--max-rate", type=float, default=1000.0, help="cap of the saturation input rate (Hz)")
     ap.add_argument("--domain", type=int, default=39)
     ap.add_argument("--no-in-thread", action="store_true", help="skip the in-thread solver row")
+    ap.add_argument("--robust", default="none", choices=("none", "ransac", "gnc"),
+                    help="node parameter robust (default none: the solver alone on outlier-free data)")
     args = ap.parse_args(argv)
+    global ROBUST
+    ROBUST = args.robust
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(0, num_points=n)),
                                   frame_id="cam1") for n in (100, 1000)}
