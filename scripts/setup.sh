@@ -9,10 +9,12 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 stamp=.venv/.relpose_stamp
-want=$(cat requirements.txt setup.py setup.cfg | sha256sum | cut -d' ' -f1)
+want=$(cat requirements.txt requirements-bench.txt setup.py setup.cfg | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -r requirements.txt
+  # benchmark peer (tests exercise its adapter); optional for users of the package itself
+  .venv/bin/python -m pip install -q -r requirements-bench.txt
   .venv/bin/python -m pip install -q -e . 2>/dev/null
   echo "$want" > "$stamp"
 fi

@@ -40,8 +40,7 @@ def test_opencv_adapter_noise_free(name):
 
 
 def test_nonmin_adapter_noise_free():
-    if not M.nonmin_available():
-        pytest.skip("nonmin-pose not installed")
+    assert M.nonmin_available(), "nonmin-pose missing: scripts/setup.sh installs requirements-bench.txt"
     inst = make_instance(2, num_points=20, sigma_px=0.0)
     for m in M.build(list(M.NONMIN_MODELS)):
         out = m.run(inst.f1, inst.f2)
@@ -108,7 +107,7 @@ def test_quick_run_end_to_end(tmp_path):
 
 
 def test_bags_path(tmp_path):
-    bag_io = pytest.importorskip("relpose_ros.bag_io")
+    from relpose_ros import bag_io
     from relpose_ros.synth_traj import synth_frames
 
     bag = tmp_path / "synth_bag"
