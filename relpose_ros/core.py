@@ -99,12 +99,12 @@ def _solve_fast_or_fallback(problem, C, method, t0, abs_tol, rel_tol, weights):
     w = _w(weights, problem)
     out = solve_fast(CE, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
     res = _result(problem, C, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)
-    if method == "fast" or res.certified or res.status in ("pure_rotation", "ambiguous"):
+    if method == "fast" or _settled(res):
         return res
     starts = _extra_starts(problem, out.R, out.t)
     out2 = solve_fast(CE, starts=starts, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
     res2 = _result(problem, C, out2.R, out2.t, out2, "fast+starts", t0, abs_tol, rel_tol)
-    if res2.certified or res2.status in ("pure_rotation", "ambiguous"):
+    if _settled(res2):
         return res2
     try:
         sdp = solve_seed_sdp(C, extra_starts=[(out2.R, out2.t), (out.R, out.t)], weights=w,
@@ -112,6 +112,12 @@ def _solve_fast_or_fallback(problem, C, method, t0, abs_tol, rel_tol, weights):
     except Exception as exc:  # keep the best local answer, uncertified
         return _replace(res2, info=dict(res2.info, sdp_error=repr(exc)))
     return _result(problem, C, sdp.R, sdp.t, sdp, "sdp", t0, abs_tol, rel_tol)
+
+
+def _settled(res) -> bool:
+    """Certified, or degenerate at a certified optimum (a degenerate label on an uncertified local
+    minimum is not final: a better minimum may be found)."""
+    return res.certified or bool(res.info.get("optimum_certified"))
 
 
 def _extra_starts(problem, R, t, n_random: int = 4):
@@ -148,6 +154,7 @@ def _result(problem, C, R, t, cert: Certified | None, method, t0, abs_tol=DEFAUL
             np.ones(problem.num_pairs, bool), time.perf_counter() - t0, None, info))
     info.update(cert.info)
     ok = is_certified(f, cert.lower_bound, abs_tol, rel_tol)
+    info["optimum_certified"] = ok  # before any degeneracy relabelling
     return apply_degeneracy(problem, C, RelPoseResult(
         R, t, f, cert.lower_bound, f - cert.lower_bound, ok, "certified" if ok else "uncertified",
         method, cands, problem.num_pairs, np.ones(problem.num_pairs, bool), time.perf_counter() - t0,

@@ -15,6 +15,13 @@ from .local_solvers import decompose_essential, refine_lm_essential
 from .seed_pipeline import Certified
 
 
+# The multiplier search continues until S is positive by this margin on the complement of the
+# symmetric solutions (scaled units, trace(C_E) = 1), not merely certifying: a strictly complementary
+# certificate also proves the optimum unique up to symmetry (degeneracy.certificate_solution_rank).
+# Noise-free data needs it: there the first certifying multipliers are ~0 and leave S singular.
+STRICT_MARGIN = 1e-10
+
+
 def essential_start(CE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Linear estimate from C_E (unit bearings need no Hartley normalization), decomposed."""
     w, V = np.linalg.eigh(CE)
@@ -38,7 +45,7 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
         R, t, iters = refine_lm_essential(CEs, R0, t0)
         f_s = essential_cost(CEs, R, t)
         target = max(abs_tol * s, rel_tol * f_s) / (2.0 * ef.NORM_SQ)
-        fc = certify_local(CEs, R, t, target=target)
+        fc = certify_local(CEs, R, t, target=-STRICT_MARGIN)
         cand = (f_s - fc.lower_bound, R, t, f_s, fc, iters)
         if best is None or cand[0] < best[0]:
             best = cand

@@ -66,8 +66,9 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tup
     best, best_l = mu, np.linalg.eigvalsh(A0)[0]
     if best_l > -target:
         return mu, 0
-    s = 2.0 * best_l  # strictly below lambda_min, on its own scale
-    tau = 1.0 / max(abs(best_l), 1e-300)
+    gap = max(abs(best_l), abs(target), 1e-300)
+    s = best_l - gap  # strictly below lambda_min, on its own scale
+    tau = 1.0 / gap
     idx = np.arange(n)
     for it in range(1, max_iter + 1):
         A = A0 + (mu @ Af).reshape(n, n)
@@ -113,7 +114,10 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
     U, sv, Vt = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
     keep = sv > sv[0] * 1e-9
     B = (U[:, keep] / sv[keep]).T  # mu = B^T nu maps unit directions nu
-    mu_n, iters = _phase1(0.5 * (A0 + A0.T), Vt[keep].reshape(-1, *A0.shape), max_iter, target)
+    try:
+        mu_n, iters = _phase1(0.5 * (A0 + A0.T), Vt[keep].reshape(-1, *A0.shape), max_iter, target)
+    except np.linalg.LinAlgError:  # numerically singular barrier: keep the stationarity solution
+        mu_n, iters = np.zeros(int(keep.sum())), -1
     x = x0 + N @ (B.T @ mu_n)
     lam, rho = x[:-1], x[-1]
     lb, lmin = bound(Q0, rho, lam)
