@@ -114,3 +114,34 @@ def test_bad_input_like_sdp(method):
     with pytest.raises(ValueError):
         solve_relative_pose(g, f, method=method)
     assert solve_relative_pose(f[:5], f[:5], method=method).status == "insufficient_data"
+
+
+@pytest.mark.parametrize("num_points", [10, 50])
+def test_noise_free_data_certified_and_exact(num_points):
+    """Zero residual: the first certifying multipliers are ~0; the strict search must still certify."""
+    for seed in range(3):
+        inst = make_instance(seed=seed, num_points=num_points, sigma_px=0.0, max_t=2.0, translation=1.0)
+        res = solve_relative_pose(inst.f1, inst.f2, method="fast")
+        assert res.status == "certified", res.info
+        assert np.linalg.norm(res.R - inst.R) < 1e-8  # chordal: arccos cannot resolve 1e-6 deg
+        assert np.linalg.norm(res.t - inst.t) < 1e-8
+
+
+def test_auto_does_not_stop_at_a_flagged_local_minimum(monkeypatch):
+    """A degenerate label on an uncertified local minimum is not final for auto."""
+    import relpose_ros.core as core
+
+    inst = make_instance(seed=3)
+    real = core._result
+
+    def flag_uncertified(*a, **k):
+        res = real(*a, **k)
+        if not res.info.get("optimum_certified"):
+            return dataclasses.replace(res, status="pure_rotation", certified=False)
+        return res
+
+    real_fast = fast.solve_fast
+    monkeypatch.setattr(core, "solve_fast", lambda *a, **k: dataclasses.replace(real_fast(*a, **k), lower_bound=-1.0))
+    monkeypatch.setattr(core, "_result", flag_uncertified)
+    res = solve_relative_pose(inst.f1, inst.f2, method="auto")
+    assert res.method == "sdp" and res.certified
