@@ -130,7 +130,7 @@ def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
     """H with f1 ~ H f2 (weighted DLT on bearings, rows of f1 x (H f2) = 0)."""
     A = np.concatenate([np.einsum("ni,nj->nij", skew_rows(f1)[:, k], f2).reshape(-1, 9)
                         for k in range(3)]) * np.tile(np.sqrt(w), 3)[:, None]
-    return np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
+    return np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)  # 9x9 normal matrix: O(N), no tall SVD
 
 
 def skew_rows(f: np.ndarray) -> np.ndarray:

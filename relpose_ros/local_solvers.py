@@ -164,6 +164,9 @@ def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
     return project_so3(R), t, max_iter
 
 
-def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50):
-    """refine_lm on the 9x9 essential data matrix (same objective, cheaper per step)."""
-    return refine_lm(CE, R, t, max_iter, param=_essential_param)
+def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
+                        grad_tol: float = 1e-13):
+    """refine_lm on the 9x9 essential data matrix (same objective, cheaper per step). The looser
+    gradient tolerance (trace-normalized units) costs the certificate nothing measurable: the
+    stationarity residual enters its bound squared."""
+    return refine_lm(CE, R, t, max_iter, grad_tol, param=_essential_param)
