@@ -115,16 +115,21 @@ def _seed_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = Tr
     return x, np.stack(cols, axis=1)
 
 
+_GEN = np.stack([skew(k) for k in np.eye(3)])  # [e_k]x, the so(3) generators
+
+
 def _essential_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = True):
-    """e = vec([t]x R) (column-major) and d e / d(omega, delta) (9 x 5)."""
-    T = skew(t)
-    e = (T @ R).reshape(-1, order="F")
+    """e = vec([t]x R) (column-major) and d e / d(omega, delta) (9 x 5): columns vec([t]x R [e_k]x)
+    and vec([b_j]x R)."""
+    TR = skew(t) @ R
+    e = TR.T.reshape(-1)  # column-major vec
     if not with_jac:
         return e, None
-    TR = T @ R
-    cols = [(TR @ skew(k)).reshape(-1, order="F") for k in np.eye(3)]
-    cols += [(skew(B[:, j]) @ R).reshape(-1, order="F") for j in range(2)]
-    return e, np.stack(cols, axis=1)
+    J = np.empty((9, 5))
+    J[:, :3] = (TR @ _GEN).transpose(0, 2, 1).reshape(3, 9).T
+    GR = np.tensordot(B.T, _GEN, 1) @ R  # [b_j]x R, j = 0, 1
+    J[:, 3:] = GR.transpose(0, 2, 1).reshape(2, 9).T
+    return e, J
 
 
 def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
