@@ -26,13 +26,13 @@ DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
 DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
 
 
-def solve_relative_pose(f1, f2, method: str = "sdp", weights=None, robust=None, *,
+def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None, *,
                         abs_tol: float = DEFAULT_ABS_TOL, rel_tol: float = DEFAULT_REL_TOL,
                         min_pairs: int = MIN_PAIRS) -> RelPoseResult:
     """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
 
     method: "sdp" (the seed's certified relaxation), "fast" (local solve + dual certificate of
-    the 16-variable essential form, ~1 ms), "auto" (fast, then extra local starts, then sdp;
+    the 16-variable essential form, ~2 ms), "auto" (default: fast, then extra local starts, then sdp;
     res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
     Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
