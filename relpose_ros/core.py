@@ -17,7 +17,8 @@ from .essential_form import essential_data_matrix
 from .fast import solve_fast, verify_essential
 from .geometry import cheirality_count, reflect_about, symmetric_candidates
 from .local_solvers import eigensolver, eight_point
-from .problem_data import MIN_PAIRS, data_matrix, objective_matrix, validate_bearings
+from .problem_data import (MIN_PAIRS, cost, cost_direct, data_matrix, objective_matrix,
+                           validate_bearings)
 from .result import RelPoseResult
 from .seed_pipeline import Certified, solve_seed_sdp
 
@@ -56,9 +57,9 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     if n_eff < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
         return _empty(method, n, "insufficient_data", t0,
                       f"{n_eff} pairs with positive weight < minimum {max(min_pairs, 5)}")
+    if method in ("fast", "auto"):  # the 27x27 seed data matrix only if the SDP fallback runs
+        return _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights)
     C = data_matrix(problem)
-    if method in ("fast", "auto"):
-        return _solve_fast_or_fallback(problem, C, method, t0, abs_tol, rel_tol, weights)
     R8, t8 = eight_point(problem)
     if method == "8pt":
         return _result(problem, C, R8, t8, None, method, t0)
@@ -92,20 +93,21 @@ def verify_certificate(f1, f2, res: RelPoseResult) -> float:
 
 
 # ------------------------------------------------------------------------------------------ helpers
-def _solve_fast_or_fallback(problem, C, method, t0, abs_tol, rel_tol, weights):
+def _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights):
     """fast: one local solve + certificate. auto: that, then extra starts (8pt, its reflection,
     random rotations), then the seed's SDP; res.method says which path produced the result."""
     CE = essential_data_matrix(problem.f1, problem.f2, problem.weights)
     w = _w(weights, problem)
     out = solve_fast(CE, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
-    res = _result(problem, C, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)
+    res = _result(problem, None, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)
     if method == "fast" or _settled(res):
         return res
     starts = _extra_starts(problem, out.R, out.t)
     out2 = solve_fast(CE, starts=starts, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
-    res2 = _result(problem, C, out2.R, out2.t, out2, "fast+starts", t0, abs_tol, rel_tol)
+    res2 = _result(problem, None, out2.R, out2.t, out2, "fast+starts", t0, abs_tol, rel_tol)
     if _settled(res2):
         return res2
+    C = data_matrix(problem)
     try:
         sdp = solve_seed_sdp(C, extra_starts=[(out2.R, out2.t), (out.R, out.t)], weights=w,
                              abs_tol=abs_tol, rel_tol=rel_tol)
@@ -143,10 +145,8 @@ def _disambiguate(problem, R, t):
 
 def _result(problem, C, R, t, cert: Certified | None, method, t0, abs_tol=DEFAULT_ABS_TOL,
             rel_tol=DEFAULT_REL_TOL) -> RelPoseResult:
-    from .problem_data import cost
-
     cands, (R, t), n_front = _disambiguate(problem, R, t)
-    f = cost(C, R, t)
+    f = cost(C, R, t) if C is not None else cost_direct(problem, R, t)
     info = {"cheirality_inliers": n_front}
     if cert is None:
         return apply_degeneracy(problem, C, RelPoseResult(

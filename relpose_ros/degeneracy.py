@@ -127,17 +127,12 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
 
 
 def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """H with f1 ~ H f2 (weighted DLT on bearings, rows of f1 x (H f2) = 0)."""
-    A = np.concatenate([np.einsum("ni,nj->nij", skew_rows(f1)[:, k], f2).reshape(-1, 9)
-                        for k in range(3)]) * np.tile(np.sqrt(w), 3)[:, None]
-    return np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)  # 9x9 normal matrix: O(N), no tall SVD
-
-
-def skew_rows(f: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) stack of [f_i]x."""
-    z = np.zeros(len(f))
-    return np.stack([np.stack([z, -f[:, 2], f[:, 1]], 1), np.stack([f[:, 2], z, -f[:, 0]], 1),
-                     np.stack([-f[:, 1], f[:, 0], z], 1)], 1)
+    """H with f1 ~ H f2 (weighted DLT on bearings, rows of f1 x (H f2) = 0), from the 9x9 normal
+    matrix sum_i w_i [f1_i]x^T [f1_i]x (x) f2_i f2_i^T = I (x) sum w f2 f2^T - sum w (f1 (x) f2)(f1 (x) f2)^T
+    (unit bearings), so one O(N) product instead of a 3N x 9 system."""
+    B = np.einsum("ni,nj->nij", f1, f2).reshape(-1, 9) * np.sqrt(w)[:, None]
+    G2 = (f2 * w[:, None]).T @ f2
+    return np.linalg.eigh(np.kron(np.eye(3), G2) - B.T @ B)[1][:, 0].reshape(3, 3)
 
 
 def homography_cost(f1, f2, w, H) -> float:
@@ -211,7 +206,7 @@ def classify(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, mome
     pl = planar_test(problem, par["epipolar_sampson_cost"], alpha)
     info.update({k: v for k, v in pl.items() if k != "H"})
     if pl["planar"]:
-        sm = second_minimum(problem, C, R, t, pl["H"], alpha)
+        sm = second_minimum(problem, _seed_data(problem, C), R, t, pl["H"], alpha)
         info.update(sm)
         if sm["ambiguous"]:
             info["degeneracy"] = "planar scene: second physically valid global minimum"
@@ -255,10 +250,17 @@ def certificate_solution_rank(problem: Problem, C: np.ndarray, res):
         S[0, 0] -= cert.rho
         offset = 1
     else:
-        S = certificate_matrix(objective_matrix(C), cert.rho, np.asarray(cert.multipliers))
+        S = certificate_matrix(objective_matrix(_seed_data(problem, C)), cert.rho, np.asarray(cert.multipliers))
         offset = 0
     ev = np.linalg.eigvalsh(0.5 * (S + S.T))
     return int(np.sum(ev <= NULL_TOL * ev[-1])) + offset
+
+
+def _seed_data(problem: Problem, C):
+    """The seed's 27x27 data matrix, built here only when the caller (the fast path) did not."""
+    from .problem_data import data_matrix
+
+    return data_matrix(problem) if C is None else C
 
 
 def _m_of(problem: Problem, R: np.ndarray) -> np.ndarray:
@@ -267,7 +269,7 @@ def _m_of(problem: Problem, R: np.ndarray) -> np.ndarray:
     return (m * problem.weights[:, None]).T @ m
 
 
-def apply(problem: Problem, C: np.ndarray, res):
+def apply(problem: Problem, C: np.ndarray | None, res):
     """Re-label a solver result (core._result): never certified when degenerate (GUIDE §2 statuses).
 
     pure_rotation: R is replaced by the Kabsch rotation, t (unobservable) by the least-squares unit
@@ -284,7 +286,7 @@ def apply(problem: Problem, C: np.ndarray, res):
         return dataclasses.replace(res, info=info)
     if d.status == "ambiguous":
         return dataclasses.replace(res, certified=False, status="ambiguous", info=info)
-    f = cost(C, d.R, d.t)
+    f = cost(_seed_data(problem, C), d.R, d.t)
     gap = None if res.lower_bound is None else f - res.lower_bound
     return dataclasses.replace(res, R=d.R, t=d.t, cost=f, gap=gap, certified=False,
                                status="pure_rotation", candidates=tuple(symmetric_candidates(d.R, d.t)),
