@@ -15,7 +15,7 @@ from .certificate import SEED_NORM_SQ, bound_from_multipliers, is_certified
 from .degeneracy import apply as apply_degeneracy
 from .essential_form import essential_data_matrix
 from .fast import solve_fast, verify_essential
-from .geometry import cheirality_count, reflect_about, symmetric_candidates
+from .geometry import cheirality_counts, reflect_about, symmetric_candidates
 from .local_solvers import eigensolver, eight_point
 from .problem_data import (MIN_PAIRS, cost, cost_direct, data_matrix, objective_matrix,
                            validate_bearings)
@@ -138,8 +138,9 @@ def _w(weights, problem):
 
 def _disambiguate(problem, R, t):
     """The 4 symmetric candidates and the one with most points in front of both cameras."""
-    cands = symmetric_candidates(R, t)
-    counts = [cheirality_count(problem.f1, problem.f2, Rk, tk) for Rk, tk in cands]
+    cands = symmetric_candidates(R, t)  # (R, t), (R, -t), (P_t R, t), (P_t R, -t)
+    counts = [*cheirality_counts(problem.f1, problem.f2, R, t),
+              *cheirality_counts(problem.f1, problem.f2, cands[2][0], t)]
     return tuple(cands), cands[int(np.argmax(counts))], max(counts)
 
 

@@ -38,7 +38,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.stats
 
-from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, symmetric_candidates
+from .geometry import cheirality_count, cross_rows, project_so3, rotation_angle_deg, skew, symmetric_candidates
 from .problem_data import Problem, cost
 
 ALPHA = 1e-2  # significance of the parallax / plane tests
@@ -132,7 +132,10 @@ def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
     (unit bearings), so one O(N) product instead of a 3N x 9 system."""
     B = np.einsum("ni,nj->nij", f1, f2).reshape(-1, 9) * np.sqrt(w)[:, None]
     G2 = (f2 * w[:, None]).T @ f2
-    return np.linalg.eigh(np.kron(np.eye(3), G2) - B.T @ B)[1][:, 0].reshape(3, 3)
+    A = -(B.T @ B)
+    for k in range(3):
+        A[3 * k:3 * k + 3, 3 * k:3 * k + 3] += G2  # I (x) G2
+    return np.linalg.eigh(A)[1][:, 0].reshape(3, 3)
 
 
 def homography_cost(f1, f2, w, H) -> float:
@@ -244,6 +247,8 @@ def certificate_solution_rank(problem: Problem, C: np.ndarray, res):
     from .essential_form import constraints, essential_data_matrix, objective
     from .problem_data import objective_matrix
 
+    if cert.formulation == "essential16" and "certificate_null_dim" in res.info:
+        return int(res.info["certificate_null_dim"]) + 1  # computed by fast_certificate from this S
     if cert.formulation == "essential16":
         S = objective(essential_data_matrix(problem.f1, problem.f2, problem.weights))
         S = S + np.tensordot(np.asarray(cert.multipliers), constraints(), 1)
@@ -265,7 +270,7 @@ def _seed_data(problem: Problem, C):
 
 def _m_of(problem: Problem, R: np.ndarray) -> np.ndarray:
     """M(R) = sum w m m^T, m_i = f1_i x R f2_i (seed eq. 1)."""
-    m = np.cross(problem.f1, problem.f2 @ R.T)
+    m = cross_rows(problem.f1, problem.f2 @ R.T)
     return (m * problem.weights[:, None]).T @ m
 
 

@@ -53,7 +53,8 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
             break
     _, R, t, f_s, fc, iters = best
     cert = Certificate("essential16", fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights)
-    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations}
+    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations,
+            "certificate_null_dim": fc.null_dim}
     return Certified(R, t, f_s / s, fc.lower_bound / s, cert, info)
 
 

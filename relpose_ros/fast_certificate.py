@@ -9,14 +9,22 @@ rho + 5 min(0, lambda_min(S)) for ANY (rho, lam), S = Q0 - rho E_hh + sum_k lam_
 2. The remaining freedom is spent on making S positive on the 13-dimensional complement of the null
    directions: a phase-I barrier Newton method on max s s.t. W^T S(mu) W - s I PSD, stopped as soon
    as s > 0 (strictly positive: certified up to rounding) or after max_iter steps (not certified).
+Both steps run in the canonical frame of canonical.py, where the candidate is (I, e3): the null
+directions, the stationarity pseudo-inverse, its null space, the complement W and the directions of
+step 2 are constants computed once; per solve only C' = K^T C_E K enters, linearly. The multipliers
+are mapped back to the data's frame (the constraint span is invariant under the congruence) and the
+bound is recomputed there from (rho, lam) alone, as verify_certificate does.
 Everything is independent of N; numbers are computed on the scaled objective (trace(C_E) = 1).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from scipy.linalg import lapack
 
+from . import canonical
 from . import essential_form as ef
 
 
@@ -27,6 +35,11 @@ class FastCertificate:
     min_eigenvalue: float
     lower_bound: float
     newton_iterations: int
+    null_dim: int  # eigenvalues of S at most NULL_TOL of the largest (degeneracy.certificate_solution_rank)
+
+
+NULL_TOL = 1e-12
+_E0 = ef.lift(np.eye(3), np.array([0.0, 0.0, 1.0]))[1:10]  # e = vec([e3]x) at the canonical point
 
 
 def _null_directions(z: np.ndarray) -> np.ndarray:
@@ -37,23 +50,47 @@ def _null_directions(z: np.ndarray) -> np.ndarray:
     return V
 
 
-def _stationarity(Q0: np.ndarray, V: np.ndarray):
-    """(x0, N): all (lam, rho) with S V = 0 are x0 + N mu (least squares + null space)."""
+def _complement(V: np.ndarray) -> np.ndarray:
+    Qv, _ = np.linalg.qr(V, mode="complete")
+    return Qv[:, V.shape[1]:]
+
+
+@dataclass(frozen=True)
+class _Canonical:
+    """The data-independent part of steps 1-2 at the canonical point (I, e3)."""
+
+    P: np.ndarray  # (30, 9): least-squares stationarity solution x0 = P y, y = C' e0
+    N: np.ndarray  # (30, d): null space of the stationarity equations
+    W_E: np.ndarray  # (9, 13): rows 1:10 of the orthonormal complement W of the null directions
+    A0_lin: np.ndarray  # (169, 9): vec(W^T sum_k x0_k ops_k W) = A0_lin y
+    dirs: np.ndarray  # (m, 13, 13): orthonormal directions of W^T (sum_k (N mu)_k ops_k) W
+    B: np.ndarray  # (m, d): mu = B^T nu for unit directions nu
+    coef: np.ndarray  # (29, 256): lam = coef vec(M) for M in the span of the constraints
+
+
+@lru_cache(maxsize=1)
+def _canonical() -> _Canonical:
     A = ef.constraints()
     E00 = np.zeros((ef.N_E, ef.N_E))
     E00[0, 0] = 1.0
     ops = np.concatenate([A, -E00[None]])  # unknowns x = (lam, rho)
-    J = np.einsum("kij,jv->vik", ops, V).reshape(-1, ops.shape[0])
-    b = -(Q0 @ V).T.reshape(-1)
+    V = _null_directions(np.concatenate([[1.0], _E0, [0, 0, 1.0, 0, 0, 1.0]]))
+    J = np.einsum("kij,jv->vik", ops, V).reshape(-1, ops.shape[0])  # S V = 0, row (v, i)
     U, sv, Vt = np.linalg.svd(J, full_matrices=True)
     rank = int(np.sum(sv > sv[0] * 1e-10))
-    x0 = Vt[:rank].T @ ((U[:, :rank].T @ b) / sv[:rank])
-    return x0, Vt[rank:].T, ops
-
-
-def _complement(V: np.ndarray) -> np.ndarray:
-    Qv, _ = np.linalg.qr(V, mode="complete")
-    return Qv[:, V.shape[1]:]
+    Jpinv = Vt[:rank].T @ (U[:, :rank].T / sv[:rank, None])
+    # S V = 0 with S = Q0' + sum x_k ops_k: Q0' V vanishes except column 1, rows 1:10 (= C' e0)
+    P = -Jpinv[:, ef.N_E + 1:ef.N_E + 10]
+    N = Vt[rank:].T
+    W = _complement(V)
+    m = W.shape[1]
+    opsW = np.einsum("ia,kij,jb->abk", W, ops, W).reshape(m * m, -1)
+    As = np.einsum("ia,kij,jb->kab", W, np.tensordot(N.T, ops, 1), W)
+    Us, ss, Vts = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
+    keep = ss > ss[0] * 1e-9  # drops multipliers that do not move S
+    coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
+    return _Canonical(P, N, W[1:10], opsW @ P, Vts[keep].reshape(-1, m, m),
+                      (Us[:, keep] / ss[keep]).T, coef)
 
 
 def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tuple[np.ndarray, int]:
@@ -102,32 +139,33 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tup
 def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
                   max_iter: int = 60) -> FastCertificate:
     """Dual certificate for (R, t) on the scaled essential-form objective (see module doc)."""
-    Q0 = ef.objective(CE_scaled)
-    z = ef.lift(R, t)
-    V = _null_directions(z)
-    x0, N, ops = _stationarity(Q0, V)
-    W = _complement(V)
-    S0 = Q0 + np.tensordot(x0, ops, 1)
-    A0 = W.T @ S0 @ W
-    As = W.T @ np.tensordot(N.T, ops, 1) @ W
-    # orthonormal, independent directions of the family (drops multipliers that do not move S)
-    U, sv, Vt = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
-    keep = sv > sv[0] * 1e-9
-    B = (U[:, keep] / sv[keep]).T  # mu = B^T nu maps unit directions nu
+    k = _canonical()
+    U, V = canonical.frame(R, t)
+    Cc = canonical.to_canonical(CE_scaled, U, V)
+    y = Cc @ _E0
+    A0 = k.W_E.T @ Cc @ k.W_E + (k.A0_lin @ y).reshape(k.W_E.shape[1], -1)
     try:
-        mu_n, iters = _phase1(0.5 * (A0 + A0.T), Vt[keep].reshape(-1, *A0.shape), max_iter, target)
+        nu, iters = _phase1(0.5 * (A0 + A0.T), k.dirs, max_iter, target)
     except np.linalg.LinAlgError:  # numerically singular barrier: keep the stationarity solution
-        mu_n, iters = np.zeros(int(keep.sum())), -1
-    x = x0 + N @ (B.T @ mu_n)
-    lam, rho = x[:-1], x[-1]
-    lb, lmin = bound(Q0, rho, lam)
-    return FastCertificate(rho, lam, lmin, lb, iters)
+        nu, iters = np.zeros(k.dirs.shape[0]), -1
+    x = k.P @ y + k.N @ (k.B.T @ nu)
+    lam_c, rho = x[:-1], float(x[-1])
+    M = canonical.act(np.tensordot(lam_c, ef.constraints(), 1), U, V)  # back to the data's frame
+    lam = k.coef @ M.reshape(-1)
+    lb, ev = _bound(ef.objective(CE_scaled), rho, lam)
+    null_dim = int(np.sum(ev <= NULL_TOL * ev[-1]))
+    return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
 
 
-def bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, float]:
-    """(rho + 5 min(0, lambda_min(S)) minus a rounding margin, lambda_min(S)) for the 16-var form."""
+def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
     S = Q0 + np.tensordot(lam, ef.constraints(), 1)
     S[0, 0] -= rho
     ev = np.linalg.eigvalsh(0.5 * (S + S.T))
     margin = S.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1]))
-    return float(rho + ef.NORM_SQ * (min(0.0, ev[0]) - margin)), float(ev[0])
+    return float(rho + ef.NORM_SQ * (min(0.0, ev[0]) - margin)), ev
+
+
+def bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, float]:
+    """(rho + 5 min(0, lambda_min(S)) minus a rounding margin, lambda_min(S)) for the 16-var form."""
+    lb, ev = _bound(Q0, rho, lam)
+    return lb, float(ev[0])

@@ -85,6 +85,20 @@ def triangulation_depths(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.nd
     return d1, d2
 
 
+def cheirality_counts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[int, int]:
+    """cheirality_count for (R, t) and for (R, -t) from one triangulation (depths flip sign with t)."""
+    d1, d2 = triangulation_depths(f1, f2, R, t)
+    return int(np.count_nonzero((d1 > 0) & (d2 > 0))), int(np.count_nonzero((d1 < 0) & (d2 < 0)))
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (N, 3) arrays (np.cross without its axis bookkeeping, ~5x faster at N = 100)."""
+    return a[:, _P1] * b[:, _P2] - a[:, _P2] * b[:, _P1]
+
+
+_P1, _P2 = [1, 2, 0], [2, 0, 1]
+
+
 def cheirality_count(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> int:
     """Number of pairs whose triangulated point is in front of both cameras (Alg. 1 step 11)."""
     d1, d2 = triangulation_depths(f1, f2, R, t)

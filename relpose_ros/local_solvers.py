@@ -3,9 +3,13 @@ Levenberg-Marquardt on SO(3) x S^2 that works on the aggregated 27x27 data matri
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.optimize
+from scipy.linalg import lapack
 
+from .canonical import frame, to_canonical
 from .geometry import cheirality_count, exp_so3, project_so3, skew
 from .problem_data import Problem
 
@@ -118,25 +122,10 @@ def _seed_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = Tr
 _GEN = np.stack([skew(k) for k in np.eye(3)])  # [e_k]x, the so(3) generators
 
 
-def _essential_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = True):
-    """e = vec([t]x R) (column-major) and d e / d(omega, delta) (9 x 5): columns vec([t]x R [e_k]x)
-    and vec([b_j]x R)."""
-    TR = skew(t) @ R
-    e = TR.T.reshape(-1)  # column-major vec
-    if not with_jac:
-        return e, None
-    J = np.empty((9, 5))
-    J[:, :3] = (TR @ _GEN).transpose(0, 2, 1).reshape(3, 9).T
-    GR = np.tensordot(B.T, _GEN, 1) @ R  # [b_j]x R, j = 0, 1
-    J[:, 3:] = GR.transpose(0, 2, 1).reshape(2, 9).T
-    return e, J
-
-
 def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
               grad_tol: float = 1e-15, param=_seed_param) -> tuple[np.ndarray, np.ndarray, int]:
     """Gauss-Newton / Levenberg-Marquardt on SO(3) x S^2 for f = x(R, t)^T C x(R, t), with C the
-    seed's 27x27 data matrix (param=_seed_param) or the 9x9 essential one (param=_essential_param);
-    O(1) per iteration. Returns (R, t, iterations)."""
+    seed's 27x27 data matrix (param=_seed_param); O(1) per iteration. Returns (R, t, iterations)."""
     scale = max(np.trace(C), 1e-300)
     Cs = C / scale
     x, _ = param(R, t, None, False)
@@ -169,9 +158,103 @@ def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
     return project_so3(R), t, max_iter
 
 
+# ---------------------------------------------------------------------------- LM in the canonical frame
+def _vec(M: np.ndarray) -> np.ndarray:
+    return M.T.reshape(-1)  # column-major
+
+
+_E3X = _GEN[2]
+_E0 = _vec(_E3X)  # e at the canonical point (R, t) = (I, e3)
+# d e / d(omega, delta) at the canonical point, for R = U exp(omega) V^T, t = U normalize(e3 + delta)
+_J0 = np.stack([_vec(_E3X @ G) for G in _GEN] + [_vec(_GEN[0]), _vec(_GEN[1])], axis=1)
+
+
+def _second_derivatives() -> np.ndarray:
+    """d^2 e / d(omega, delta)^2 at the canonical point, (9, 5, 5) (exp = I + W + W^2/2 + ...,
+    normalize(e3 + delta) = e3 + delta - |delta|^2 e3 / 2 + ...)."""
+    T = np.zeros((5, 5, 9))
+    for k in range(3):
+        for m in range(3):
+            T[k, m] = _vec(_E3X @ (0.5 * (_GEN[k] @ _GEN[m] + _GEN[m] @ _GEN[k])))
+        for j in range(2):
+            T[3 + j, k] = T[k, 3 + j] = _vec(_GEN[j] @ _GEN[k])
+    T[3, 3] = T[4, 4] = -_E0
+    return np.ascontiguousarray(T.transpose(2, 0, 1))
+
+
+_T2 = _second_derivatives().reshape(9, 25)
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """exp([w]x) (Rodrigues' formula on Python floats: a 3x3 in ~1 us)."""
+    w0, w1, w2 = w.tolist()
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    if th2 < 1e-24:
+        a, b = 1.0, 0.5
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.array([[1.0 - b * (w1 * w1 + w2 * w2), b * w0 * w1 - a * w2, b * w0 * w2 + a * w1],
+                     [b * w0 * w1 + a * w2, 1.0 - b * (w0 * w0 + w2 * w2), b * w1 * w2 - a * w0],
+                     [b * w0 * w2 - a * w1, b * w1 * w2 + a * w0, 1.0 - b * (w0 * w0 + w1 * w1)]])
+
+
+def _tilt(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """([n]x^T, Rn): n = normalize(e3 + delta), Rn the rotation about e3 x n taking e3 to n."""
+    d0, d1 = d.tolist()
+    c = 1.0 / math.sqrt(1.0 + d0 * d0 + d1 * d1)
+    a, b = d0 * c, d1 * c  # n = (a, b, c); k = e3 x n = (-b, a, 0), Rn = I + [k]x + [k]x^2 / (1 + c)
+    s = 1.0 / (1.0 + c)
+    Rn = np.array([[1.0 - s * a * a, -s * a * b, a], [-s * a * b, 1.0 - s * b * b, b], [-a, -b, c]])
+    return np.array([[0.0, c, -b], [-c, 0.0, a], [b, -a, 0.0]]), Rn  # [n]x^T
+
+
 def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
                         grad_tol: float = 1e-13):
-    """refine_lm on the 9x9 essential data matrix (same objective, cheaper per step). The looser
-    gradient tolerance (trace-normalized units) costs the certificate nothing measurable: the
-    stationarity residual enters its bound squared."""
-    return refine_lm(CE, R, t, max_iter, grad_tol, param=_essential_param)
+    """Levenberg-Marquardt on SO(3) x S^2 for e^T C_E e, e = vec([t]x R), on the 9x9 essential data
+    matrix, stepping in the canonical frame (canonical.py): there the Jacobian and the second
+    derivatives of e are constants, so each step is one 9x9 congruence and a 5x5 system (exact
+    Hessian when positive definite, Gauss-Newton otherwise; LAPACK called directly, the 5x5 sizes
+    make numpy's wrappers the cost). O(1) per step; the gradient tolerance is in trace-normalized
+    units. R = U V^T stays orthonormal to rounding (products of rotations). Returns (R, t, iters)."""
+    Cs = CE / max(float(np.trace(CE)), 1e-300)
+    U, V = frame(R, t)
+    mu, it = 1e-9, 0
+    for it in range(max_iter):
+        Cc = to_canonical(Cs, U, V)
+        y = Cc @ _E0
+        f = float(_E0 @ y)
+        g = _J0.T @ y
+        if math.sqrt(g @ g) <= grad_tol * max(1.0, math.sqrt(max(f, 0.0))):  # f may round below 0
+            break
+        Hgn = _J0.T @ Cc @ _J0
+        Hx = Hgn + (y @ _T2).reshape(5, 5)
+        while True:
+            step, ok = _damped_step(Hx, g, mu)
+            if not ok:  # exact Hessian indefinite here: Gauss-Newton (PSD) instead
+                step, ok = _damped_step(Hgn, g, mu)
+            Ew = _rodrigues(step[:3])
+            N, Rn = _tilt(step[3:])
+            e = (Ew.T @ N).reshape(-1)  # vec([n]x Ew), column-major: (Ew^T [n]x^T) row-major
+            f_new = float(e @ Cc @ e)
+            if f_new <= f or mu > 1e8:
+                break
+            mu *= 10.0
+        if f_new > f:
+            break
+        U, V = U @ Rn, V @ Ew.T @ Rn
+        mu = max(mu / 10.0, 1e-12)
+        if f - f_new <= 1e-16 * max(f, 1e-300) and step @ step < 1e-24:
+            it += 1
+            break
+    else:
+        it = max_iter
+    return U @ V.T, U[:, 2].copy(), it
+
+
+def _damped_step(H: np.ndarray, g: np.ndarray, mu: float) -> tuple[np.ndarray, bool]:
+    """-(H + mu (diag(H) + 1e-12))^-1 g by Cholesky; ok=False if that matrix is not positive definite."""
+    A = H.copy()
+    A.flat[::6] += mu * (np.diag(H) + 1e-12)
+    _, x, info = lapack.dposv(A, g)
+    return -x, info == 0

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import cross_rows
+
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
 N_Z = 40
 HOMOG = 0  # index of the homogeneous entry of z~
@@ -107,5 +109,5 @@ def cost(C: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
 
 def cost_direct(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:
     """sum_i w_i (t . (f1_i x R f2_i))^2 computed from the bearings (seed eq. 3, supp. eq. 89)."""
-    m = np.cross(problem.f1, problem.f2 @ R.T)
+    m = cross_rows(problem.f1, problem.f2 @ R.T)
     return float(problem.weights @ (m @ t) ** 2)
