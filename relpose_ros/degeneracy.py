@@ -38,6 +38,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.stats
 
+from . import small_linalg
 from .geometry import cheirality_count, cross_rows, project_so3, rotation_angle_deg, skew, symmetric_candidates
 from .problem_data import Problem, cost
 
@@ -106,9 +107,8 @@ def _f_ratio(s_model: float, dof_model: float, s_epi: float, dof_epi: float) -> 
 
 def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
     """F statistic of the rotation-only model against the epipolar fit (module docstring)."""
-    keep = problem.weights > 0
-    f1, f2, w = problem.f1[keep], problem.f2[keep], problem.weights[keep]
-    n = int(keep.sum())
+    f1, f2, w = _positive(problem)
+    n = w.shape[0]
     R_o = kabsch(f1, f2, w)
     s_rot = float(w @ rotation_residual_sq(f1, f2, R_o))
     s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
@@ -119,7 +119,7 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     # N = 8 instances; cap 2 flagged only 60% at N = 10. A missed pure rotation returns a
     # meaningless t, so we err towards flagging. No effect above N ~ 25 (quantile < 5).
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
-    ev = np.linalg.eigvalsh(_m_of(problem, R))
+    ev = small_linalg.eigvalsh(_m_of(problem, R))
     ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
             "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
@@ -135,7 +135,7 @@ def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
     A = -(B.T @ B)
     for k in range(3):
         A[3 * k:3 * k + 3, 3 * k:3 * k + 3] += G2  # I (x) G2
-    return np.linalg.eigh(A)[1][:, 0].reshape(3, 3)
+    return small_linalg.eigh(A)[1][:, 0].reshape(3, 3)
 
 
 def homography_cost(f1, f2, w, H) -> float:
@@ -148,9 +148,8 @@ def homography_cost(f1, f2, w, H) -> float:
 
 def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
     """Same F test with a homography (8 fitted dof)."""
-    keep = problem.weights > 0
-    f1, f2, w = problem.f1[keep], problem.f2[keep], problem.weights[keep]
-    n = int(keep.sum())
+    f1, f2, w = _positive(problem)
+    n = w.shape[0]
     if n < 9:
         return {"planar": False}
     H = homography_dlt(f1, f2, w)
@@ -259,6 +258,15 @@ def certificate_solution_rank(problem: Problem, C: np.ndarray, res):
         offset = 0
     ev = np.linalg.eigvalsh(0.5 * (S + S.T))
     return int(np.sum(ev <= NULL_TOL * ev[-1])) + offset
+
+
+def _positive(problem: Problem):
+    """(f1, f2, w) of the pairs with positive weight (no copies when all are)."""
+    w = problem.weights
+    if w.min() > 0:
+        return problem.f1, problem.f2, w
+    keep = w > 0
+    return problem.f1[keep], problem.f2[keep], w[keep]
 
 
 def _seed_data(problem: Problem, C):

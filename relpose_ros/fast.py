@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import essential_form as ef
+from . import small_linalg
 from .certificate import Certificate
 from .fast_certificate import bound, certify_local
 from .local_solvers import decompose_essential, refine_lm_essential
@@ -24,7 +25,7 @@ STRICT_MARGIN = 1e-10
 
 def essential_start(CE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Linear estimate from C_E (unit bearings need no Hartley normalization), decomposed."""
-    w, V = np.linalg.eigh(CE)
+    _, V = small_linalg.eigh(CE)
     E = V[:, 0].reshape(3, 3, order="F")
     return decompose_essential(E)[0]
 

@@ -22,9 +22,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import lapack
 
-from . import canonical
+from . import canonical, small_linalg
 from . import essential_form as ef
 
 
@@ -66,6 +65,7 @@ class _Canonical:
     dirs: np.ndarray  # (m, 13, 13): orthonormal directions of W^T (sum_k (N mu)_k ops_k) W
     B: np.ndarray  # (m, d): mu = B^T nu for unit directions nu
     coef: np.ndarray  # (29, 256): lam = coef vec(M) for M in the span of the constraints
+    nu_iso: np.ndarray  # (m,): step-2 maximizer for isotropic data, per unit of its lambda_2(C')
 
 
 @lru_cache(maxsize=1)
@@ -89,29 +89,44 @@ def _canonical() -> _Canonical:
     Us, ss, Vts = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
     keep = ss > ss[0] * 1e-9  # drops multipliers that do not move S
     coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
-    return _Canonical(P, N, W[1:10], opsW @ P, Vts[keep].reshape(-1, m, m),
-                      (Us[:, keep] / ss[keep]).T, coef)
+    dirs = Vts[keep].reshape(-1, m, m)
+    # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); measured on the
+    # seed's configurations the step-2 solutions point along it (median cosine 0.99 at N = 100)
+    # with a length ~lambda_2(C'): it saves most Newton steps
+    Ciso = (np.eye(9) - np.outer(_E0, _E0) / (_E0 @ _E0)) / 8.0
+    A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ _E0)).reshape(m, m)
+    nu_iso, _ = _phase1(0.5 * (A0 + A0.T), dirs, 200, -1.0)  # maximizes lambda_min (unreachable target)
+    return _Canonical(P, N, W[1:10], opsW @ P, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
 
 
-def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tuple[np.ndarray, int]:
+def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
+            mu0: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """mu maximizing lambda_min(A0 + sum mu_j As[j]) until it exceeds -target: damped Newton
     (step 1/(1 + decrement), which stays strictly feasible for this self-concordant barrier) on
-    max tau*s + logdet(A(mu) - s I), with tau multiplied by 8 whenever the decrement is small."""
+    max tau*s + logdet(A(mu) - s I), with tau multiplied by 8 whenever the decrement is small.
+    Starts from mu0 (a warm start) when that is better than mu = 0."""
     n, d = A0.shape[0], As.shape[0]
     Af = As.reshape(d, n * n)
     mu = np.zeros(d)
-    best, best_l = mu, np.linalg.eigvalsh(A0)[0]
+    best, best_l = mu, _lmin(A0)
+    if mu0 is not None and best_l <= -target:
+        l0 = _lmin(A0 + (mu0 @ Af).reshape(n, n))
+        if l0 > best_l:
+            mu, best, best_l = mu0, mu0, l0
     if best_l > -target:
         return mu, 0
     gap = max(abs(best_l), abs(target), 1e-300)
     s = best_l - gap  # strictly below lambda_min, on its own scale
     tau = 1.0 / gap
     idx = np.arange(n)
+    eye = np.eye(n)
     for it in range(1, max_iter + 1):
         A = A0 + (mu @ Af).reshape(n, n)
         X = A.copy()
         X[idx, idx] -= s
-        Xi = np.linalg.inv(X)
+        Xi, ok = small_linalg.spd_solve(X, eye)  # X is positive definite inside the barrier
+        if not ok:
+            raise np.linalg.LinAlgError("barrier left its domain")
         G = (Xi @ As).reshape(d, n * n)  # Xi A_j, flattened
         grad = np.empty(d + 1)
         grad[:d] = G[:, :: n + 1].sum(axis=1)
@@ -122,11 +137,14 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tup
         Xi2 = (Xi @ Xi).reshape(-1)
         H[:d, d] = H[d, :d] = -(Af @ Xi2)
         H[d, d] = Xi2[:: n + 1].sum()
-        step = np.linalg.solve(H + 1e-12 * np.trace(H) / (d + 1) * np.eye(d + 1), grad)
+        H.flat[:: d + 2] += 1e-12 * np.trace(H) / (d + 1)
+        step, ok = small_linalg.spd_solve(H, grad)
+        if not ok:
+            step = np.linalg.lstsq(H, grad, rcond=None)[0]
         dec = float(np.sqrt(max(grad @ step, 0.0)))
         alpha = 1.0 / (1.0 + dec)
         mu, s = mu + alpha * step[:d], s + alpha * step[d]
-        lmin = np.linalg.eigvalsh(A0 + (mu @ Af).reshape(n, n))[0]
+        lmin = _lmin(A0 + (mu @ Af).reshape(n, n))
         if lmin > best_l:
             best, best_l = mu, lmin
         if best_l > -target:
@@ -134,6 +152,10 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float) -> tup
         if dec < 0.5:
             tau *= 8.0
     return best, max_iter
+
+
+def _lmin(A: np.ndarray) -> float:
+    return float(small_linalg.eigvalsh(A)[0])
 
 
 def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
@@ -144,8 +166,9 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
     Cc = canonical.to_canonical(CE_scaled, U, V)
     y = Cc @ _E0
     A0 = k.W_E.T @ Cc @ k.W_E + (k.A0_lin @ y).reshape(k.W_E.shape[1], -1)
+    lam2 = small_linalg.eigvalsh(Cc)[1]
     try:
-        nu, iters = _phase1(0.5 * (A0 + A0.T), k.dirs, max_iter, target)
+        nu, iters = _phase1(0.5 * (A0 + A0.T), k.dirs, max_iter, target, lam2 * k.nu_iso)
     except np.linalg.LinAlgError:  # numerically singular barrier: keep the stationarity solution
         nu, iters = np.zeros(k.dirs.shape[0]), -1
     x = k.P @ y + k.N @ (k.B.T @ nu)
@@ -160,7 +183,7 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
 def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
     S = Q0 + np.tensordot(lam, ef.constraints(), 1)
     S[0, 0] -= rho
-    ev = np.linalg.eigvalsh(0.5 * (S + S.T))
+    ev = small_linalg.eigvalsh(0.5 * (S + S.T))
     margin = S.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1]))
     return float(rho + ef.NORM_SQ * (min(0.0, ev[0]) - margin)), ev
 

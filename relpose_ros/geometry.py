@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import small_linalg
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """[v]x such that skew(v) @ w == cross(v, w)."""
@@ -15,9 +17,10 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def project_so3(M: np.ndarray) -> np.ndarray:
     """Closest rotation to M in Frobenius norm (SVD with det fix)."""
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    return U @ D @ Vt
+    U, _, Vt = small_linalg.svd(M)
+    if small_linalg.det3(U @ Vt) < 0:
+        U = U * np.array([1.0, 1.0, -1.0])
+    return U @ Vt
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import scipy.optimize
-from scipy.linalg import lapack
 
+from . import small_linalg
 from .canonical import frame, to_canonical
 from .geometry import cheirality_count, exp_so3, project_so3, skew
 from .problem_data import Problem
@@ -42,10 +42,10 @@ def essential_linear(problem: Problem) -> np.ndarray:
 
 def decompose_essential(E: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """The 4 (R, t) with E ~ [t]x R, |t| = 1."""
-    U, _, Vt = np.linalg.svd(E)
-    if np.linalg.det(U) < 0:
+    U, _, Vt = small_linalg.svd(E)
+    if small_linalg.det3(U) < 0:
         U = -U
-    if np.linalg.det(Vt) < 0:
+    if small_linalg.det3(Vt) < 0:
         Vt = -Vt
     W = np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]])
     t = U[:, 2]
@@ -235,16 +235,16 @@ def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: 
                 step, ok = _damped_step(Hgn, g, mu)
             Ew = _rodrigues(step[:3])
             N, Rn = _tilt(step[3:])
-            e = (Ew.T @ N).reshape(-1)  # vec([n]x Ew), column-major: (Ew^T [n]x^T) row-major
-            f_new = float(e @ Cc @ e)
-            if f_new <= f or mu > 1e8:
+            de = (Ew.T @ N).reshape(-1) - _E0  # vec([n]x Ew) - e0 (column-major vec)
+            df = float(2.0 * (de @ y) + de @ Cc @ de)  # f_new - f without cancellation
+            if df <= 0.0 or mu > 1e8:
                 break
             mu *= 10.0
-        if f_new > f:
+        if df > 0.0:
             break
         U, V = U @ Rn, V @ Ew.T @ Rn
         mu = max(mu / 10.0, 1e-12)
-        if f - f_new <= 1e-16 * max(f, 1e-300) and step @ step < 1e-24:
+        if -df <= 1e-16 * max(f, 1e-300) and step @ step < 1e-24:
             it += 1
             break
     else:
@@ -256,5 +256,5 @@ def _damped_step(H: np.ndarray, g: np.ndarray, mu: float) -> tuple[np.ndarray, b
     """-(H + mu (diag(H) + 1e-12))^-1 g by Cholesky; ok=False if that matrix is not positive definite."""
     A = H.copy()
     A.flat[::6] += mu * (np.diag(H) + 1e-12)
-    _, x, info = lapack.dposv(A, g)
-    return -x, info == 0
+    x, ok = small_linalg.spd_solve(A, g)
+    return -x, ok
