@@ -1,7 +1,7 @@
 """Feature matching and bearing vectors for real image pairs (OpenCV, no ROS).
 
 detect() -> Features; match() -> index pairs (ratio test in both directions + mutual check), unique_locations() drops
-repeated keypoint locations;
+repeated keypoint locations; scale_weights() -> per-match inverse-variance weights from the keypoint sizes;
 bearings() -> unit vectors in the optical frame (z forward) from undistorted keypoints;
 epipolar_error_deg() -> the angular epipolar error w.r.t. a known relative pose, used by --gt-filter.
 """
@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 DETECTORS = ("sift", "orb")
+WEIGHTINGS = ("none", "scale")  # relpose_record_tum --weights
 
 
 class FeatureError(ValueError):
@@ -24,6 +25,7 @@ class FeatureError(ValueError):
 class Features:
     points: np.ndarray  # (K, 2) pixel coordinates (distorted, as detected)
     descriptors: np.ndarray | None  # (K, D) or None when nothing was detected
+    sizes: np.ndarray | None = None  # (K,) keypoint diameters in px (cv2.KeyPoint.size)
 
 
 def load_gray(path) -> np.ndarray:
@@ -45,7 +47,24 @@ def make_detector(kind: str = "sift", max_features: int = 2000):
 def detect(img: np.ndarray, detector) -> Features:
     kps, desc = detector.detectAndCompute(img, None)
     pts = np.array([k.pt for k in kps], dtype=float).reshape(-1, 2)
-    return Features(pts, desc)
+    return Features(pts, desc, np.array([k.size for k in kps], dtype=float))
+
+
+def scale_weights(size1: np.ndarray, size2: np.ndarray) -> np.ndarray:
+    """Inverse-variance weights w_i proportional to 1 / (s1_i^2 + s2_i^2) for matched keypoints of
+    sizes s1, s2 (px), normalized to median 1.
+
+    A scale-space keypoint is localized to a fraction of its scale, so its position noise has a
+    standard deviation proportional to its size; the epipolar residual of a match sums the noise of
+    both keypoints, hence variance ~ s1^2 + s2^2. Only the ratios matter to the solver (its cost is
+    sum w_i r_i^2); the median normalization keeps the weights near 1.
+    """
+    v = np.asarray(size1, float) ** 2 + np.asarray(size2, float) ** 2
+    if v.size == 0:
+        return v
+    if not np.all(np.isfinite(v)) or v.min() <= 0:
+        raise FeatureError("keypoint sizes must be positive and finite")
+    return np.median(v) / v
 
 
 def match(a: Features, b: Features, ratio: float = 0.8) -> np.ndarray:

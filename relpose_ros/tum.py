@@ -159,15 +159,20 @@ def stamp_ns(seconds: float) -> int:
 
 def match_pairs(seq: TumSequence, camera: Camera, pairs, detector: str = "sift", ratio: float = 0.8,
                 max_features: int = 2000, gt_filter_deg: float | None = None,
-                frame_id: str = "camera_optical", show_progress: bool = False) -> list:
+                frame_id: str = "camera_optical", show_progress: bool = False,
+                weights: str = "none") -> list:
     """MatchFrame per pair (i, j): bearings of matched keypoints, ground truth T_ij, stamp of j.
 
     gt_filter_deg: drop matches whose epipolar_error_deg w.r.t. ground truth exceeds it.
+    weights: "none" (MatchFrame.weights None) or "scale" (features.scale_weights of the two
+    keypoint sizes: inverse variances of the keypoint positions).
     """
     from . import features as ft
     from .frames import MatchFrame
     from .progress import progress
 
+    if weights not in ft.WEIGHTINGS:
+        raise TumError(f"unknown weighting {weights!r}; expected one of {', '.join(ft.WEIGHTINGS)}")
     det = ft.make_detector(detector, max_features)
     cache: dict = {}
     out = []
@@ -176,10 +181,12 @@ def match_pairs(seq: TumSequence, camera: Camera, pairs, detector: str = "sift",
         idx = ft.unique_locations(a[0], b[0], ft.match(a[0], b[0], ratio))
         f1, f2 = a[1][idx[:, 0]], b[1][idx[:, 1]]
         T = seq.relative_pose(i, j)
+        keep = np.ones(len(f1), bool)
         if gt_filter_deg is not None and len(f1):
             keep = ft.epipolar_error_deg(f1, f2, T[:3, :3], T[:3, 3]) <= gt_filter_deg
-            f1, f2 = f1[keep], f2[keep]
-        out.append(MatchFrame(stamp_ns(seq.stamps[j]), frame_id, f1, f2, None, T[:3, :3], T[:3, 3]))
+        f1, f2, idx = f1[keep], f2[keep], idx[keep]
+        w = ft.scale_weights(a[0].sizes[idx[:, 0]], b[0].sizes[idx[:, 1]]) if weights == "scale" else None
+        out.append(MatchFrame(stamp_ns(seq.stamps[j]), frame_id, f1, f2, w, T[:3, :3], T[:3, 3]))
     return out
 
 

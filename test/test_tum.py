@@ -122,3 +122,39 @@ def test_matches_have_unique_locations(seq):
     fr = tum.match_pairs(seq, tum.CAMERAS["freiburg1"], [(0, 3)])[0]
     assert len(np.unique(fr.f1.round(9), axis=0)) == len(fr.f1) > 100
     assert len(np.unique(fr.f2.round(9), axis=0)) == len(fr.f2)
+
+
+def test_scale_weights_inverse_variance():
+    s1, s2 = np.array([2.0, 2.0, 4.0, 8.0, 9.0]), np.array([2.0, 4.0, 4.0, 8.0, 20.0])
+    w = ft.scale_weights(s1, s2)
+    v = s1**2 + s2**2
+    assert np.isclose(np.median(w), 1.0) and np.allclose(w * v, w[0] * v[0])  # w ~ 1 / (s1^2 + s2^2)
+    assert np.all(np.diff(w) < 0)  # larger keypoints -> smaller weights
+    assert ft.scale_weights(np.zeros(0), np.zeros(0)).size == 0
+    with pytest.raises(ft.FeatureError):
+        ft.scale_weights(np.array([np.nan, 2.0]), np.array([2.0, 2.0]))
+
+
+def test_detect_keeps_keypoint_sizes(seq):
+    feats = ft.detect(ft.load_gray(seq.images[0]), ft.make_detector("sift", 500))
+    assert feats.sizes is not None and feats.sizes.shape == (len(feats.points),)
+    assert len(feats.points) > 100 and np.all(feats.sizes > 0) and np.ptp(feats.sizes) > 1.0
+
+
+def test_record_scale_weights(seq, tmp_path):
+    bag = tmp_path / "fr1w"
+    assert record_tum.main([str(DATA), str(bag), "--step", "5", "--max-pairs", "1", "--quiet",
+                            "--weights", "scale"]) == 0
+    plain = tum.match_pairs(seq, tum.CAMERAS["freiburg1"], [(0, 5)])[0]
+    exp = tum.match_pairs(seq, tum.CAMERAS["freiburg1"], [(0, 5)], weights="scale")[0]
+    assert plain.weights is None and np.array_equal(plain.f1, exp.f1) and np.array_equal(plain.f2, exp.f2)
+    # recompute from the detector: weight of each match = median-normalized 1 / (s1^2 + s2^2)
+    det = ft.make_detector("sift", 2000)
+    a, b = (ft.detect(ft.load_gray(seq.images[k]), det) for k in (0, 5))
+    idx = ft.unique_locations(a, b, ft.match(a, b))
+    assert np.allclose(exp.weights, ft.scale_weights(a.sizes[idx[:, 0]], b.sizes[idx[:, 1]]))
+    assert np.ptp(exp.weights) > 1.0  # the sizes differ: not a constant field
+    back = read_matches_bag(bag)[0]
+    assert np.allclose(back.weights, exp.weights) and np.array_equal(back.f1, exp.f1)
+    with pytest.raises(tum.TumError):
+        tum.match_pairs(seq, tum.CAMERAS["freiburg1"], [(0, 5)], weights="bogus")

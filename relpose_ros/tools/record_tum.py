@@ -6,7 +6,7 @@ import sys
 
 from .. import tum
 from ..bag_io import STORAGES, write_matches_bag
-from ..features import DETECTORS
+from ..features import DETECTORS, WEIGHTINGS
 from ._cli import CliError, run
 from msg_adapters.pointcloud import FLOAT32, FLOAT64
 
@@ -24,6 +24,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--gt-filter", type=float, default=None, metavar="DEG",
                    help="drop matches whose angular epipolar error w.r.t. ground truth exceeds DEG "
                         "degrees (max over both views; 1 px ~ 0.11 deg for freiburg cameras)")
+    p.add_argument("--weights", choices=WEIGHTINGS, default="none",
+                   help="per-match weight field: none (default) or scale (1 / (s1^2 + s2^2) from the two "
+                        "keypoint sizes, median 1: inverse variance of the keypoint positions)")
     p.add_argument("--camera", default=None, help="freiburg1|freiburg2|freiburg3 (default: from folder name)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"))
     p.add_argument("--distortion", type=float, nargs=5, metavar=("K1", "K2", "P1", "P2", "K3"))
@@ -46,11 +49,12 @@ def _main(argv) -> int:
     if not pairs:
         raise CliError(f"{len(seq.stamps)} frames give no pair with --step {a.step}")
     frames = tum.match_pairs(seq, camera, pairs, a.detector, a.ratio, a.max_features, a.gt_filter,
-                             a.frame_id, show_progress=not a.quiet)
+                             a.frame_id, show_progress=not a.quiet, weights=a.weights)
     write_matches_bag(a.out_bag, frames, a.storage, FLOAT32 if a.float32 else FLOAT64)
     n = [len(f.f1) for f in frames]
     print(f"wrote {a.out_bag}: {len(frames)} pairs (step {a.step}), camera {camera.name}, "
-          f"{min(n)}-{max(n)} matches per pair" + (f", gt-filter {a.gt_filter} deg" if a.gt_filter else ""))
+          f"{min(n)}-{max(n)} matches per pair" + (f", gt-filter {a.gt_filter} deg" if a.gt_filter else "")
+          + (f", weights {a.weights}" if a.weights != "none" else ""))
     return 0
 
 
