@@ -13,6 +13,7 @@ from . import small_linalg
 from .certificate import Certificate
 from .fast_certificate import bound, certify_local
 from .local_solvers import decompose_essential, refine_lm_essential
+from .starts import essential_starts
 from .seed_pipeline import Certified
 
 
@@ -30,6 +31,14 @@ def essential_start(CE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return decompose_essential(E)[0]
 
 
+def default_starts(CE: np.ndarray):
+    """The linear start, then (generated only if that one did not certify) the screened null-space
+    starts of starts.essential_starts: measured there, LM from them reaches the SDP's certified
+    optimum on 470/471 hard instances (2 px, N = 8, FOV 60) against 85.8% from the linear start."""
+    yield essential_start(CE)
+    yield from essential_starts(CE)
+
+
 def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     e = ef.lift(R, t)[1:10]
     return float(e @ CE @ e)
@@ -37,12 +46,12 @@ def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
 
 def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float = 1e-6,
                weights=None) -> Certified:
-    """Best certified local solution over the starts (default: the linear start); stops at the first
+    """Best certified local solution over the starts (default: default_starts); stops at the first
     certified one. The bound is valid whatever happens; certification is decided by the caller."""
     s = 1.0 / max(float(np.trace(CE)), 1e-300)
     CEs = CE * s
     best = None
-    for R0, t0 in (list(starts) or [essential_start(CE)]):
+    for k, (R0, t0) in enumerate(starts or default_starts(CE)):
         R, t, iters = refine_lm_essential(CEs, R0, t0)
         f_s = essential_cost(CEs, R, t)
         target = max(abs_tol * s, rel_tol * f_s) / (2.0 * ef.NORM_SQ)
@@ -54,7 +63,7 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
             break
     _, R, t, f_s, fc, iters = best
     cert = Certificate("essential16", fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights)
-    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations,
+    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations, "local_starts": k + 1,
             "certificate_null_dim": fc.null_dim}
     return Certified(R, t, f_s / s, fc.lower_bound / s, cert, info)
 

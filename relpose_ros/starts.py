@@ -22,22 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .local_solvers import _E0, _GEN, _J0  # canonical point, so(3) generators, constant Jacobian
+
 __all__ = ["essential_starts", "null_space_candidates", "frames_from_essentials", "batch_lm"]
 
-_GEN = np.stack([np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
-                 np.array([[0.0, 0, 1], [0, 0, 0], [-1, 0, 0]]),
-                 np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 0]])])  # [e_k]x
 _GENF = _GEN.reshape(3, 9)
 _W = np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]])
-
-
-def _vec(M: np.ndarray) -> np.ndarray:
-    return M.T.reshape(-1)  # column-major
-
-
-_E0 = _vec(_GEN[2])  # e = vec([e3]x) at the canonical point (R, t) = (I, e3)
-# d e / d(omega, delta) at the canonical point for R = U exp(omega) V^T, t = U normalize(e3 + delta)
-_J0 = np.stack([_vec(_GEN[2] @ G) for G in _GEN] + [_vec(_GEN[0]), _vec(_GEN[1])], axis=1)
 _I5 = np.eye(5)
 _E0J0 = np.concatenate([_E0[:, None], _J0], axis=1)
 
