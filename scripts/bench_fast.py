@@ -64,22 +64,25 @@ def timing(args) -> None:
 def fractions(args) -> None:
     print("\n## Certified fraction")
     for label, cfg in SETTINGS.items():
-        n_fast = n_auto = n_sdp = n_both = 0
+        n_fast = n_auto = n_sdp = n_both = n_fast_sdp = 0
         t0 = time.perf_counter()
         for s in range(args.instances):
             inst = make_instance(seed=s, **cfg)
-            n_fast += solve_relative_pose(inst.f1, inst.f2, method="fast").certified
+            f = solve_relative_pose(inst.f1, inst.f2, method="fast").certified
+            n_fast += f
             if s < args.sdp_instances:
                 a = solve_relative_pose(inst.f1, inst.f2, method="auto").certified
                 d = solve_relative_pose(inst.f1, inst.f2, method="sdp").certified
                 n_auto += a
                 n_sdp += d
                 n_both += a and d
+                n_fast_sdp += f and d
             progress(label, s, args.instances, t0)
         k = min(args.sdp_instances, args.instances)
         print(f"- {label}: fast alone {n_fast}/{args.instances} ({100 * n_fast / args.instances:.1f}%); "
               f"on the first {k}: auto {n_auto}/{k}, sdp {n_sdp}/{k}, auto certified where sdp is: "
-              f"{n_both}/{n_sdp}")
+              f"{n_both}/{n_sdp}, fast alone certified where sdp is: {n_fast_sdp}/{n_sdp} "
+              f"({100 * n_fast_sdp / max(n_sdp, 1):.1f}%)")
     print("  (statuses pure_rotation/ambiguous count as not certified: see relpose_ros/degeneracy.py)")
 
 
