@@ -145,3 +145,59 @@ def test_auto_does_not_stop_at_a_flagged_local_minimum(monkeypatch):
     monkeypatch.setattr(core, "_result", flag_uncertified)
     res = solve_relative_pose(inst.f1, inst.f2, method="auto")
     assert res.method == "sdp" and res.certified
+
+
+def test_canonical_frame_maps_the_canonical_point_and_the_constraint_span():
+    """canonical.py: (U, V) = frame(R, t) has U e3 = t, U V^T = R; the congruence G . G^T maps every
+    constraint of the 16-variable form into their span (what fast_certificate relies on)."""
+    from relpose_ros import canonical
+
+    rng = np.random.default_rng(4)
+    A = ef.constraints()
+    coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
+    for R in Rotation.random(5, random_state=3).as_matrix():
+        t = rng.normal(size=3)
+        t /= np.linalg.norm(t)
+        U, V = canonical.frame(R, t)
+        assert np.allclose(U @ V.T, R, atol=1e-14) and np.allclose(U[:, 2], t, atol=1e-15)
+        assert np.linalg.det(U) == pytest.approx(1.0) and np.linalg.det(V) == pytest.approx(1.0)
+        # the lift of (R, t) is G times the lift of (I, e3)
+        z_c = ef.lift(np.eye(3), np.array([0.0, 0.0, 1.0]))
+        assert np.allclose(canonical.act(np.outer(z_c, z_c), U, V), np.outer(ef.lift(R, t), ef.lift(R, t)),
+                           atol=1e-13)
+        for k in range(A.shape[0]):
+            M = canonical.act(A[k], U, V)
+            back = np.tensordot(coef @ M.reshape(-1), A, 1)
+            assert np.abs(back - M).max() < 1e-12
+    # a matrix outside the span is not reproduced (the check above can fail)
+    X = np.zeros((16, 16))
+    X[0, 1] = X[1, 0] = 1.0
+    assert np.abs(np.tensordot(coef @ X.reshape(-1), A, 1) - X).max() > 0.1
+
+
+def test_lm_converges_to_a_stationary_point_of_the_essential_cost():
+    """refine_lm_essential (canonical-frame Newton/LM): the Riemannian gradient vanishes at its output
+    and the cost is no higher than the start's; checked by finite differences on SO(3) x S^2."""
+    from relpose_ros.geometry import exp_so3
+    from relpose_ros.local_solvers import refine_lm_essential
+
+    for seed in range(5):
+        inst = make_instance(seed=seed, num_points=30, sigma_px=1.0)
+        p = validate_bearings(inst.f1, inst.f2)
+        CE = ef.essential_data_matrix(p.f1, p.f2, p.weights)
+        CE /= np.trace(CE)
+        R0, t0 = fast.essential_start(CE)
+        R, t, _ = refine_lm_essential(CE, R0, t0)
+        f = fast.essential_cost(CE, R, t)
+        assert f <= fast.essential_cost(CE, R0, t0) + 1e-18
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-13) and np.linalg.norm(t) == pytest.approx(1.0)
+        h = 1e-6
+        for k in range(3):
+            w = np.zeros(3)
+            w[k] = h
+            d = (fast.essential_cost(CE, R @ exp_so3(w), t) - fast.essential_cost(CE, R @ exp_so3(-w), t)) / (2 * h)
+            assert abs(d) < 1e-9
+        for b in np.linalg.svd(t[None, :])[2][1:]:  # tangent directions of S^2 at t
+            tp, tm = t + h * b, t - h * b
+            d = (fast.essential_cost(CE, R, tp / np.linalg.norm(tp)) - fast.essential_cost(CE, R, tm / np.linalg.norm(tm))) / (2 * h)
+            assert abs(d) < 1e-9
