@@ -13,7 +13,6 @@ import numpy as np
 
 from .certificate import SEED_NORM_SQ, bound_from_multipliers, is_certified
 from .degeneracy import apply as apply_degeneracy
-from .essential_form import essential_data_matrix
 from .fast import solve_fast, verify_essential
 from .geometry import cheirality_counts, reflect_about, symmetric_candidates
 from .local_solvers import eigensolver, eight_point
@@ -85,7 +84,7 @@ def verify_certificate(f1, f2, res: RelPoseResult) -> float:
         f1, f2 = f1[res.inliers], f2[res.inliers]
     problem = validate_bearings(f1, f2, cert.weights)
     if cert.formulation == "essential16":
-        return verify_essential(essential_data_matrix(problem.f1, problem.f2, problem.weights), cert)
+        return verify_essential(problem.essential_data, cert)
     if cert.formulation != "seed40":
         raise ValueError(f"unknown certificate formulation {cert.formulation!r}")
     Q0 = objective_matrix(data_matrix(problem))
@@ -96,7 +95,7 @@ def verify_certificate(f1, f2, res: RelPoseResult) -> float:
 def _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights):
     """fast: one local solve + certificate. auto: that, then extra starts (8pt, its reflection,
     random rotations), then the seed's SDP; res.method says which path produced the result."""
-    CE = essential_data_matrix(problem.f1, problem.f2, problem.weights)
+    CE = problem.essential_data
     w = _w(weights, problem)
     out = solve_fast(CE, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
     res = _result(problem, None, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)

@@ -39,7 +39,7 @@ import numpy as np
 import scipy.stats
 
 from . import small_linalg
-from .geometry import cheirality_count, cross_rows, project_so3, rotation_angle_deg, skew, symmetric_candidates
+from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, symmetric_candidates
 from .problem_data import Problem, cost
 
 ALPHA = 1e-2  # significance of the parallax / plane tests
@@ -126,13 +126,18 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
             "pure_rotation": bool(F <= q)}
 
 
-def homography_dlt(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """H with f1 ~ H f2 (weighted DLT on bearings, rows of f1 x (H f2) = 0), from the 9x9 normal
-    matrix sum_i w_i [f1_i]x^T [f1_i]x (x) f2_i f2_i^T = I (x) sum w f2 f2^T - sum w (f1 (x) f2)(f1 (x) f2)^T
-    (unit bearings), so one O(N) product instead of a 3N x 9 system."""
-    B = np.einsum("ni,nj->nij", f1, f2).reshape(-1, 9) * np.sqrt(w)[:, None]
-    G2 = (f2 * w[:, None]).T @ f2
-    A = -(B.T @ B)
+_SWAP = np.arange(9).reshape(3, 3).T.reshape(-1)  # index of f2_b f1_a in C_E for f1_a f2_b
+
+
+def homography_dlt(CE: np.ndarray) -> np.ndarray:
+    """H with f1 ~ H f2 (weighted DLT on unit bearings, rows of f1 x (H f2) = 0) from the 9x9 normal
+    matrix sum_i w_i [f1_i]x^T [f1_i]x (x) f2_i f2_i^T = I (x) G2 - sum w (f1 (x) f2)(f1 (x) f2)^T,
+    G2 = sum w f2 f2^T. Both come from the essential data matrix C_E = sum w (f2 (x) f1)(f2 (x) f1)^T:
+    the second term is C_E with the Kronecker factors swapped, G2 its partial trace over f1 (|f1| = 1).
+    O(1) given C_E."""
+    B2 = CE[np.ix_(_SWAP, _SWAP)]
+    G2 = np.einsum("ajbj->ab", CE.reshape(3, 3, 3, 3))
+    A = -B2
     for k in range(3):
         A[3 * k:3 * k + 3, 3 * k:3 * k + 3] += G2  # I (x) G2
     return small_linalg.eigh(A)[1][:, 0].reshape(3, 3)
@@ -152,7 +157,7 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
     n = w.shape[0]
     if n < 9:
         return {"planar": False}
-    H = homography_dlt(f1, f2, w)
+    H = homography_dlt(problem.essential_data)
     F = _f_ratio(homography_cost(f1, f2, w, H), 2.0 * (2 * n - 8), s_epi, n - 5)
     q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
     return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
@@ -243,13 +248,13 @@ def certificate_solution_rank(problem: Problem, C: np.ndarray, res):
     if cert is None or not res.certified:
         return None
     from .certificate import certificate_matrix
-    from .essential_form import constraints, essential_data_matrix, objective
+    from .essential_form import constraints, objective
     from .problem_data import objective_matrix
 
     if cert.formulation == "essential16" and "certificate_null_dim" in res.info:
         return int(res.info["certificate_null_dim"]) + 1  # computed by fast_certificate from this S
     if cert.formulation == "essential16":
-        S = objective(essential_data_matrix(problem.f1, problem.f2, problem.weights))
+        S = objective(problem.essential_data)
         S = S + np.tensordot(np.asarray(cert.multipliers), constraints(), 1)
         S[0, 0] -= cert.rho
         offset = 1
@@ -277,9 +282,10 @@ def _seed_data(problem: Problem, C):
 
 
 def _m_of(problem: Problem, R: np.ndarray) -> np.ndarray:
-    """M(R) = sum w m m^T, m_i = f1_i x R f2_i (seed eq. 1)."""
-    m = cross_rows(problem.f1, problem.f2 @ R.T)
-    return (m * problem.weights[:, None]).T @ m
+    """M(R) = sum w m m^T, m_i = f1_i x R f2_i (seed eq. 1), as L^T C_E L: vec([t]x R) = L t with
+    L = -[[r_1]x; [r_2]x; [r_3]x] (r_c the columns of R), and t^T M t = e^T C_E e. O(1) given C_E."""
+    L = -np.concatenate([skew(R[:, c]) for c in range(3)])
+    return L.T @ problem.essential_data @ L
 
 
 def apply(problem: Problem, C: np.ndarray | None, res):

@@ -7,6 +7,7 @@ remaining 27 entries are x = vec(X), X = r t^T (seed eq. 5-6).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -38,6 +39,18 @@ class Problem:
     @property
     def num_pairs(self) -> int:
         return self.f1.shape[0]
+
+    @cached_property
+    def essential_data(self) -> np.ndarray:
+        """C_E (9x9) of essential_form.essential_data_matrix, built once per problem (O(N))."""
+        from .essential_form import essential_data_matrix
+
+        return essential_data_matrix(self.f1, self.f2, self.weights)
+
+    @cached_property
+    def cross_moment(self) -> np.ndarray:
+        """sum_i w_i f1_i f2_i^T (3x3), built once per problem (O(N))."""
+        return (self.f1 * self.weights[:, None]).T @ self.f2
 
 
 def validate_bearings(f1, f2, weights=None) -> Problem:
