@@ -9,7 +9,7 @@ mask precision/recall; OpenCV findEssentialMat + recoverPose on the same data fo
 (2) the same at 60% outliers. (3) pure rotation (|t| = 0.5 mm, depths 3.5-4.5 m, N 200), without
 and with 30% outliers (ransac): flagged fraction, rotation error, number certified (must be 0).
 (4) time of robust "ransac" at N 500, 30% outliers, and of cv2.findEssentialMat, same run.
-(5) GNC-TLS breakdown (small sample).
+(5) GNC-TLS at 5/10/30/50% outliers (small sample), and the textbook all-pairs start at 30%.
 """
 from __future__ import annotations
 
@@ -93,17 +93,36 @@ def timing_figure(k, method, seed0):
 
 
 def gnc_figure(k, method, seed0):
-    for ratio in (0.05, 0.1, 0.3):
-        errs, cert, inner = [], [], []
+    """GNC-TLS (default start: better of all-pairs and a 5-point consensus; see relpose_ros/gnc.py),
+    plus the textbook all-pairs start at 30% for reference."""
+    from functools import partial
+
+    from relpose_ros.gnc import run_gnc
+    from relpose_ros.problem_data import validate_bearings
+
+    def solve(a, b, weights=None):
+        return solve_relative_pose(a, b, method=method, weights=weights)
+
+    for ratio, variant in ((0.05, None), (0.1, None), (0.3, None), (0.5, None), (0.3, "textbook")):
+        errs, cert, inner, times, solves = [], [], [], [], []
         for s in range(seed0, seed0 + k):
             inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio)
-            res = solve_relative_pose(inst.f1, inst.f2, method=method, robust="gnc")
+            t0 = time.perf_counter()
+            if variant is None:
+                res = solve_relative_pose(inst.f1, inst.f2, method=method, robust="gnc")
+            else:
+                run = partial(run_gnc, start="allpairs", mu0_quantile=1.0)
+                res = run(validate_bearings(inst.f1, inst.f2, None), solve)
+            times.append(time.perf_counter() - t0)
             errs.append(rotation_angle_deg(res.R, inst.R))
             cert.append(res.certified)
+            solves.append(res.info["gnc_inner_solves"])
             inner.append(res.info["gnc_inner_certified"] / res.info["gnc_inner_solves"])
-        print(f"[gnc {int(ratio * 100)}% outliers, N 200, {k} instances, method {method}] median rot err "
-              f"{np.median(errs):.4f} deg; within 0.5 deg {np.mean(np.array(errs) < 0.5) * 100:.0f}%; "
-              f"final certified {np.mean(cert) * 100:.0f}%; inner solves certified {np.mean(inner) * 100:.0f}%")
+        name = "gnc" if variant is None else "gnc textbook all-pairs start"
+        print(f"[{name} {int(ratio * 100)}% outliers, N 200, {k} instances, method {method}] median rot err "
+              f"{np.median(errs):.4f} deg (max {np.max(errs):.3f}); within 0.5 deg {np.mean(np.array(errs) < 0.5) * 100:.0f}%; "
+              f"final certified {np.mean(cert) * 100:.0f}%; inner solves certified {np.mean(inner) * 100:.0f}%; "
+              f"inner solves median {np.median(solves):.0f}; time median {np.median(times) * 1e3:.1f} ms")
 
 
 def main():
@@ -116,10 +135,11 @@ def main():
     warnings.simplefilter("ignore", RuntimeWarning)
     k = a.instances
     print(f"# bench_robust: method {a.method}, focal {FOCAL_PX:.0f} px, threshold {THRESHOLD_RAD} rad")
-    outlier_figure(k, 0.3, a.method, 0)
-    outlier_figure(k, 0.6, a.method, 10_000)
-    pure_rotation_figure(k, a.method, 20_000, 0.0, None)
-    pure_rotation_figure(k, a.method, 30_000, 0.3, "ransac")
+    if k > 0:  # --instances 0: only the timing / gnc figures
+        outlier_figure(k, 0.3, a.method, 0)
+        outlier_figure(k, 0.6, a.method, 10_000)
+        pure_rotation_figure(k, a.method, 20_000, 0.0, None)
+        pure_rotation_figure(k, a.method, 30_000, 0.3, "ransac")
     kt = min(k, 50) if a.timing_instances is None else a.timing_instances
     kg = min(k, 20) if a.gnc_instances is None else a.gnc_instances
     if kt > 0:

@@ -118,8 +118,7 @@ def test_tls_weights_limits():
 
 
 def test_gnc_low_outlier_rate():
-    # GNC-TLS from the all-pairs start is not reliable on this problem (docs/robust.md measures
-    # its breakdown); this checks the contract on an instance where it converges.
+    # the contract: inner solves counted, uncertified method -> no inner solve certified
     inst = make_instance(1, 100, outlier_ratio=0.05)
     res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig", robust="gnc")
     assert res.info["robust"] == "gnc"
@@ -134,10 +133,38 @@ def test_gnc_inner_solves_are_certified_with_sdp():
     opt = RobustOptions(gnc_factor=4.0, gnc_max_iterations=7)
     res = solve_robust(inst.f1, inst.f2, "gnc", method="sdp", options=opt)
     n, k = res.info["gnc_inner_solves"], res.info["gnc_inner_certified"]
-    assert 2 <= n <= 8 and 0 < k <= n
+    assert 2 <= n <= 9 and 0 < k <= n  # all-pairs + consensus start + at most 7 rounds
     if res.certified:
         lb = verify_certificate(inst.f1, inst.f2, res)
         assert abs(lb - res.lower_bound) <= 1e-12 + 1e-9 * abs(res.lower_bound)
+
+
+@pytest.mark.parametrize("seed", [50002, 50004, 50005, 50007])
+def test_gnc_30_percent_outliers_recovers_rotation(seed):
+    # seeds where the textbook GNC-TLS (all-pairs start, mu0 from max e^2) ends 2-11 deg off
+    inst = make_instance(seed, 200, sigma_px=0.5, outlier_ratio=0.3)
+    res = solve_relative_pose(inst.f1, inst.f2, method="fast", robust="gnc")
+    assert rotation_angle_deg(res.R, inst.R) < 0.5
+    recall, precision = _mask_quality(res, inst)
+    assert recall > 0.95 and precision > 0.95
+    assert res.info["gnc_rounds"] >= 1 and res.info["gnc_inner_solves"] >= 3
+    assert 0 <= res.info["gnc_inner_certified"] <= res.info["gnc_inner_solves"]
+    if res.certified:  # the certificate refers to res.inliers
+        lb = verify_certificate(inst.f1, inst.f2, res)
+        assert abs(lb - res.lower_bound) <= 1e-12 + 1e-9 * abs(res.lower_bound)
+
+
+def test_gnc_textbook_start_is_kept_and_rejects_bad_start():
+    from relpose_ros.gnc import run_gnc
+    from relpose_ros.problem_data import validate_bearings
+
+    inst = make_instance(1, 60, outlier_ratio=0.05)
+    p = validate_bearings(inst.f1, inst.f2, None)
+    solve = lambda a, b, weights=None: solve_relative_pose(a, b, method="8pt+eig", weights=weights)
+    res = run_gnc(p, solve, start="allpairs", mu0_quantile=1.0)
+    assert res.info["gnc_start"] == "allpairs" and "gnc_start_samples" not in res.info
+    with pytest.raises(ValueError):
+        run_gnc(p, solve, start="random")
 
 
 def test_ransac_uses_the_method_passed_fast():
