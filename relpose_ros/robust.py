@@ -8,12 +8,14 @@ Residual: the angular Sampson error e_i (rad) of degeneracy.sampson_angular (fir
 both bearings to the epipolar constraint; e ~ N(0, sigma^2) for tangent-plane noise sigma per axis).
 Default threshold 2.5e-3 rad (~2 px at f = 800 px, ~4 sigma at sigma = 0.5 px).
 
-ransac: 5-point hypotheses (OpenCV's Nister solver run on exactly 5 normalized image points
-p = f / f_z with K = I; a sample with some f_z <= 0.1 is first rotated so its mean direction is +z
-and E rotated back), MSAC scoring sum min(e^2, th^2) (the best of a sample's roots picked on a
-random 50-pair preview when N > 200), local optimization (linear non-minimal refit on the consensus
-set, iterated) on every new best, adaptive stopping k = log(1 - p) / log(1 - w^5), seeded RNG. A rotation-only
-model (2-point Kabsch, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
+ransac: 5-point hypotheses from five_point_batch (Stewenius' action-matrix form of Nister's solver in
+plain numpy on the bearings themselves, batched: the first min_iterations samples in one call, then
+up to BATCH per call; five_point, OpenCV's solver on one sample, is kept as a reference), MSAC
+scoring sum min(e^2, th^2) of all roots of a batch at once (the best of each sample's roots picked
+on a random 50-pair preview when N > 200), local optimization (linear non-minimal refit on the
+consensus set, iterated) on a batch's best when it beats the best so far, adaptive stopping
+k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG. A rotation-only model (2-point Kabsch,
+batched likewise, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
 competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
 E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
 Finally the user's method solves the consensus set (certified or not, exactly as without robust);
@@ -89,13 +91,127 @@ def five_point(f1: np.ndarray, f2: np.ndarray) -> np.ndarray:
 
 def sampson_many(f1: np.ndarray, f2: np.ndarray, Es: np.ndarray) -> np.ndarray:
     """(k, N) angular Sampson errors for k hypotheses at once."""
-    Ef2 = np.einsum("kij,nj->kni", Es, f2)
-    Etf1 = np.einsum("kji,nj->kni", Es, f1)
-    r = np.einsum("ni,kni->kn", f1, Ef2)
-    g1 = Ef2 - r[..., None] * f1
-    g2 = Etf1 - r[..., None] * f2
-    den = np.sum(g1 * g1, -1) + np.sum(g2 * g2, -1)
+    Ef2 = Es @ f2.T  # (k, 3, N)
+    Etf1 = Es.transpose(0, 2, 1) @ f1.T
+    r = np.einsum("in,kin->kn", f1.T, Ef2)
+    g1 = Ef2 - r[:, None, :] * f1.T
+    g2 = Etf1 - r[:, None, :] * f2.T
+    den = np.einsum("kin,kin->kn", g1, g1) + np.einsum("kin,kin->kn", g2, g2)
     return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
+
+
+def _sampson_sq_unit(f1T: np.ndarray, f2T: np.ndarray, Es: np.ndarray) -> np.ndarray:
+    """(k, N) squared angular Sampson errors for unit bearings given transposed (3, N):
+    |P1 E f2|^2 = |E f2|^2 - r^2 when |f1| = 1 (same for the other side), no sqrt."""
+    Ef2 = Es @ f2T
+    Etf1 = Es.transpose(0, 2, 1) @ f1T
+    r = np.einsum("in,kin->kn", f1T, Ef2)
+    r2 = r * r
+    den = np.einsum("kin,kin->kn", Ef2, Ef2) + np.einsum("kin,kin->kn", Etf1, Etf1) - 2 * r2
+    return r2 / np.maximum(den, 1e-300)
+
+
+# Batched 5-point solver (Stewenius, Engels, Nister 2006: Groebner basis / action matrix). The
+# null space of the 5x9 epipolar system gives E = x X + y Y + z Z + W; det E = 0 and
+# 2 E E^T E - tr(E E^T) E = 0 are 10 cubics in (x, y, z) over 20 monomials; eliminating the 10
+# cubic monomials (10x10 solve) leaves the quotient basis b = (x^2, xy, xz, y^2, yz, z^2, x, y, z, 1)
+# in which multiplication by x is a 10x10 matrix M with M b = x b: its real eigenvectors are the
+# (up to 10) real solutions. Plain numpy, batched over samples (no per-sample Python call).
+def _poly_tables():
+    import itertools
+
+    lin = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 0, 0)]  # coefficients of x, y, z, 1
+    quad = [(2, 0, 0), (1, 1, 0), (1, 0, 1), (0, 2, 0), (0, 1, 1), (0, 0, 2)] + lin
+    cub = [m for m in itertools.product(range(4), repeat=3) if sum(m) == 3] + quad
+
+    def prod(a, b, c):
+        T = np.zeros((len(a), len(b), len(c)))
+        ci = {m: k for k, m in enumerate(c)}
+        for i, p in enumerate(a):
+            for j, q in enumerate(b):
+                T[i, j, ci[tuple(np.add(p, q))]] = 1.0
+        return T.reshape(len(a) * len(b), len(c))
+
+    qi, ci = {m: k for k, m in enumerate(quad)}, {m: k for k, m in enumerate(cub[:10])}
+    unit, red = [], []  # x * b_k is basis element j / the eliminated cubic i
+    for k, m in enumerate(quad):
+        xm = (m[0] + 1, m[1], m[2])
+        (unit.append((k, qi[xm])) if xm in qi else red.append((k, ci[xm])))
+    return prod(lin, lin, quad), prod(quad, lin, cub), np.array(unit).T, np.array(red).T
+
+
+_P11, _P21, _ACT_UNIT, _ACT_RED = _poly_tables()
+
+
+def _mul11(a, b):  # product of linear polynomials (..., 4) -> (..., 10)
+    p = a[..., :, None] * b[..., None, :]
+    return p.reshape(p.shape[:-2] + (16,)) @ _P11
+
+
+def _mul21(a, b):  # quadratic (..., 10) times linear (..., 4) -> cubic (..., 20)
+    p = a[..., :, None] * b[..., None, :]
+    return p.reshape(p.shape[:-2] + (40,)) @ _P21
+
+
+def _solve_each(A: np.ndarray, B: np.ndarray):
+    """Batched A^-1 B; a singular batch member gets NaN instead of failing the batch."""
+    try:
+        return np.linalg.solve(A, B)
+    except np.linalg.LinAlgError:
+        out = np.full(B.shape, np.nan)
+        for i in range(A.shape[0]):
+            try:
+                out[i] = np.linalg.solve(A[i], B[i])
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def five_point_batch(f1: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All real 5-point essential matrices for B samples at once: f1, f2 (B, 5, 3) bearings (any
+    direction, no image-plane projection) -> (Es (B, 10, 3, 3) unit Frobenius norm, valid (B, 10))
+    with f1^T E f2 = 0 on each sample; Es[b][valid[b]] are sample b's real roots."""
+    B = f1.shape[0]
+    Q = (f1[:, :, :, None] * f2[:, :, None, :]).reshape(B, 5, 9)
+    E = np.linalg.qr(Q.transpose(0, 2, 1), mode="complete")[0][:, :, 5:9].reshape(B, 3, 3, 4)  # null(Q)
+    EEt = _mul11(E[:, :, None], E[:, None]).sum(axis=3)  # (B, 3, 3, 10): sum_k E_ik E_jk
+    EEtE = _mul21(EEt[:, :, :, None], E[:, None]).sum(axis=2)  # (B, 3, 3, 20): sum_k EEt_ik E_kj
+    trE = _mul21((EEt[:, 0, 0] + EEt[:, 1, 1] + EEt[:, 2, 2])[:, None, None], E)
+    r1, r2 = E[:, 1], E[:, 2]
+    cross = np.stack([_mul11(r1[:, 1], r2[:, 2]) - _mul11(r1[:, 2], r2[:, 1]),
+                      _mul11(r1[:, 2], r2[:, 0]) - _mul11(r1[:, 0], r2[:, 2]),
+                      _mul11(r1[:, 0], r2[:, 1]) - _mul11(r1[:, 1], r2[:, 0])], axis=1)
+    det = _mul21(cross, E[:, 0]).sum(axis=1)  # (B, 20)
+    A = np.concatenate([det[:, None], (2 * EEtE - trE).reshape(B, 9, 20)], axis=1)
+    Cr = _solve_each(A[:, :, :10], A[:, :, 10:])  # eliminated cubic_i = -Cr_i . b
+    M = np.zeros((B, 10, 10))
+    M[:, _ACT_UNIT[0], _ACT_UNIT[1]] = 1.0
+    M[:, _ACT_RED[0], :] = -Cr[:, _ACT_RED[1], :]
+    bad = ~np.isfinite(M).all(axis=(1, 2))
+    M[bad] = 0.0
+    w, V = np.linalg.eig(M)
+    V = V.real
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xyz = V[:, 6:9, :] / V[:, 9:10, :]  # (B, 3, 10)
+        Es = np.einsum("bijp,bpk->bkij", E[..., :3], xyz) + E[:, None, :, :, 3]
+        Es /= np.linalg.norm(Es, axis=(2, 3), keepdims=True)
+    valid = (np.abs(w.imag) <= 1e-6 * np.maximum(1.0, np.abs(w.real))) & ~bad[:, None]
+    valid &= np.isfinite(Es).all(axis=(2, 3))
+    Es[~valid] = 0.0
+    return Es, valid
+
+
+def _draw_samples(rng, n: int, b: int, size: int) -> np.ndarray:
+    """(b, size) index rows, each without repetition."""
+    if n <= 64:
+        return np.argpartition(rng.random((b, n)), size - 1, axis=1)[:, :size]
+    idx = rng.integers(0, n, (b, size))
+    while True:
+        s = np.sort(idx, axis=1)
+        dup = (s[:, 1:] == s[:, :-1]).any(axis=1)
+        if not dup.any():
+            return idx
+        idx[dup] = rng.integers(0, n, (int(dup.sum()), size))
 
 
 # ------------------------------------------------------------------------------------ LO-MSAC
@@ -137,47 +253,78 @@ def _local_opt(problem: Problem, E: np.ndarray, th: float, iters: int):
     return E, e, score
 
 
+BATCH = 64  # 5-point samples solved per numpy call after the first min_iterations
+
+
 def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndarray, np.ndarray, int]:
-    """(E, errors, iterations) of the best LO-MSAC hypothesis."""
+    """(E, errors, iterations) of the best LO-MSAC hypothesis.
+
+    Samples are drawn and solved in batches (the first is min_iterations samples, then up
+    to BATCH, never beyond the adaptive count): all roots of a batch are scored at once and LO runs
+    on the batch's best root when it beats the best so far. A batch completes even when the
+    stopping count is reached inside it, so at least as many samples are tried as sequentially."""
     n, th = problem.num_pairs, opt.threshold
+    th2 = th * th
+    f1T, f2T = problem.f1.T, problem.f2.T
     best = (np.inf, None, None)
-    k, it = opt.max_iterations, 0
+    k, it = float(opt.max_iterations), 0
     while it < min(k, opt.max_iterations):
-        it += 1
-        idx = rng.choice(n, 5, replace=False)
-        Es = five_point(problem.f1[idx], problem.f2[idx])
-        if not len(Es):
+        left = int(np.ceil(min(k, opt.max_iterations))) - it
+        b = max(1, min(left, opt.min_iterations if it == 0 else BATCH))
+        it += b
+        idx = _draw_samples(rng, n, b, 5)
+        Es, valid = five_point_batch(problem.f1[idx], problem.f2[idx])
+        if not valid.any():
             continue
-        if len(Es) > 1 and n > 4 * PREVIEW:  # preemptive: rank the roots on a random preview
+        if n > 4 * PREVIEW:  # preemptive: rank each sample's roots on one random preview
             pv = rng.choice(n, PREVIEW, replace=False)
-            Es = Es[[int(np.argmin(_msac(sampson_many(problem.f1[pv], problem.f2[pv], Es), th)))]]
-        scores = _msac(sampson_many(problem.f1, problem.f2, Es), th)
+            sp = np.minimum(_sampson_sq_unit(f1T[:, pv], f2T[:, pv], Es.reshape(-1, 3, 3)), th2)
+            sp = np.where(valid, sp.sum(axis=1).reshape(b, 10), np.inf)
+            keep = np.isfinite(sp.min(axis=1))
+            H = Es[np.arange(b), np.argmin(sp, axis=1)][keep]
+        else:
+            H = Es[valid]
+        scores = np.minimum(_sampson_sq_unit(f1T, f2T, H), th2).sum(axis=1)
         j = int(np.argmin(scores))
         if scores[j] < best[0]:
-            E, e, s = _local_opt(problem, Es[j], th, opt.lo_iterations)
-            best = (s, E, e)
+            E, e, sc = _local_opt(problem, H[j], th, opt.lo_iterations)
+            best = (sc, E, e)
             w = float(np.mean(e <= th))
             k = max(opt.min_iterations, _iterations_needed(w, 5, opt.confidence))
     return best[1], best[2], it
 
 
+def _kabsch_batch(H: np.ndarray) -> np.ndarray:
+    """Closest rotations (B, 3, 3) to the correlation matrices H = sum f1 f2^T (B, 3, 3)."""
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U = U * np.stack([np.ones_like(d), np.ones_like(d), np.where(d == 0, 1.0, d)], axis=-1)[:, None, :]
+    return U @ Vt
+
+
 def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) -> np.ndarray:
-    """Inlier mask of the best 2-point rotation-only MSAC (threshold factor * th on |f1 - R f2|)."""
+    """Inlier mask of the best 2-point rotation-only MSAC (threshold factor * th on |f1 - R f2|).
+    Batched like ransac_essential; |f1 - R f2|^2 = 2 - 2 f1^T R f2 for unit bearings."""
     n = problem.num_pairs
     th = opt.threshold * opt.rotation_threshold_factor
+    th2 = th * th
+    F12 = (problem.f1[:, :, None] * problem.f2[:, None, :]).reshape(n, 9)  # f1_i f2_j
     best, best_mask = np.inf, np.zeros(n, bool)
-    k, it = iterations, 0
+    k, it = float(iterations), 0
     while it < min(k, iterations):
-        it += 1
-        idx = rng.choice(n, 2, replace=False)
-        R = kabsch(problem.f1[idx], problem.f2[idx], np.ones(2))
-        d2 = rotation_residual_sq(problem.f1, problem.f2, R)
-        s = np.minimum(d2, th * th).sum()
-        if s < best:
-            mask = d2 <= th * th
+        left = int(np.ceil(min(k, iterations))) - it
+        b = max(1, min(left, opt.min_iterations if it == 0 else BATCH))
+        it += b
+        idx = _draw_samples(rng, n, b, 2)
+        Rs = _kabsch_batch(F12[idx].sum(axis=1).reshape(b, 3, 3))
+        d2 = np.maximum(2.0 - 2.0 * Rs.reshape(b, 9) @ F12.T, 0.0)  # (b, n)
+        sc = np.minimum(d2, th2).sum(axis=1)
+        j = int(np.argmin(sc))
+        if sc[j] < best:
+            mask = d2[j] <= th2
             R = kabsch(problem.f1[mask], problem.f2[mask], problem.weights[mask])  # LO: refit
-            d2 = rotation_residual_sq(problem.f1, problem.f2, R)
-            best, best_mask = min(s, np.minimum(d2, th * th).sum()), d2 <= th * th
+            d2r = rotation_residual_sq(problem.f1, problem.f2, R)
+            best, best_mask = min(sc[j], np.minimum(d2r, th2).sum()), d2r <= th2
             k = max(opt.min_iterations, _iterations_needed(float(best_mask.mean()), 2, opt.confidence))
     return best_mask
 
