@@ -39,6 +39,7 @@ import numpy as np
 import scipy.stats
 
 from . import small_linalg
+from .fast_certificate import NULL_TOL  # the threshold of certificate_null_dim too
 from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, symmetric_candidates
 from .problem_data import Problem, cost
 
@@ -230,9 +231,6 @@ def moment_rank(info: dict):
         return info.get("moment_rank")
     ev = np.asarray(ev, float)
     return int(np.sum(ev > RANK_TOL * ev[0]))
-
-
-NULL_TOL = 1e-12  # relative: unique optima measured >= 1e-9, noise-free planar twofold <= 1e-13
 
 
 def certificate_solution_rank(problem: Problem, C: np.ndarray, res):

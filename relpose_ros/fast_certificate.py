@@ -37,7 +37,7 @@ class FastCertificate:
     null_dim: int  # eigenvalues of S at most NULL_TOL of the largest (degeneracy.certificate_solution_rank)
 
 
-NULL_TOL = 1e-12
+NULL_TOL = 1e-12  # relative: unique optima measured >= 1e-9, noise-free planar twofold <= 1e-13
 _E0 = ef.lift(np.eye(3), np.array([0.0, 0.0, 1.0]))[1:10]  # e = vec([e3]x) at the canonical point
 
 

@@ -216,9 +216,10 @@ def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: 
     derivatives of e are constants, so each step is one 9x9 congruence and a 5x5 system (exact
     Hessian when positive definite, Gauss-Newton otherwise; LAPACK called directly, the 5x5 sizes
     make numpy's wrappers the cost). O(1) per step; the gradient tolerance is in trace-normalized
-    units. R = U V^T stays orthonormal to rounding (products of rotations). Returns (R, t, iters)."""
+    units. The start is projected onto SO(3) x S^2; then R = U V^T stays orthonormal to rounding
+    (products of rotations). Returns (R, t, iters)."""
     Cs = CE / max(float(np.trace(CE)), 1e-300)
-    U, V = frame(R, t)
+    U, V = frame(project_so3(R), t / np.linalg.norm(t))  # a start off SO(3) x S^2 would stay off it
     mu, it = 1e-9, 0
     for it in range(max_iter):
         Cc = to_canonical(Cs, U, V)
@@ -240,7 +241,7 @@ def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: 
             if df <= 0.0 or mu > 1e8:
                 break
             mu *= 10.0
-        if df > 0.0:
+        if not df <= 0.0:  # no decrease (or NaN): stop at the current point
             break
         U, V = U @ Rn, V @ Ew.T @ Rn
         mu = max(mu / 10.0, 1e-12)

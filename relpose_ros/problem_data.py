@@ -47,11 +47,6 @@ class Problem:
 
         return essential_data_matrix(self.f1, self.f2, self.weights)
 
-    @cached_property
-    def cross_moment(self) -> np.ndarray:
-        """sum_i w_i f1_i f2_i^T (3x3), built once per problem (O(N))."""
-        return (self.f1 * self.weights[:, None]).T @ self.f2
-
 
 def validate_bearings(f1, f2, weights=None) -> Problem:
     """Check shapes and values, normalize rows; raise ValueError with the reason."""
@@ -79,6 +74,10 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
             raise ValueError(f"weights has length {w.shape[0]}, expected {f1.shape[0]}")
         if not np.all(np.isfinite(w)) or np.any(w < 0):
             raise ValueError("weights must be finite and non-negative")
+        with np.errstate(over="ignore"):
+            total = w.sum()
+        if not np.isfinite(total):
+            raise ValueError("weights too large: their sum overflows (rescale them)")
     return Problem(f1 / n1[:, None], f2 / n2[:, None], w)
 
 

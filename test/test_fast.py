@@ -201,3 +201,21 @@ def test_lm_converges_to_a_stationary_point_of_the_essential_cost():
             tp, tm = t + h * b, t - h * b
             d = (fast.essential_cost(CE, R, tp / np.linalg.norm(tp)) - fast.essential_cost(CE, R, tm / np.linalg.norm(tm))) / (2 * h)
             assert abs(d) < 1e-9
+
+
+def test_start_off_the_manifold_is_projected_before_certifying():
+    """A start slightly off SO(3) x S^2 must not yield an infeasible point below the optimum that is
+    labelled certified (review finding: the canonical frame assumed an orthonormal start)."""
+    inst = make_instance(seed=2, num_points=30)
+    CE = validate_bearings(inst.f1, inst.f2).essential_data
+    ref = fast.solve_fast(CE)
+    for R0, t0 in [((1 - 1e-7) * inst.R, inst.t), (inst.R, (1 - 1e-7) * inst.t)]:
+        out = fast.solve_fast(CE, starts=[(R0, t0)])
+        assert np.abs(out.R.T @ out.R - np.eye(3)).max() < 1e-12 and abs(np.linalg.norm(out.t) - 1) < 1e-12
+        assert out.cost >= ref.lower_bound
+
+
+def test_weights_whose_sum_overflows_are_rejected():
+    inst = make_instance(seed=0, num_points=30)
+    with pytest.raises(ValueError, match="overflow"):
+        solve_relative_pose(inst.f1, inst.f2, method="fast", weights=np.full(30, 1e307))
