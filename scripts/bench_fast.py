@@ -1,6 +1,7 @@
 """Benchmark of the fast certifiable path (issue 5 targets), side by side on seeded instances.
 
     .venv/bin/python scripts/bench_fast.py [--instances 200] [--sdp-instances 20] [--soundness 1000]
+                                           [--plot docs/bench_fast_timing.png]
 
 Prints: median time of `fast` at N = 10, 100, 1000, 10000 (data matrix included) against `sdp` and
 the nonmin-pose models (when installed) on the same instances; fractions certified by `fast` alone
@@ -16,6 +17,8 @@ import time
 import numpy as np
 
 from relpose_ros.bench.methods import build, nonmin_available
+from relpose_ros.bench.plots import timing_figure
+from relpose_ros.bench.sweeps import DEFAULTS
 from relpose_ros.certificate import is_certified
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem_data import data_matrix, validate_bearings
@@ -40,13 +43,14 @@ def timed(fn, *args, **kw):
     return out, time.perf_counter() - t0
 
 
-def timing(args) -> None:
+def timing(args) -> list[dict]:
     peers = build(["C2P", "C2PFast", "EssentialZhao", "EssentialGSalguero"]) if nonmin_available() else []
     if not peers:
         print("note: nonmin-pose not installed (pip install -r requirements-bench.txt); peers skipped")
     print("\n## Median wall time per solve [ms] (same seeded instances per row)")
     print("| N | fast | sdp | " + " | ".join(p.name for p in peers) + " | sdp/fast | best peer/fast |")
     print("|---|---|---|" + "---|" * len(peers) + "---|---|")
+    rows = []
     for n in (10, 100, 1000, 10000):
         insts = [make_instance(seed=s, num_points=n) for s in range(args.timing_instances)]
         solve_relative_pose(insts[0].f1, insts[0].f2, method="fast")  # warm caches
@@ -59,6 +63,9 @@ def timing(args) -> None:
         best = min((np.median(v) for v in tp.values()), default=float("nan"))
         cells = " | ".join(f"{1e3 * np.median(v):.2f}" for v in tp.values())
         print(f"| {n} | {1e3 * mf:.3f} | {1e3 * ms:.0f} | {cells} | {ms / mf:.0f}x | {best / mf:.2f}x |")
+        for name, ts_m in [("fast", tf), ("sdp", ts), *tp.items()]:
+            rows += [dict(DEFAULTS, num_points=n, method=name, time_ms=1e3 * t) for t in ts_m]
+    return rows
 
 
 def fractions(args) -> None:
@@ -110,10 +117,16 @@ def main(argv=None) -> int:
     ap.add_argument("--sdp-instances", type=int, default=20)
     ap.add_argument("--timing-instances", type=int, default=30)
     ap.add_argument("--soundness", type=int, default=200)
+    ap.add_argument("--plot", help="PNG of the timing table (time per solve vs N, log-log)")
     args = ap.parse_args(argv)
-    timing(args)
-    fractions(args)
-    soundness(args)
+    rows = timing(args)
+    if args.plot:
+        methods = list(dict.fromkeys(r["method"] for r in rows))
+        print(f"\nplot: {timing_figure(rows, methods, args.plot, dpi=96)}")
+    if args.instances > 0:
+        fractions(args)
+    if args.soundness > 0:
+        soundness(args)
     return 0
 
 
