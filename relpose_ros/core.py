@@ -35,6 +35,8 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     the 16-variable essential form, ~2 ms), "auto" (default: fast, then extra local starts, then sdp;
     res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
+    abs_tol is per unit weight: the absolute gap allowed is abs_tol x the mean positive weight (the
+    seed's 1e-9 for unit weights), so rescaling all weights rescales cost, bound and tolerance alike.
     Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
     Returns status "insufficient_data" below min_pairs (default 8) pairs.
     """
@@ -56,6 +58,7 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     if n_eff < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
         return _empty(method, n, "insufficient_data", t0,
                       f"{n_eff} pairs with positive weight < minimum {max(min_pairs, 5)}")
+    abs_tol = abs_tol * float(problem.weights[problem.weights > 0].mean())  # in the cost's units
     if method in ("fast", "auto"):  # the 27x27 seed data matrix only if the SDP fallback runs
         return _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights)
     C = data_matrix(problem)

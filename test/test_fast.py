@@ -219,3 +219,18 @@ def test_weights_whose_sum_overflows_are_rejected():
     inst = make_instance(seed=0, num_points=30)
     with pytest.raises(ValueError, match="overflow"):
         solve_relative_pose(inst.f1, inst.f2, method="fast", weights=np.full(30, 1e307))
+
+
+@pytest.mark.parametrize("method", ["fast", "sdp"])
+def test_certificate_and_labels_do_not_depend_on_the_weight_unit(method):
+    """Rescaling all weights rescales cost, bound and tolerance alike (abs_tol is per unit weight,
+    the degeneracy noise floor too): same pose, same status, bound scaled by the same factor."""
+    inst = make_instance(seed=4, num_points=20)
+    ref = solve_relative_pose(inst.f1, inst.f2, method=method)
+    assert ref.certified
+    for k in (1e-20, 1e8):
+        res = solve_relative_pose(inst.f1, inst.f2, method=method, weights=np.full(20, k))
+        assert res.status == ref.status and res.certified
+        assert rotation_angle_deg(res.R, ref.R) < 1e-6
+        assert res.lower_bound == pytest.approx(k * ref.lower_bound, rel=1e-5)
+        assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, rel=1e-7)
