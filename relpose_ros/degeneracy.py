@@ -44,7 +44,7 @@ from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, s
 from .problem_data import Problem, cost
 
 ALPHA = 1e-2  # significance of the parallax / plane tests
-PURE_ROTATION_F_CAP = 5.0  # rotation-only residual per dof at most 5x the epipolar one (see below)
+PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (99% quantile 27 at n = 8, 9.7 at n = 10)
 SIGMA_FLOOR = 1e-9  # rad: noise floor so noise-free data does not divide by zero
 MAX_MOMENT_RANK = 4
 RANK_TOL = 5e-2  # relative eigenvalue threshold on the SDP moment matrix. Measured: synthetic generic
@@ -116,10 +116,11 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
     F = _f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, float(w.mean()))
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes (27 at
-    # n = 8), which flagged 22% of the seed's sigma=2 px, N=8 instances, baselines up to 1 m. Measured
-    # (60 seeded instances each): cap 5 flags ~90% of pure rotations at N = 10 and ~11% of those hard
-    # N = 8 instances; cap 2 flagged only 60% at N = 10. A missed pure rotation returns a
-    # meaningless t, so we err towards flagging. No effect above N ~ 25 (quantile < 5).
+    # n = 8), which flagged 13% of the seed's sigma=2 px, N=8 instances. Measured (300 seeded
+    # instances each, scripts/bench_pure_rotation_flag.py): cap 10 certifies 2.7% of pure rotations
+    # at N = 10 with a (meaningless) t, cap 5 did 11.7%; generic motion flagged 1.0% at the seed
+    # default either way, 8.0% (cap 10) vs 6.7% (cap 5) at 2 px, N = 8. A missed pure rotation
+    # returns a meaningless t, so we err towards flagging.
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
     ev = small_linalg.eigvalsh(_m_of(problem, R))
     ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)

@@ -119,8 +119,8 @@ def main(argv=None) -> int:
     ap.add_argument("--soundness", type=int, default=200)
     ap.add_argument("--plot", help="PNG of the timing table (time per solve vs N, log-log)")
     args = ap.parse_args(argv)
-    rows = timing(args)
-    if args.plot:
+    rows = timing(args) if args.timing_instances > 0 else []
+    if args.plot and rows:
         methods = list(dict.fromkeys(r["method"] for r in rows))
         print(f"\nplot: {timing_figure(rows, methods, args.plot, dpi=96)}")
     if args.instances > 0:

@@ -3,8 +3,9 @@
     .venv/bin/python scripts/bench_pure_rotation_flag.py [--instances 60]
 
 Prints, per setting, the fraction of instances that solve_relative_pose(method="fast") labels
-"pure_rotation": true pure rotations (|t| = 0.5 mm at 3.5-4.5 m) should be flagged, generic motions
-(the seed's default and sigma = 2 px, N = 8, FOV 60) should not.
+"pure_rotation", and how many it certifies: true pure rotations (|t| = 0.5 mm at 3.5-4.5 m) should be
+flagged (a certified one carries a meaningless t), generic motions (the seed's default and
+sigma = 2 px, N = 8, FOV 60) should not.
 """
 import relpose_ros  # noqa: F401  (single-threaded BLAS before numpy)
 import argparse
@@ -25,9 +26,11 @@ def main(argv=None) -> int:
     ap.add_argument("--instances", type=int, default=60)
     k = ap.parse_args(argv).instances
     for name, cfg in SETTINGS.items():
-        flagged = sum(solve_relative_pose(i.f1, i.f2, method="fast").status == "pure_rotation"
-                      for i in (make_instance(s, **cfg) for s in range(k)))
-        print(f"{name:36s} flagged pure_rotation {flagged}/{k} ({100 * flagged / k:.0f}%)")
+        res = [solve_relative_pose(i.f1, i.f2, method="fast") for i in (make_instance(s, **cfg) for s in range(k))]
+        flagged = sum(r.status == "pure_rotation" for r in res)
+        cert = sum(r.certified for r in res)
+        print(f"{name:36s} flagged pure_rotation {flagged}/{k} ({100 * flagged / k:.1f}%); "
+              f"certified (with a translation) {cert}/{k} ({100 * cert / k:.1f}%)")
     return 0
 
 

@@ -101,3 +101,15 @@ def test_pure_rotation_with_outliers_never_certified_fast(robust):
         res = solve_relative_pose(inst.f1, inst.f2, method="fast", robust=robust)
         assert res.status == "pure_rotation" and not res.certified
         assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+def test_small_n_pure_rotation_rarely_certified_with_a_translation():
+    """N = 10, |t| = 0.5 mm at ~4 m: at most 2 of 40 seeded pure rotations may come back certified
+    (meaningless t; 1 with the F cap of 10, 7 with the earlier cap of 5), while generic seed-default
+    motion is flagged at most twice in 40 (1 measured)."""
+    pure = dict(num_points=10, translation=0.0005, min_depth=3.5, max_depth=4.5)
+    certified = sum(solve_relative_pose(i.f1, i.f2, method="fast").certified
+                    for i in (make_instance(s, **pure) for s in range(40)))
+    flagged = sum(solve_relative_pose(i.f1, i.f2, method="fast").status == "pure_rotation"
+                  for i in (make_instance(s, num_points=10) for s in range(40)))
+    assert certified <= 2 and flagged <= 2
