@@ -32,7 +32,7 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
 
     method: "sdp" (the seed's certified relaxation), "fast" (local solve + dual certificate of
-    the 16-variable essential form, ~2 ms), "auto" (default: fast, then extra local starts, then sdp;
+    the 16-variable essential form, ~0.7 ms at N = 100), "auto" (default: fast, then extra local starts, then sdp;
     res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
     abs_tol is per unit weight: the absolute gap allowed is abs_tol x the mean positive weight (the
