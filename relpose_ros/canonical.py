@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import tangent_basis
+
 
 def frame(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(U, V) with U e3 = t and U V^T = R (U, V rotations)."""
-    x, y, z = t
-    b1 = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])
-    b1 /= np.sqrt(b1 @ b1)
-    b2 = np.array([y * b1[2] - z * b1[1], z * b1[0] - x * b1[2], x * b1[1] - y * b1[0]])  # t x b1
+    """(U, V) with U e3 = t and U V^T = R (U, V rotations): U = [b1, t x b1, t]."""
     U = np.empty((3, 3))
-    U[:, 0], U[:, 1], U[:, 2] = b1, b2, t
+    U[:, :2] = tangent_basis(t)
+    U[:, 2] = t
     return U, R.T @ U
 
 

@@ -17,18 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import skew
+from .geometry import skew, tangent_basis
 
 UNOBSERVABLE_VARIANCE = 1.0e4  # m² in units of |t| = 1: "unknown", yet keeps the matrix well conditioned
 _EIG_RTOL = 1e-12
-
-
-def tangent_basis(t: np.ndarray) -> np.ndarray:
-    """(3, 2) orthonormal basis of the plane orthogonal to the unit vector t."""
-    a = np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0])
-    b1 = np.cross(t, a)
-    b1 /= np.linalg.norm(b1)
-    return np.stack([b1, np.cross(t, b1)], axis=1)
 
 
 def epipolar_jacobian(f1, f2, R, t) -> tuple[np.ndarray, np.ndarray]:

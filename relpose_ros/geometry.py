@@ -15,6 +15,16 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def tangent_basis(t: np.ndarray) -> np.ndarray:
+    """(3, 2) orthonormal basis [b1, t x b1] of the plane orthogonal to the unit vector t
+    (b1 = t x e1, or t x e2 when t is near e1)."""
+    x, y, z = t
+    b1 = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])
+    b1 /= np.sqrt(b1 @ b1)
+    b2 = np.array([y * b1[2] - z * b1[1], z * b1[0] - x * b1[2], x * b1[1] - y * b1[0]])
+    return np.stack([b1, b2], axis=1)
+
+
 def project_so3(M: np.ndarray) -> np.ndarray:
     """Closest rotation to M in Frobenius norm (SVD with det fix)."""
     U, _, Vt = small_linalg.svd(M)

@@ -10,7 +10,7 @@ import scipy.optimize
 
 from . import small_linalg
 from .canonical import frame, to_canonical
-from .geometry import cheirality_count, exp_so3, project_so3, skew
+from .geometry import cheirality_count, exp_so3, project_so3, skew, tangent_basis
 from .problem_data import Problem
 
 
@@ -98,15 +98,6 @@ def eigensolver(C: np.ndarray, R0: np.ndarray, max_iter: int = 200) -> tuple[np.
 
 
 # ---------------------------------------------------------------------------- joint Riemannian LM
-def _tangent_basis(t: np.ndarray) -> np.ndarray:
-    """Orthonormal basis (3x2) of the tangent plane of S^2 at t."""
-    x, y, z = t
-    b1 = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])  # t x e1 or e2 x t
-    b1 /= np.sqrt(b1 @ b1)
-    b2 = np.array([y * b1[2] - z * b1[1], z * b1[0] - x * b1[2], x * b1[1] - y * b1[0]])
-    return np.stack([b1, b2], axis=1)
-
-
 def _seed_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = True):
     """x = t (x) vec(R) (seed eq. 6) and d x / d(omega, delta) (27 x 5), R <- R exp(omega),
     t <- t + B delta."""
@@ -132,7 +123,7 @@ def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
     f = x @ Cs @ x
     mu = 1e-6
     for it in range(max_iter):
-        B = _tangent_basis(t)
+        B = tangent_basis(t)
         x, J = param(R, t, B)
         g = J.T @ (Cs @ x)
         if np.linalg.norm(g) <= grad_tol * max(1.0, np.sqrt(max(f, 0.0))):  # f may round below 0

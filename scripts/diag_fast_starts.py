@@ -174,6 +174,15 @@ def run_lms(CE, starts, fs, k):
     return oks[1] if len(oks) > 1 else False, any(oks)
 
 
+def sdp_certified(setting: str, args):
+    """(f_sdp, problem) for the seeds of args whose SDP optimum is certified."""
+    for s in range(args.first_seed, args.first_seed + args.instances):
+        certified, f_sdp = sdp_optimum(setting, s, args.cache)
+        if certified:
+            inst = make_instance(seed=s, **SETTINGS[setting])
+            yield f_sdp, validate_bearings(inst.f1, inst.f2)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--instances", type=int, default=200)
@@ -189,16 +198,11 @@ def main() -> None:
         anyok = {k: 0 for k in names}
         extra = {k: [] for k in names}
         n_cert = 0
-        for s in range(args.first_seed, args.first_seed + args.instances):
-            certified, f_sdp = sdp_optimum(setting, s, args.cache)
-            if not certified:
-                continue
+        for f_sdp, p in sdp_certified(setting, args):
             n_cert += 1
-            inst = make_instance(seed=s, **SETTINGS[setting])
-            p = validate_bearings(inst.f1, inst.f2)
             CE = essential_data_matrix(p.f1, p.f2, p.weights)
+            fs = f_sdp / np.trace(CE)
             CE = CE / np.trace(CE)
-            fs = f_sdp / np.trace(essential_data_matrix(p.f1, p.f2, p.weights))
             t0 = time.perf_counter()
             lin_ok = run_lms(CE, g_linear(CE, p), fs, 1)[0]
             t_base = time.perf_counter() - t0
@@ -244,13 +248,8 @@ def certify(setting: str, args) -> None:
         "linear, then essential_starts() on failure": None,
     }
     n_cert, ok, times = 0, {k: 0 for k in policies}, {k: [] for k in policies}
-    for s in range(args.first_seed, args.first_seed + args.instances):
-        certified, _ = sdp_optimum(setting, s, args.cache)
-        if not certified:
-            continue
+    for _, p in sdp_certified(setting, args):
         n_cert += 1
-        inst = make_instance(seed=s, **SETTINGS[setting])
-        p = validate_bearings(inst.f1, inst.f2)
         for name, pol in policies.items():
             t0 = time.perf_counter()
             CE = essential_data_matrix(p.f1, p.f2, p.weights)
