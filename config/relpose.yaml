@@ -5,7 +5,7 @@
     method: auto              # auto | sdp | 8pt | 8pt+eig (| fast when available)
     robust: ransac            # none | ransac | gnc (ransac: LO-MSAC consensus, then the certified solve on it)
     min_pairs: 8              # fewer pairs -> ERROR diagnostic, no pose
-    abs_tol: 1.0e-09          # certified iff gap <= max(abs_tol, rel_tol * cost)
+    abs_tol: 1.0e-09          # certified iff gap <= max(abs_tol x smallest weight, rel_tol * cost); <= 1e-6
     rel_tol: 1.0e-06
     queue_size: 1             # read-only; 1 = keep only the newest input, drops counted
     qos_depth: 10             # read-only; reliable keep-last depth of the matches subscription (outputs >= 100)

@@ -23,7 +23,7 @@ from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_mat
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
 DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
-                   "num_pairs", "solve_time_ms", "queue_dropped", "stamp")
+                   "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp")
 _LEVELS = {"certified": OK, "uncertified": WARN, "pure_rotation": WARN, "ambiguous": WARN,
            "insufficient_data": ERROR, "invalid_input": ERROR, "solver_failure": ERROR}
 
@@ -132,9 +132,15 @@ def diagnostic_from_result(res, node_name: str, *, stamp: Time | None = None,
     values = {"certified": "true" if res.certified else "false", "cost": _num(res.cost),
               "lower_bound": _num(res.lower_bound), "gap": _num(res.gap),
               "relative_gap": _num(res.relative_gap), "status": res.status, "method": res.method,
-              "num_pairs": str(res.num_pairs), "solve_time_ms": _num(res.solve_time_s * 1e3),
+              "num_pairs": str(res.num_pairs), "num_inliers": str(_num_inliers(res)),
+              "solve_time_ms": _num(res.solve_time_s * 1e3),
               "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp)}
     return _status(node_name, level_for_status(res.status), _message(res), values)
+
+
+def _num_inliers(res) -> int:
+    """Pairs the pose and its certificate refer to: the robust consensus set, else all pairs."""
+    return res.num_pairs if res.inliers is None else int(np.count_nonzero(res.inliers))
 
 
 def diagnostic_error(node_name: str, reason: str, *, status: str = "invalid_input",
@@ -143,7 +149,7 @@ def diagnostic_error(node_name: str, reason: str, *, status: str = "invalid_inpu
     """ERROR DiagnosticStatus for input that was rejected or a solve that raised; message = reason."""
     values = {k: "nan" for k in DIAGNOSTIC_KEYS}
     values.update(certified="false", status=status, method=method, num_pairs=str(num_pairs),
-                  queue_dropped=str(queue_dropped), stamp=stamp_str(stamp))
+                  num_inliers="0", queue_dropped=str(queue_dropped), stamp=stamp_str(stamp))
     return _status(node_name, ERROR, f"{status}: {reason}", values)
 
 

@@ -3,7 +3,7 @@
     res = solve_relative_pose(f1, f2, method="sdp")
     res.R, res.t            # camera 2 in camera 1: X1 = R X2 + s t, s > 0, |t| = 1
     res.certified, res.gap  # certified only from a recomputable lower bound
-    verify_certificate(f1, f2, res) == res.lower_bound
+    verify_certificate(f1, f2, res)  # == res.lower_bound up to rounding (~1e-14 of the cost's scale)
 """
 from __future__ import annotations
 
@@ -16,14 +16,14 @@ from .degeneracy import apply as apply_degeneracy
 from .fast import solve_fast, verify_essential
 from .geometry import cheirality_counts, reflect_about, symmetric_candidates
 from .local_solvers import eigensolver, eight_point
-from .problem_data import (MIN_PAIRS, cost, cost_direct, data_matrix, objective_matrix,
-                           validate_bearings)
+from .problem_data import MIN_PAIRS, cost_direct, data_matrix, objective_matrix, validate_bearings
 from .result import RelPoseResult
 from .seed_pipeline import Certified, solve_seed_sdp
 
 METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
 DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
 DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
+MAX_ABS_TOL = 1e-6  # per unit weight; looser would certify poses far above the optimum at low cost
 
 
 def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None, *,
@@ -35,8 +35,9 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     the 16-variable essential form, ~0.7 ms at N = 100), "auto" (default: fast, then extra local starts, then sdp;
     res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
-    abs_tol is per unit weight: the absolute gap allowed is abs_tol x the mean positive weight (the
-    seed's 1e-9 for unit weights), so rescaling all weights rescales cost, bound and tolerance alike.
+    abs_tol is per unit weight: the absolute gap allowed is abs_tol x the smallest positive weight
+    (the seed's 1e-9 for unit weights), so rescaling all weights rescales cost, bound and tolerance
+    alike, and a few heavy weights cannot loosen it. abs_tol <= 1e-6, rel_tol <= 1e-3.
     Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
     Returns status "insufficient_data" below min_pairs (default 8) pairs.
     """
@@ -45,8 +46,8 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
     if robust not in (None, "ransac", "gnc"):
         raise ValueError(f"unknown robust mode {robust!r}; expected None, 'ransac' or 'gnc'")
-    if not 0 < rel_tol <= 1e-3 or abs_tol < 0:
-        raise ValueError("rel_tol must be in (0, 1e-3] and abs_tol >= 0")
+    if not 0 < rel_tol <= 1e-3 or not 0 <= abs_tol <= MAX_ABS_TOL:
+        raise ValueError(f"rel_tol must be in (0, 1e-3] and abs_tol in [0, {MAX_ABS_TOL:g}]")
     problem = validate_bearings(f1, f2, weights)
     if robust is not None:  # issue 7: consensus (relpose_ros.robust), then this solver on it
         from .robust import run as run_robust
@@ -58,7 +59,7 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     if n_eff < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
         return _empty(method, n, "insufficient_data", t0,
                       f"{n_eff} pairs with positive weight < minimum {max(min_pairs, 5)}")
-    abs_tol = abs_tol * float(problem.weights[problem.weights > 0].mean())  # in the cost's units
+    abs_tol = abs_tol * problem.weight_unit  # in the cost's units
     if method in ("fast", "auto"):  # the 27x27 seed data matrix only if the SDP fallback runs
         return _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights)
     C = data_matrix(problem)
@@ -102,12 +103,13 @@ def _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights):
     w = _w(weights, problem)
     out = solve_fast(CE, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
     res = _result(problem, None, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)
-    if method == "fast" or _settled(res):
+    tight = (min(abs_tol, DEFAULT_ABS_TOL * problem.weight_unit), min(rel_tol, DEFAULT_REL_TOL))
+    if method == "fast" or _settled(res, *tight):
         return res
     starts = _extra_starts(problem, out.R, out.t)
     out2 = solve_fast(CE, starts=starts, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
     res2 = _result(problem, None, out2.R, out2.t, out2, "fast+starts", t0, abs_tol, rel_tol)
-    if _settled(res2):
+    if _settled(res2, *tight):
         return res2
     C = data_matrix(problem)
     try:
@@ -118,10 +120,13 @@ def _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights):
     return _result(problem, C, sdp.R, sdp.t, sdp, "sdp", t0, abs_tol, rel_tol)
 
 
-def _settled(res) -> bool:
-    """Certified, or degenerate at a certified optimum (a degenerate label on an uncertified local
-    minimum is not final: a better minimum may be found)."""
-    return res.certified or bool(res.info.get("optimum_certified"))
+def _settled(res, abs_tol: float, rel_tol: float) -> bool:
+    """Certified, or degenerate at an optimum certified at the default tolerances or tighter (a
+    degenerate label on an uncertified local minimum is not final: a better minimum may be found;
+    a loose user tolerance must not stop the search there either)."""
+    if res.certified:
+        return True
+    return bool(res.info.get("optimum_certified")) and is_certified(res.cost, res.lower_bound, abs_tol, rel_tol)
 
 
 def _extra_starts(problem, R, t, n_random: int = 4):
@@ -149,7 +154,7 @@ def _disambiguate(problem, R, t):
 def _result(problem, C, R, t, cert: Certified | None, method, t0, abs_tol=DEFAULT_ABS_TOL,
             rel_tol=DEFAULT_REL_TOL) -> RelPoseResult:
     cands, (R, t), n_front = _disambiguate(problem, R, t)
-    f = cost(C, R, t) if C is not None else cost_direct(problem, R, t)
+    f = cost_direct(problem, R, t)  # from the bearings: no cancellation in a quadratic form
     info = {"cheirality_inliers": n_front}
     if cert is None:
         return apply_degeneracy(problem, C, RelPoseResult(

@@ -100,11 +100,11 @@ def f_quantile(p: float, d1: int, d2: int) -> float:
     return float(scipy.stats.f.ppf(p, d1, d2))
 
 
-def _f_ratio(s_model: float, dof_model: float, s_epi: float, dof_epi: float, w_mean: float) -> float:
-    """Per-dof ratio of two weighted costs; the noise floor is per unit weight (w_mean: mean weight)."""
+def _f_ratio(s_model: float, dof_model: float, s_epi: float, dof_epi: float, w_unit: float) -> float:
+    """Per-dof ratio of two weighted costs; the noise floor is per unit weight (Problem.weight_unit)."""
     if dof_model <= 0 or dof_epi <= 0:
         return float("nan")
-    return (s_model / dof_model) / max(s_epi / dof_epi, w_mean * SIGMA_FLOOR**2)
+    return (s_model / dof_model) / max(s_epi / dof_epi, w_unit * SIGMA_FLOOR**2)
 
 
 def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
@@ -114,7 +114,7 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     R_o = kabsch(f1, f2, w)
     s_rot = float(w @ rotation_residual_sq(f1, f2, R_o))
     s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
-    F = _f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, float(w.mean()))
+    F = _f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes (27 at
     # n = 8), which flagged 13% of the seed's sigma=2 px, N=8 instances. Measured (300 seeded
     # instances each, scripts/bench_pure_rotation_flag.py): cap 10 certifies 2.7% of pure rotations
@@ -161,7 +161,7 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
     if n < 9:
         return {"planar": False}
     H = homography_dlt(problem.essential_data)
-    F = _f_ratio(homography_cost(f1, f2, w, H), 2.0 * (2 * n - 8), s_epi, n - 5, float(w.mean()))
+    F = _f_ratio(homography_cost(f1, f2, w, H), 2.0 * (2 * n - 8), s_epi, n - 5, problem.weight_unit)
     q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
     return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
 

@@ -14,6 +14,7 @@ import numpy as np
 from .geometry import cross_rows
 
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
+WEIGHT_RANGE = (1e-100, 1e100)  # outside it, squares in norms and the noise floor under-/overflow
 N_Z = 40
 HOMOG = 0  # index of the homogeneous entry of z~
 
@@ -35,6 +36,13 @@ class Problem:
     f1: np.ndarray
     f2: np.ndarray
     weights: np.ndarray
+
+    @property
+    def weight_unit(self) -> float:
+        """The smallest positive weight (1 if none): the unit of abs_tol and of the degeneracy
+        tests' noise floor. Rescaling all weights rescales it; no heavy weight can loosen it."""
+        pos = self.weights[self.weights > 0]
+        return float(pos.min()) if pos.size else 1.0
 
     @property
     def num_pairs(self) -> int:
@@ -74,10 +82,10 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
             raise ValueError(f"weights has length {w.shape[0]}, expected {f1.shape[0]}")
         if not np.all(np.isfinite(w)) or np.any(w < 0):
             raise ValueError("weights must be finite and non-negative")
-        with np.errstate(over="ignore"):
-            total = w.sum()
-        if not np.isfinite(total):
-            raise ValueError("weights too large: their sum overflows (rescale them)")
+        pos = w[w > 0]
+        if pos.size and (pos.min() < WEIGHT_RANGE[0] or pos.max() > WEIGHT_RANGE[1]):
+            raise ValueError(f"positive weights must lie in [{WEIGHT_RANGE[0]:g}, {WEIGHT_RANGE[1]:g}] "
+                             f"(got {pos.min():.3g} .. {pos.max():.3g}; rescale them)")
     return Problem(f1 / n1[:, None], f2 / n2[:, None], w)
 
 

@@ -449,3 +449,37 @@ def test_garbage_solver_output_never_gives_false_certificate(monkeypatch):
         assert lb == pytest.approx(res.lower_bound, rel=0, abs=1e-12)
     if res.certified:
         assert res.gap <= tolerance(res.cost)
+
+
+@pytest.mark.parametrize("method", ["fast", "auto"])
+def test_one_heavy_weight_does_not_loosen_the_certificate(method):
+    """Review finding: with abs_tol per *mean* weight, one pair at 1e6 among seven at 1 allowed a gap
+    of 1.25e-4 (38x the optimal cost) and certified a pose 24% above the best local minimum. The
+    unit is now the smallest positive weight: certified implies within 1e-9 (unit weight) of any
+    feasible cost we can find."""
+    from relpose_ros.local_solvers import refine_lm_essential
+    from relpose_ros.problem_data import validate_bearings
+
+    inst = make_instance(seed=4, num_points=8, sigma_px=2.0, fov_deg=60)
+    w = np.ones(8)
+    w[0] = 1e6
+    res = solve_relative_pose(inst.f1, inst.f2, method=method, weights=w)
+    problem = validate_bearings(inst.f1, inst.f2, w)
+    rng = np.random.default_rng(0)
+    best = np.inf
+    for R0 in Rotation.random(40, random_state=1).as_matrix():
+        t0 = rng.normal(size=3)
+        R, t, _ = refine_lm_essential(problem.essential_data, R0, t0 / np.linalg.norm(t0))
+        best = min(best, cost_direct(problem, R, t))
+    assert best < 2.7e-6  # the better minimum the review found (2.63e-6) is reachable
+    if res.certified:
+        assert res.cost <= best + max(DEFAULT_ABS_TOL, DEFAULT_REL_TOL * best)
+    assert res.gap is None or res.certified == (res.gap <= max(DEFAULT_ABS_TOL, DEFAULT_REL_TOL * res.cost))
+
+
+def test_abs_tol_above_its_cap_is_rejected():
+    inst = make_instance(seed=0, num_points=20)
+    with pytest.raises(ValueError, match="abs_tol"):
+        solve_relative_pose(inst.f1, inst.f2, abs_tol=1e-3)
+    with pytest.raises(ValueError, match="abs_tol"):
+        solve_relative_pose(inst.f1, inst.f2, abs_tol=float("inf"))

@@ -215,10 +215,15 @@ def test_start_off_the_manifold_is_projected_before_certifying():
         assert out.cost >= ref.lower_bound
 
 
-def test_weights_whose_sum_overflows_are_rejected():
+@pytest.mark.parametrize("w", [1e307, 1e120, 1e-320, 1e-200])
+def test_weights_outside_the_numeric_range_are_rejected(w):
+    """Huge weights overflow the data matrices; subnormal ones underflowed the noise floor
+    (ZeroDivisionError) and the SDP's scaling: a clear ValueError instead."""
     inst = make_instance(seed=0, num_points=30)
-    with pytest.raises(ValueError, match="overflow"):
-        solve_relative_pose(inst.f1, inst.f2, method="fast", weights=np.full(30, 1e307))
+    weights = np.ones(30)
+    weights[3] = w
+    with pytest.raises(ValueError, match="positive weights must lie in"):
+        solve_relative_pose(inst.f1, inst.f2, method="fast", weights=weights)
 
 
 @pytest.mark.parametrize("method", ["fast", "sdp"])

@@ -183,7 +183,12 @@ def test_diagnostic_from_result(result):
     assert float(v["gap"]) == 1e-12 and float(v["cost"]) == res.cost
     assert float(v["relative_gap"]) == pytest.approx(1e-12 / res.cost)
     assert v["num_pairs"] == "100" and v["queue_dropped"] == "3" and v["stamp"] == "1.000000005"
+    assert v["num_inliers"] == "100"  # no robust mode: the certificate refers to every pair
     assert float(v["solve_time_ms"]) >= 0
+    mask = np.zeros(100, bool)
+    mask[:60] = True
+    v = diagnostic_values(diagnostic_from_result(dataclasses.replace(res, inliers=mask), "relpose"))
+    assert v["num_pairs"] == "100" and v["num_inliers"] == "60"
 
 
 def test_diagnostic_uncertified_has_nan_bounds(result):
@@ -198,3 +203,4 @@ def test_diagnostic_error():
     assert [kv.key for kv in st.values] == list(DIAGNOSTIC_KEYS)
     v = diagnostic_values(st)
     assert v["status"] == "invalid_input" and v["certified"] == "false" and v["num_pairs"] == "20"
+    assert v["num_inliers"] == "0"
