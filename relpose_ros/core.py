@@ -70,7 +70,8 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
         R, t = eigensolver(C, R8)
         return _result(problem, C, R, t, None, method, t0)
     try:
-        out = solve_seed_sdp(C, extra_starts=symmetric_candidates(R8, t8), weights=_w(weights, problem),
+        out = solve_seed_sdp(C, problem.essential_data, extra_starts=symmetric_candidates(R8, t8),
+                             weights=_w(weights, problem),
                              abs_tol=abs_tol, rel_tol=rel_tol)
     except Exception as exc:  # Clarabel numerical failure: report, never certify
         res = _result(problem, C, R8, t8, None, method, t0)
@@ -113,7 +114,7 @@ def _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights):
         return res2
     C = data_matrix(problem)
     try:
-        sdp = solve_seed_sdp(C, extra_starts=[(out2.R, out2.t), (out.R, out.t)], weights=w,
+        sdp = solve_seed_sdp(C, CE, extra_starts=[(out2.R, out2.t), (out.R, out.t)], weights=w,
                              abs_tol=abs_tol, rel_tol=rel_tol)
     except Exception as exc:  # keep the best local answer, uncertified
         return _replace(res2, info=dict(res2.info, sdp_error=repr(exc)))

@@ -41,7 +41,7 @@ import scipy.stats
 from . import small_linalg
 from .fast_certificate import NULL_TOL  # the threshold of certificate_null_dim too
 from .geometry import cheirality_count, project_so3, rotation_angle_deg, skew, symmetric_candidates
-from .problem_data import Problem, cost
+from .problem_data import Problem, cost_direct
 
 ALPHA = 1e-2  # significance of the parallax / plane tests
 PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (99% quantile 27 at n = 8, 9.7 at n = 10)
@@ -166,14 +166,14 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
     return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
 
 
-def second_minimum(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, H: np.ndarray,
+def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray,
                    alpha: float = ALPHA) -> dict:
     """Refine the homography decompositions; report a distinct physically valid near-tie."""
     import cv2
 
-    from .local_solvers import refine_lm
+    from .local_solvers import refine_lm_essential
 
-    f0 = cost(C, R, t)
+    f0 = cost_direct(problem, R, t)
     n = problem.num_pairs
     front0 = cheirality_count(problem.f1, problem.f2, R, t)
     tol = f0 * f_quantile(1 - alpha, n - 5, n - 5) + 1e-15
@@ -183,10 +183,10 @@ def second_minimum(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray
         th = th.ravel()
         if np.linalg.norm(th) < 1e-12:
             continue
-        R2, t2, _ = refine_lm(C, project_so3(Rh), th / np.linalg.norm(th))  # X1 = Rh X2 + th d
+        R2, t2, _ = refine_lm_essential(problem.essential_data, Rh, th)  # X1 = Rh X2 + th d
         if min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t)) < 1.0:
             continue  # the same minimum (or one of its symmetric copies)
-        f2c = cost(C, R2, t2)
+        f2c = cost_direct(problem, R2, t2)
         front = max(cheirality_count(problem.f1, problem.f2, Rk, tk)
                     for Rk, tk in symmetric_candidates(R2, t2))
         if f2c <= tol and front >= 0.9 * front0 and (best is None or f2c < best[0]):
@@ -216,7 +216,7 @@ def classify(problem: Problem, C: np.ndarray, R: np.ndarray, t: np.ndarray, mome
     pl = planar_test(problem, par["epipolar_sampson_cost"], alpha)
     info.update({k: v for k, v in pl.items() if k != "H"})
     if pl["planar"]:
-        sm = second_minimum(problem, _seed_data(problem, C), R, t, pl["H"], alpha)
+        sm = second_minimum(problem, R, t, pl["H"], alpha)
         info.update(sm)
         if sm["ambiguous"]:
             info["degeneracy"] = "planar scene: second physically valid global minimum"
@@ -305,7 +305,7 @@ def apply(problem: Problem, C: np.ndarray | None, res):
         return dataclasses.replace(res, info=info)
     if d.status == "ambiguous":
         return dataclasses.replace(res, certified=False, status="ambiguous", info=info)
-    f = cost(_seed_data(problem, C), d.R, d.t)
+    f = cost_direct(problem, d.R, d.t)
     gap = None if res.lower_bound is None else f - res.lower_bound
     return dataclasses.replace(res, R=d.R, t=d.t, cost=f, gap=gap, certified=False,
                                status="pure_rotation", candidates=tuple(symmetric_candidates(d.R, d.t)),

@@ -1,5 +1,6 @@
-"""Local solvers for the same objective: the seed's baselines 8pt and 8pt+eig, and a Riemannian
-Levenberg-Marquardt on SO(3) x S^2 that works on the aggregated 27x27 data matrix C (O(1) per step).
+"""Local solvers for the same objective: the seed's baselines 8pt and 8pt+eig, and the one
+Riemannian Levenberg-Marquardt on SO(3) x S^2 (refine_lm_essential: the 9x9 essential data matrix
+C_E, O(1) per step), used by the fast path, the SDP path's polish and the planar second-minimum test.
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import scipy.optimize
 
 from . import small_linalg
 from .canonical import frame, to_canonical
-from .geometry import cheirality_count, exp_so3, project_so3, skew, tangent_basis
+from .geometry import cheirality_count, exp_so3, project_so3, skew
 from .problem_data import Problem
 
 
@@ -97,59 +98,10 @@ def eigensolver(C: np.ndarray, R0: np.ndarray, max_iter: int = 200) -> tuple[np.
     return R, min_eig_translation(C, R)[1]
 
 
-# ---------------------------------------------------------------------------- joint Riemannian LM
-def _seed_param(R: np.ndarray, t: np.ndarray, B: np.ndarray, with_jac: bool = True):
-    """x = t (x) vec(R) (seed eq. 6) and d x / d(omega, delta) (27 x 5), R <- R exp(omega),
-    t <- t + B delta."""
-    r = R.reshape(-1, order="F")
-    x = np.kron(t, r)
-    if not with_jac:
-        return x, None
-    cols = [np.kron(t, (R @ skew(e)).reshape(-1, order="F")) for e in np.eye(3)]
-    cols += [np.kron(B[:, j], r) for j in range(2)]
-    return x, np.stack(cols, axis=1)
-
-
+# ---------------------------------------------------------------------------- LM in the canonical frame
 _GEN = np.stack([skew(k) for k in np.eye(3)])  # [e_k]x, the so(3) generators
 
 
-def refine_lm(C: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
-              grad_tol: float = 1e-15, param=_seed_param) -> tuple[np.ndarray, np.ndarray, int]:
-    """Gauss-Newton / Levenberg-Marquardt on SO(3) x S^2 for f = x(R, t)^T C x(R, t), with C the
-    seed's 27x27 data matrix (param=_seed_param); O(1) per iteration. Returns (R, t, iterations)."""
-    scale = max(np.trace(C), 1e-300)
-    Cs = C / scale
-    x, _ = param(R, t, None, False)
-    f = x @ Cs @ x
-    mu = 1e-6
-    for it in range(max_iter):
-        B = tangent_basis(t)
-        x, J = param(R, t, B)
-        g = J.T @ (Cs @ x)
-        if np.linalg.norm(g) <= grad_tol * max(1.0, np.sqrt(max(f, 0.0))):  # f may round below 0
-            return project_so3(R), t, it
-        H = J.T @ Cs @ J
-        while True:
-            step = -np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-12), g)
-            R_new = R @ exp_so3(step[:3])
-            t_new = t + B @ step[3:]
-            t_new /= np.linalg.norm(t_new)
-            x_new, _ = param(R_new, t_new, None, False)
-            f_new = x_new @ Cs @ x_new
-            if f_new <= f or mu > 1e8:
-                break
-            mu *= 10.0
-        if f_new > f:
-            return project_so3(R), t, it
-        done = f - f_new <= 1e-16 * max(f, 1e-300) and np.linalg.norm(step) < 1e-12
-        R, t, f = R_new, t_new, f_new  # exp_so3 keeps R orthonormal; projected once at the end
-        mu = max(mu / 10.0, 1e-12)
-        if done:
-            return project_so3(R), t, it + 1
-    return project_so3(R), t, max_iter
-
-
-# ---------------------------------------------------------------------------- LM in the canonical frame
 def _vec(M: np.ndarray) -> np.ndarray:
     return M.T.reshape(-1)  # column-major
 

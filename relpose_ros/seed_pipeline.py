@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .certificate import Certificate, bound_from_multipliers, polish_multipliers
-from .local_solvers import refine_lm
-from .problem_data import cost, objective_matrix
+from .local_solvers import refine_lm_essential
+from .problem_data import Problem, cost, data_matrix, objective_matrix
 from .recovery import candidates_from_moment
 from .sdp import solve_relaxation
 
@@ -61,9 +61,15 @@ def _retry_factors(C: np.ndarray) -> tuple[float, ...]:
     return (1.0, float(np.trace(C) / max(np.linalg.eigvalsh(C)[-1], 1e-300)), 100.0)
 
 
-def solve_seed_sdp(C: np.ndarray, extra_starts=(), weights=None, tol: float = 1e-11,
+def seed_inputs(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """(C, C_E): the 27x27 and 9x9 data matrices of a problem, as solve_seed_sdp takes them."""
+    return data_matrix(problem), problem.essential_data
+
+
+def solve_seed_sdp(C: np.ndarray, CE: np.ndarray, extra_starts=(), weights=None, tol: float = 1e-11,
                    abs_tol: float = 1e-9, rel_tol: float = 1e-6) -> Certified:
     """Seed Alg. 1: SDP, recovery of candidates (plus extra_starts), LM refinement, certificate.
+    C: the seed's 27x27 data matrix; CE: the same data as the 9x9 essential data matrix (the LM's).
     A return whose bound does not certify is retried with other objective scalings; the tightest
     valid bound is kept."""
     s = data_scale(C)
@@ -72,7 +78,7 @@ def solve_seed_sdp(C: np.ndarray, extra_starts=(), weights=None, tol: float = 1e
         sol = solve_relaxation(objective_matrix(C) * (s * k), tol=tol)
         cands = candidates_from_moment(sol.Z) + list(extra_starts)
         R, t = best_candidate(C, cands)
-        R, t, _ = refine_lm(C, R, t)
+        R, t, _ = refine_lm_essential(CE, R, t, grad_tol=1e-15)  # tighter than the fast path: the SDP costs 0.4 s
         out = certify_multipliers(C, R, t, [(sol.rho / k, sol.lam / k)], weights)
         ev = np.linalg.eigvalsh(sol.Z)[::-1]
         info = {"sdp_status": sol.status, "sdp_iterations": sol.iterations,

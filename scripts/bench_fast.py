@@ -22,7 +22,7 @@ from relpose_ros.bench.sweeps import DEFAULTS
 from relpose_ros.certificate import is_certified
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem_data import data_matrix, validate_bearings
-from relpose_ros.seed_pipeline import solve_seed_sdp
+from relpose_ros.seed_pipeline import seed_inputs, solve_seed_sdp
 from relpose_ros.synthetic import make_instance
 
 SETTINGS = {"seed default (0.5 px, N=10, FOV 100)": {},
@@ -102,7 +102,7 @@ def soundness(args) -> None:
         inst = make_instance(seed=10_000 + s, **cfg)
         res = solve_relative_pose(inst.f1, inst.f2, method="fast")
         if res.certificate is not None and res.gap is not None and is_certified(res.cost, res.lower_bound, 1e-9, 1e-6):
-            ref = solve_seed_sdp(data_matrix(validate_bearings(inst.f1, inst.f2)))
+            ref = solve_seed_sdp(*seed_inputs(validate_bearings(inst.f1, inst.f2)))
             if is_certified(ref.cost, ref.lower_bound, 1e-9, 1e-6):
                 checked += 1
                 false_cert += res.cost > ref.cost + max(1e-9, 1e-6 * ref.cost)

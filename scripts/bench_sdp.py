@@ -50,7 +50,7 @@ import numpy as np  # noqa: E402
 from relpose_ros.constraints import independent_constraints
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.geometry import symmetric_candidates
-from relpose_ros.local_solvers import eight_point, refine_lm
+from relpose_ros.local_solvers import eight_point, refine_lm_essential
 from relpose_ros.problem_data import data_matrix, objective_matrix, validate_bearings
 from relpose_ros.recovery import candidates_from_moment
 from relpose_ros.sdp import _settings, solve_relaxation
@@ -73,7 +73,7 @@ def ours(f1, f2):
     extra = symmetric_candidates(*eight_point(problem))
     cands = candidates_from_moment(sol.Z) + list(extra)
     R, t = best_candidate(C, cands)
-    R, t, _ = refine_lm(C, R, t)
+    R, t, _ = refine_lm_essential(problem.essential_data, R, t)
     out = certify_multipliers(C, R, t, [(sol.rho, sol.lam)])
     np.linalg.eigvalsh(sol.Z)  # seed_pipeline's moment-rank info
     t3 = time.perf_counter()

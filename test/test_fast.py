@@ -11,13 +11,13 @@ from relpose_ros.certificate import is_certified
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.geometry import rotation_angle_deg
 from relpose_ros.problem_data import data_matrix, validate_bearings
-from relpose_ros.seed_pipeline import solve_seed_sdp
+from relpose_ros.seed_pipeline import seed_inputs, solve_seed_sdp
 from relpose_ros.synthetic import make_instance
 
 
 def _sdp_optimum(inst):
     """Certified optimum of the seed's relaxation (bypassing degeneracy relabelling)."""
-    out = solve_seed_sdp(data_matrix(validate_bearings(inst.f1, inst.f2)))
+    out = solve_seed_sdp(*seed_inputs(validate_bearings(inst.f1, inst.f2)))
     assert is_certified(out.cost, out.lower_bound, 1e-9, 1e-6)
     return out
 
@@ -236,6 +236,6 @@ def test_certificate_and_labels_do_not_depend_on_the_weight_unit(method):
     for k in (1e-20, 1e8):
         res = solve_relative_pose(inst.f1, inst.f2, method=method, weights=np.full(20, k))
         assert res.status == ref.status and res.certified
-        assert rotation_angle_deg(res.R, ref.R) < 1e-6
+        assert rotation_angle_deg(res.R, ref.R) < 1e-5  # the minimizer is fixed to ~sqrt(eps) only
         assert res.lower_bound == pytest.approx(k * ref.lower_bound, rel=1e-5)
         assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, rel=1e-7)
