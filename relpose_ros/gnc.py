@@ -29,12 +29,17 @@ from .robust import (RobustOptions, _finish, _residuals, _solve_subset, ransac_e
                      rotation_alternative)
 
 
+WEIGHT_EPS = 1e-12
+
+
 def tls_weights(e: np.ndarray, c: float, mu: float) -> np.ndarray:
-    """GNC-TLS weight update (Yang et al. 2020, eq. 14)."""
+    """GNC-TLS weight update (Yang et al. 2020, eq. 14). Weights below WEIGHT_EPS are set to 0:
+    they carry nothing, and they keep the inner solves' weights inside problem_data.WEIGHT_RANGE."""
     e2, c2 = e * e, c * c
     w = c / np.maximum(e, 1e-300) * np.sqrt(mu * (mu + 1)) - mu
     w = np.where(e2 >= (mu + 1) / mu * c2, 0.0, w)
-    return np.clip(np.where(e2 <= mu / (mu + 1) * c2, 1.0, w), 0.0, 1.0)
+    w = np.clip(np.where(e2 <= mu / (mu + 1) * c2, 1.0, w), 0.0, 1.0)
+    return np.where(w < WEIGHT_EPS, 0.0, w)
 
 
 def tls_cost(e: np.ndarray, c: float, weights: np.ndarray) -> float:

@@ -115,6 +115,11 @@ def test_tls_weights_limits():
     assert np.allclose(w, [1, 1, 0])
     w0 = tls_weights(e, 2e-3, 1e-6)
     assert np.all((w0 >= 0) & (w0 <= 1))
+    # just inside the (mu + 1) / mu c^2 boundary the update is a vanishing positive number: zeroed,
+    # so the inner solve's weights stay inside problem_data.WEIGHT_RANGE
+    mu, c = 1.0, 2e-3
+    w_edge = tls_weights(np.array([np.sqrt(2.0) * c * (1 - 1e-15)]), c, mu)
+    assert w_edge[0] == 0.0
 
 
 def test_gnc_low_outlier_rate():
