@@ -248,21 +248,18 @@ def certificate_solution_rank(problem: Problem, C: np.ndarray, res):
     if cert is None or not res.certified:
         return None
     from .certificate import certificate_matrix
-    from .essential_form import constraints, objective
+    from .essential_form import objective
+    from .fast_certificate import certificate_eigenvalues
     from .problem_data import objective_matrix
 
     if cert.formulation == "essential16" and "certificate_null_dim" in res.info:
         return int(res.info["certificate_null_dim"]) + 1  # computed by fast_certificate from this S
     if cert.formulation == "essential16":
-        S = objective(problem.essential_data)
-        S = S + np.tensordot(np.asarray(cert.multipliers), constraints(), 1)
-        S[0, 0] -= cert.rho
-        offset = 1
-    else:
-        S = certificate_matrix(objective_matrix(_seed_data(problem, C)), cert.rho, np.asarray(cert.multipliers))
-        offset = 0
+        ev = certificate_eigenvalues(objective(problem.essential_data), cert.rho, np.asarray(cert.multipliers))
+        return int(np.sum(ev <= NULL_TOL * ev[-1])) + 1
+    S = certificate_matrix(objective_matrix(_seed_data(problem, C)), cert.rho, np.asarray(cert.multipliers))
     ev = np.linalg.eigvalsh(0.5 * (S + S.T))
-    return int(np.sum(ev <= NULL_TOL * ev[-1])) + offset
+    return int(np.sum(ev <= NULL_TOL * ev[-1]))
 
 
 def _positive(problem: Problem):

@@ -54,12 +54,12 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
     for k, (R0, t0) in enumerate(starts or default_starts(CE)):
         R, t, iters = refine_lm_essential(CEs, R0, t0)
         f_s = essential_cost(CEs, R, t)
-        target = max(abs_tol * s, rel_tol * f_s) / (2.0 * ef.NORM_SQ)
+        tol = max(abs_tol * s, rel_tol * f_s)  # in the scaled units of f_s
         fc = certify_local(CEs, R, t, target=-STRICT_MARGIN)
         cand = (f_s - fc.lower_bound, R, t, f_s, fc, iters)
         if best is None or cand[0] < best[0]:
             best = cand
-        if cand[0] <= 2.0 * target * ef.NORM_SQ:
+        if cand[0] <= tol:
             break
     _, R, t, f_s, fc, iters = best
     cert = Certificate("essential16", fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights)

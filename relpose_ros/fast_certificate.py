@@ -180,11 +180,16 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
     return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
 
 
-def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
+def certificate_eigenvalues(Q0: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
+    """Ascending eigenvalues of S = Q0 - rho E_00 + sum_k lam_k A_k (16-variable form)."""
     S = Q0 + np.tensordot(lam, ef.constraints(), 1)
     S[0, 0] -= rho
-    ev = small_linalg.eigvalsh(0.5 * (S + S.T))
-    margin = S.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1]))
+    return small_linalg.eigvalsh(0.5 * (S + S.T))
+
+
+def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
+    ev = certificate_eigenvalues(Q0, rho, lam)
+    margin = Q0.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1]))
     return float(rho + ef.NORM_SQ * (min(0.0, ev[0]) - margin)), ev
 
 

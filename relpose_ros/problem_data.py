@@ -37,7 +37,7 @@ class Problem:
     f2: np.ndarray
     weights: np.ndarray
 
-    @property
+    @cached_property
     def weight_unit(self) -> float:
         """The smallest positive weight (1 if none): the unit of abs_tol and of the degeneracy
         tests' noise floor. Rescaling all weights rescales it; no heavy weight can loosen it."""

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .degeneracy import essential, kabsch, rotation_residual_sq, sampson_angular
-from .five_point import five_point, five_point_batch  # noqa: F401  (five_point: the reference solver)
+from .five_point import five_point_batch
 from .problem_data import Problem
 from .result import RelPoseResult
 
@@ -58,14 +58,9 @@ class RobustOptions:
 
 # ------------------------------------------------------------------------------------ residuals, samples
 def sampson_many(f1: np.ndarray, f2: np.ndarray, Es: np.ndarray) -> np.ndarray:
-    """(k, N) angular Sampson errors for k hypotheses at once."""
-    Ef2 = Es @ f2.T  # (k, 3, N)
-    Etf1 = Es.transpose(0, 2, 1) @ f1.T
-    r = np.einsum("in,kin->kn", f1.T, Ef2)
-    g1 = Ef2 - r[:, None, :] * f1.T
-    g2 = Etf1 - r[:, None, :] * f2.T
-    den = np.einsum("kin,kin->kn", g1, g1) + np.einsum("kin,kin->kn", g2, g2)
-    return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
+    """(k, N) angular Sampson errors of k hypotheses (degeneracy.sampson_angular each; the
+    reference that _sampson_sq_unit, the fast form on the sampling path, is tested against)."""
+    return np.stack([sampson_angular(f1, f2, E) for E in Es]).reshape(len(Es), len(f1))
 
 
 def _sampson_sq_unit(f1T: np.ndarray, f2T: np.ndarray, Es: np.ndarray) -> np.ndarray:

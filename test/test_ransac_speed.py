@@ -8,8 +8,9 @@ import pytest
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.degeneracy import kabsch
 from relpose_ros.geometry import rotation_angle_deg
+from relpose_ros.five_point import five_point, five_point_batch
 from relpose_ros.robust import (PREVIEW, RobustOptions, _draw_samples, _kabsch_batch, _sampson_sq_unit,
-                                five_point, five_point_batch, sampson_many, solve_robust)
+                                sampson_many, solve_robust)
 from relpose_ros.synthetic import make_instance
 
 

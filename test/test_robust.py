@@ -11,7 +11,8 @@ import pytest
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.geometry import rotation_angle_deg
 from relpose_ros.gnc import tls_weights
-from relpose_ros.robust import RobustOptions, five_point, sampson_many, solve_robust
+from relpose_ros.five_point import five_point
+from relpose_ros.robust import RobustOptions, sampson_many, solve_robust
 from relpose_ros.synthetic import make_instance
 
 
