@@ -22,12 +22,12 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "relpose_demo = relpose_ros.demo:main",
+            "relpose_demo = relpose_ros.cli.demo:main",
             "relpose_bench = relpose_ros.bench.cli:main",
-            "relpose_node = relpose_ros.node:main",
-            "relpose_record_tum = relpose_ros.tools.record_tum:main",
-            "relpose_synth_bag = relpose_ros.tools.synth_bag:main",
-            "relpose_replay = relpose_ros.tools.replay:main",
+            "relpose_node = relpose_ros.ros.node:main",
+            "relpose_record_tum = relpose_ros.cli.record_tum:main",
+            "relpose_synth_bag = relpose_ros.cli.synth_bag:main",
+            "relpose_replay = relpose_ros.cli.replay:main",
         ],
     },
 )

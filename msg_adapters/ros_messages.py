@@ -2,7 +2,7 @@
 
 - cloud_from_matches / matches_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
   msg_adapters.pointcloud (point_step, offsets, datatypes, endianness and row_step honoured).
-- pose_from_result: RelPoseResult -> PoseWithCovarianceStamped (covariance: relpose_ros.covariance).
+- pose_from_result: RelPoseResult -> PoseWithCovarianceStamped (covariance: relpose_ros.local.covariance).
 - diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus.
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from relpose_ros.covariance import relative_pose_covariance, rotation_only_covariance
+from relpose_ros.local.covariance import relative_pose_covariance, rotation_only_covariance
 
 from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_matches
 
@@ -79,7 +79,7 @@ def pose_from_result(res, f1, f2, weights=None, *, stamp: Time | None = None,
 
     position = t (unit; zero for a pure rotation without t), orientation = R as a quaternion.
     Covariance: Gauss-Newton estimate for rotation (and translation direction), translation magnitude
-    unobservable (variance UNOBSERVABLE_VARIANCE along t); see relpose_ros.covariance.
+    unobservable (variance UNOBSERVABLE_VARIANCE along t); see relpose_ros.local.covariance.
     Raises ValueError when res has no rotation.
     """
     if res.R is None:

@@ -11,14 +11,14 @@ import time
 
 import numpy as np
 
-from .certificate import SEED_NORM_SQ, bound_from_multipliers, is_certified
-from .degeneracy import apply as apply_degeneracy
-from .fast import solve_fast, verify_essential
-from .geometry import cheirality_counts, reflect_about, symmetric_candidates
-from .local_solvers import eigensolver, eight_point
-from .problem_data import MIN_PAIRS, cost_direct, data_matrix, objective_matrix, validate_bearings
-from .result import RelPoseResult
-from .seed_pipeline import Certified, solve_seed_sdp
+from relpose_ros.certificate.bound import SEED_NORM_SQ, bound_from_multipliers, is_certified
+from relpose_ros.degeneracy.classify import apply as apply_degeneracy
+from relpose_ros.certificate.essential16.pipeline import solve_fast, verify_essential
+from relpose_ros.geometry.so3 import cheirality_counts, reflect_about, symmetric_candidates
+from relpose_ros.local.lm import eigensolver, eight_point
+from relpose_ros.problem import MIN_PAIRS, cost_direct, data_matrix, objective_matrix, validate_bearings
+from relpose_ros.result import RelPoseResult
+from relpose_ros.certificate.shor40.pipeline import Certified, solve_seed_sdp
 
 METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
 DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
@@ -49,8 +49,8 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     if not 0 < rel_tol <= 1e-3 or not 0 <= abs_tol <= MAX_ABS_TOL:
         raise ValueError(f"rel_tol must be in (0, 1e-3] and abs_tol in [0, {MAX_ABS_TOL:g}]")
     problem = validate_bearings(f1, f2, weights)
-    if robust is not None:  # issue 7: consensus (relpose_ros.robust), then this solver on it
-        from .robust import run as run_robust
+    if robust is not None:  # issue 7: consensus (relpose_ros.robust.ransac), then this solver on it
+        from relpose_ros.robust.ransac import run as run_robust
 
         return run_robust(problem, robust, lambda a, b, weights=None: solve_relative_pose(
             a, b, method, weights, abs_tol=abs_tol, rel_tol=rel_tol, min_pairs=min_pairs), weights)

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .certificate import Certificate
+from relpose_ros.certificate.bound import Certificate
 
 STATUSES = ("certified", "uncertified", "pure_rotation", "ambiguous", "insufficient_data",
             "invalid_input", "solver_failure")

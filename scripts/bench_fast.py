@@ -19,11 +19,11 @@ import numpy as np
 from relpose_ros.bench.methods import build, nonmin_available
 from relpose_ros.bench.plots import timing_figure
 from relpose_ros.bench.sweeps import DEFAULTS
-from relpose_ros.certificate import is_certified
+from relpose_ros.certificate.bound import is_certified
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.problem_data import data_matrix, validate_bearings
-from relpose_ros.seed_pipeline import seed_inputs, solve_seed_sdp
-from relpose_ros.synthetic import make_instance
+from relpose_ros.problem import data_matrix, validate_bearings
+from relpose_ros.certificate.shor40.pipeline import seed_inputs, solve_seed_sdp
+from relpose_ros.data.synthetic import make_instance
 
 SETTINGS = {"seed default (0.5 px, N=10, FOV 100)": {},
             "hard (2 px, N=8, FOV 60)": {"sigma_px": 2.0, "num_points": 8, "fov_deg": 60.0}}

@@ -32,7 +32,7 @@ from sensor_msgs.msg import PointCloud2
 
 from msg_adapters.ros_messages import cloud_from_matches, diagnostic_values
 from relpose_ros.core import METHODS
-from relpose_ros.synthetic import make_instance
+from relpose_ros.data.synthetic import make_instance
 
 NODE_EXE = Path(sys.executable).parent / "relpose_node"
 

@@ -11,7 +11,7 @@ import relpose_ros  # noqa: F401  (single-threaded BLAS before numpy)
 import argparse
 
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.synthetic import make_instance
+from relpose_ros.data.synthetic import make_instance
 
 PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)
 SETTINGS = {"pure rotation, N=10": dict(num_points=10, **PURE),

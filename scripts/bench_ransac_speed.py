@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from relpose_ros import robust as after
+from relpose_ros.robust import ransac as after
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.problem_data import validate_bearings
-from relpose_ros.synthetic import make_instance
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.problem import validate_bearings
+from relpose_ros.data.synthetic import make_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -20,8 +20,8 @@ import warnings
 import numpy as np
 
 from relpose_ros.core import METHODS, solve_relative_pose
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.synthetic import FOCAL_PX, make_instance
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.data.synthetic import FOCAL_PX, make_instance
 
 PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)
 THRESHOLD_RAD = 2.5e-3  # RobustOptions default; also OpenCV's threshold (normalized coordinates)
@@ -97,8 +97,8 @@ def gnc_figure(k, method, seed0):
     plus the textbook all-pairs start at 30% for reference."""
     from functools import partial
 
-    from relpose_ros.gnc import run_gnc
-    from relpose_ros.problem_data import validate_bearings
+    from relpose_ros.robust.gnc import run_gnc
+    from relpose_ros.problem import validate_bearings
 
     def solve(a, b, weights=None):
         return solve_relative_pose(a, b, method=method, weights=weights)

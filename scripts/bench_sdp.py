@@ -47,15 +47,15 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from relpose_ros.constraints import independent_constraints
+from relpose_ros.certificate.shor40.constraints import independent_constraints
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.geometry import symmetric_candidates
-from relpose_ros.local_solvers import eight_point, refine_lm_essential
-from relpose_ros.problem_data import data_matrix, objective_matrix, validate_bearings
-from relpose_ros.recovery import candidates_from_moment
-from relpose_ros.sdp import _settings, solve_relaxation
-from relpose_ros.seed_pipeline import best_candidate, certify_multipliers, data_scale
-from relpose_ros.synthetic import make_instance
+from relpose_ros.geometry.so3 import symmetric_candidates
+from relpose_ros.local.lm import eight_point, refine_lm_essential
+from relpose_ros.problem import data_matrix, objective_matrix, validate_bearings
+from relpose_ros.certificate.shor40.recovery import candidates_from_moment
+from relpose_ros.certificate.shor40.sdp import _settings, solve_relaxation
+from relpose_ros.certificate.shor40.pipeline import best_candidate, certify_multipliers, data_scale
+from relpose_ros.data.synthetic import make_instance
 
 SDP_TOL = 1e-11  # seed_pipeline.solve_seed_sdp's default
 

@@ -5,7 +5,7 @@
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_tum_raw.py --weights scale --seeds 0 1 2 3
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_tum_raw.py --gt-offsets -0.03 -0.02 -0.01 0
 
-Matches come from relpose_ros.tum.match_pairs, i.e. what `relpose_record_tum --step 5` writes
+Matches come from relpose_ros.data.tum.match_pairs, i.e. what `relpose_record_tum --step 5` writes
 (same detector / ratio / weights options), without the bag round trip. Each pair is solved with
 solve_robust(f1, f2, "ransac", method, weights) for every --threshold and --seeds, and with OpenCV
 findEssentialMat (USAC_ACCURATE and classic RANSAC, --cv-threshold in normalized units, the
@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from relpose_ros import tum
+from relpose_ros.data import tum
 from relpose_ros.bench.methods import make_opencv
-from relpose_ros.features import DETECTORS, WEIGHTINGS
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.robust import RobustOptions, solve_robust
+from relpose_ros.data.features import DETECTORS, WEIGHTINGS
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.robust.ransac import RobustOptions, solve_robust
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
 

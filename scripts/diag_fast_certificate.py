@@ -15,13 +15,14 @@ import time
 
 import numpy as np
 
-from relpose_ros import degeneracy, fast
-from relpose_ros import essential_form as ef
+from relpose_ros.degeneracy import classify as degeneracy
+from relpose_ros.certificate.essential16 import pipeline as fast
+from relpose_ros.certificate.essential16 import form as ef
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.fast_certificate import certify_local
-from relpose_ros.local_solvers import refine_lm_essential
-from relpose_ros.problem_data import validate_bearings
-from relpose_ros.synthetic import make_instance
+from relpose_ros.certificate.essential16.dual import certify_local
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import validate_bearings
+from relpose_ros.data.synthetic import make_instance
 
 HARD = dict(num_points=8, sigma_px=2.0, fov_deg=60.0)
 SETTINGS = {"N=100": dict(num_points=100), "seed default N=10": {}, "hard 2 px N=8 FOV 60": HARD}

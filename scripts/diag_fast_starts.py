@@ -21,12 +21,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from relpose_ros import starts as S  # noqa: E402
-from relpose_ros.essential_form import essential_data_matrix  # noqa: E402
-from relpose_ros.geometry import project_so3, reflect_about, skew  # noqa: E402
-from relpose_ros.local_solvers import decompose_essential, refine_lm_essential  # noqa: E402
-from relpose_ros.problem_data import validate_bearings  # noqa: E402
-from relpose_ros.synthetic import make_instance  # noqa: E402
+from relpose_ros.local import starts as S  # noqa: E402
+from relpose_ros.certificate.essential16.form import essential_data_matrix  # noqa: E402
+from relpose_ros.geometry.so3 import project_so3, reflect_about, skew  # noqa: E402
+from relpose_ros.local.lm import decompose_essential, refine_lm_essential  # noqa: E402
+from relpose_ros.problem import validate_bearings  # noqa: E402
+from relpose_ros.data.synthetic import make_instance  # noqa: E402
 
 SETTINGS = {"default": {}, "hard": {"sigma_px": 2.0, "num_points": 8, "fov_deg": 60.0}}
 LABELS = {"default": "seed default (0.5 px, N=10, FOV 100)", "hard": "hard (2 px, N=8, FOV 60)"}
@@ -238,8 +238,8 @@ def main() -> None:
 
 def certify(setting: str, args) -> None:
     """fast.solve_fast end to end (LM + dual certificate; no degeneracy labels) per start policy."""
-    from relpose_ros.certificate import is_certified
-    from relpose_ros.fast import essential_start, solve_fast
+    from relpose_ros.certificate.bound import is_certified
+    from relpose_ros.certificate.essential16.pipeline import essential_start, solve_fast
 
     policies = {
         "linear start (current)": lambda CE: [essential_start(CE)],

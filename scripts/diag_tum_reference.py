@@ -3,7 +3,7 @@
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/diag_tum_reference.py --plot docs/tum_reference.png
 
-Measures the reference, not an estimator, on the recorder's raw matches (relpose_ros.tum.match_pairs,
+Measures the reference, not an estimator, on the recorder's raw matches (relpose_ros.data.tum.match_pairs,
 what `relpose_record_tum --step K` writes):
 
 1. Error against motion: per pair step K, the median rotation error of ours (`ransac`, method auto),
@@ -32,12 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from relpose_ros import tum
+from relpose_ros.data import tum
 from relpose_ros.bench.methods import make_opencv
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.features import epipolar_error_deg
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.robust import RobustOptions, solve_robust
+from relpose_ros.data.features import epipolar_error_deg
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.robust.ransac import RobustOptions, solve_robust
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
 OPENCV = ("opencv", "opencv-ransac")

@@ -10,12 +10,12 @@ import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import Stores, get_typestore
 
-from relpose_ros import evaluate as ev
-from relpose_ros.bag_io import BagError, read_matches_bag, write_matches_bag
-from relpose_ros.frames import MatchFrame
-from relpose_ros.replay_ros import parse_stamp
-from relpose_ros.synth_traj import synth_frames
-from relpose_ros.tools import replay, synth_bag
+from relpose_ros.evaluation import replay_scoring as ev
+from relpose_ros.data.bags import BagError, read_matches_bag, write_matches_bag
+from relpose_ros.data.frames import MatchFrame
+from relpose_ros.ros.replay import parse_stamp
+from relpose_ros.data.trajectories import synth_frames
+from relpose_ros.cli import replay, synth_bag
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -107,7 +107,7 @@ def test_replay_bad_bag_one_line(tmp_path, capsys, make):
 
 def test_replay_bad_bag_subprocess_no_traceback(tmp_path):
     _corrupt_bag(tmp_path / "bag")
-    p = subprocess.run([sys.executable, "-m", "relpose_ros.tools.replay", str(tmp_path / "bag")],
+    p = subprocess.run([sys.executable, "-m", "relpose_ros.cli.replay", str(tmp_path / "bag")],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "Traceback" not in p.stderr and p.stderr.count("\n") == 1
 

@@ -7,8 +7,8 @@ import pytest
 
 from relpose_ros import core
 from relpose_ros.bench import cli, methods as M, metrics
-from relpose_ros.geometry import exp_so3
-from relpose_ros.synthetic import make_instance
+from relpose_ros.geometry.so3 import exp_so3
+from relpose_ros.data.synthetic import make_instance
 
 TOL = 1e-9
 CERTIFIED = "fast" if "fast" in core.METHODS else "sdp"  # the cheapest certifying method available
@@ -107,8 +107,8 @@ def test_quick_run_end_to_end(tmp_path):
 
 
 def test_bags_path(tmp_path):
-    from relpose_ros import bag_io
-    from relpose_ros.synth_traj import synth_frames
+    from relpose_ros.data import bags as bag_io
+    from relpose_ros.data.trajectories import synth_frames
 
     bag = tmp_path / "synth_bag"
     bag_io.write_matches_bag(bag, synth_frames(num_pairs=3, num_points=30, sigma_px=0.5))

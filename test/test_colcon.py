@@ -55,7 +55,7 @@ def test_colcon_build_installs_executable_and_it_starts(tmp_path):
     run_env = {**env, "PYTHONPATH": f"{site}:{env.get('PYTHONPATH', '')}", "ROS_DOMAIN_ID": "30",
                "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "AMENT_PREFIX_PATH": str(prefix),
                "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"}
-    where = subprocess.run([sys.executable, "-c", "import relpose_ros.node as n; print(n.__file__)"],
+    where = subprocess.run([sys.executable, "-c", "import relpose_ros.ros.node as n; print(n.__file__)"],
                            env=run_env, cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT)
     assert where.stdout.strip().startswith(str(site)), where.stdout + where.stderr
 

@@ -13,18 +13,18 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import relpose_ros.sdp as sdp_mod
-import relpose_ros.seed_pipeline as pipeline_mod
-from relpose_ros.certificate import bound_from_multipliers, is_certified
-from relpose_ros.constraints import all_constraints, independent_constraints
+import relpose_ros.certificate.shor40.sdp as sdp_mod
+import relpose_ros.certificate.shor40.pipeline as pipeline_mod
+from relpose_ros.certificate.bound import bound_from_multipliers, is_certified
+from relpose_ros.certificate.shor40.constraints import all_constraints, independent_constraints
 from relpose_ros.core import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, solve_relative_pose, verify_certificate
-from relpose_ros.geometry import cheirality_count
-from relpose_ros.local_solvers import eigensolver
-from relpose_ros.problem_data import (N_Z, cost, cost_direct, data_matrix, lift, objective_matrix,
+from relpose_ros.geometry.so3 import cheirality_count
+from relpose_ros.local.lm import eigensolver
+from relpose_ros.problem import (N_Z, cost, cost_direct, data_matrix, lift, objective_matrix,
                                       validate_bearings)
 from relpose_ros.result import STATUSES
-from relpose_ros.sdp import SdpSolution
-from relpose_ros.synthetic import make_instance
+from relpose_ros.certificate.shor40.sdp import SdpSolution
+from relpose_ros.data.synthetic import make_instance
 
 NUM_STAT_INSTANCES = 100
 NUM_EIG_STARTS = 20
@@ -126,7 +126,7 @@ def test_objective_matrix_reproduces_cost(seed):
 
 def test_cost_symmetries():
     """(R, +-t), (P_t R, +-t) have equal cost (seed eq. 20-21)."""
-    from relpose_ros.geometry import symmetric_candidates
+    from relpose_ros.geometry.so3 import symmetric_candidates
 
     inst = make_instance(seed=11)
     problem, C = problem_of(inst)
@@ -457,8 +457,8 @@ def test_one_heavy_weight_does_not_loosen_the_certificate(method):
     of 1.25e-4 (38x the optimal cost) and certified a pose 24% above the best local minimum. The
     unit is now the smallest positive weight: certified implies within 1e-9 (unit weight) of any
     feasible cost we can find."""
-    from relpose_ros.local_solvers import refine_lm_essential
-    from relpose_ros.problem_data import validate_bearings
+    from relpose_ros.local.lm import refine_lm_essential
+    from relpose_ros.problem import validate_bearings
 
     inst = make_instance(seed=4, num_points=8, sigma_px=2.0, fov_deg=60)
     w = np.ones(8)

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.degeneracy import classify, kabsch, parallax_test
-from relpose_ros.geometry import exp_so3, rotation_angle_deg
-from relpose_ros.local_solvers import eigensolver, eight_point
-from relpose_ros.problem_data import data_matrix, validate_bearings
-from relpose_ros.synthetic import make_instance
+from relpose_ros.degeneracy.classify import classify, kabsch, parallax_test
+from relpose_ros.geometry.so3 import exp_so3, rotation_angle_deg
+from relpose_ros.local.lm import eigensolver, eight_point
+from relpose_ros.problem import data_matrix, validate_bearings
+from relpose_ros.data.synthetic import make_instance
 
 PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)  # 0.5 mm at ~4 m
 

@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from relpose_ros import essential_form as ef
-from relpose_ros import fast
-from relpose_ros.certificate import is_certified
+from relpose_ros.certificate.essential16 import form as ef
+from relpose_ros.certificate.essential16 import pipeline as fast
+from relpose_ros.certificate.bound import is_certified
 from relpose_ros.core import solve_relative_pose, verify_certificate
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.problem_data import data_matrix, validate_bearings
-from relpose_ros.seed_pipeline import seed_inputs, solve_seed_sdp
-from relpose_ros.synthetic import make_instance
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.problem import data_matrix, validate_bearings
+from relpose_ros.certificate.shor40.pipeline import seed_inputs, solve_seed_sdp
+from relpose_ros.data.synthetic import make_instance
 
 
 def _sdp_optimum(inst):
@@ -37,7 +37,7 @@ def test_essential_objective_equals_seed_cost():
     inst = make_instance(seed=4, num_points=30)
     p = validate_bearings(inst.f1, inst.f2)
     CE = ef.essential_data_matrix(p.f1, p.f2, p.weights)
-    from relpose_ros.problem_data import cost
+    from relpose_ros.problem import cost
 
     assert fast.essential_cost(CE, inst.R, inst.t) == pytest.approx(cost(data_matrix(p), inst.R, inst.t),
                                                                      rel=1e-10)
@@ -150,7 +150,7 @@ def test_auto_does_not_stop_at_a_flagged_local_minimum(monkeypatch):
 def test_canonical_frame_maps_the_canonical_point_and_the_constraint_span():
     """canonical.py: (U, V) = frame(R, t) has U e3 = t, U V^T = R; the congruence G . G^T maps every
     constraint of the 16-variable form into their span (what fast_certificate relies on)."""
-    from relpose_ros import canonical
+    from relpose_ros.geometry import canonical
 
     rng = np.random.default_rng(4)
     A = ef.constraints()
@@ -178,8 +178,8 @@ def test_canonical_frame_maps_the_canonical_point_and_the_constraint_span():
 def test_lm_converges_to_a_stationary_point_of_the_essential_cost():
     """refine_lm_essential (canonical-frame Newton/LM): the Riemannian gradient vanishes at its output
     and the cost is no higher than the start's; checked by finite differences on SO(3) x S^2."""
-    from relpose_ros.geometry import exp_so3
-    from relpose_ros.local_solvers import refine_lm_essential
+    from relpose_ros.geometry.so3 import exp_so3
+    from relpose_ros.local.lm import refine_lm_essential
 
     for seed in range(5):
         inst = make_instance(seed=seed, num_points=30, sigma_px=1.0)

@@ -1,4 +1,4 @@
-"""msg_adapters.ros_messages and relpose_ros.covariance: pure conversions, no ROS graph."""
+"""msg_adapters.ros_messages and relpose_ros.local.covariance: pure conversions, no ROS graph."""
 import dataclasses
 import struct
 
@@ -13,10 +13,10 @@ from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_f
                                        diagnostic_error, diagnostic_from_result, diagnostic_values,
                                        level_for_status, matches_from_cloud, pose_from_result)
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.covariance import (UNOBSERVABLE_VARIANCE, epipolar_jacobian, relative_pose_covariance,
+from relpose_ros.local.covariance import (UNOBSERVABLE_VARIANCE, epipolar_jacobian, relative_pose_covariance,
                                     rotation_only_covariance, tangent_basis)
-from relpose_ros.geometry import exp_so3, log_so3
-from relpose_ros.synthetic import add_pixel_noise, make_instance
+from relpose_ros.geometry.so3 import exp_so3, log_so3
+from relpose_ros.data.synthetic import add_pixel_noise, make_instance
 
 
 @pytest.fixture(scope="module")

@@ -30,11 +30,11 @@ from msg_adapters.pointcloud import INT32
 from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_from_matches,
                                        diagnostic_values)
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.covariance import UNOBSERVABLE_VARIANCE
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.node import PARAMETERS, RelPoseNode, subsample_indices
-from relpose_ros.synthetic import make_instance
-from relpose_ros.worker import BoundedWorker
+from relpose_ros.local.covariance import UNOBSERVABLE_VARIANCE
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.ros.node import PARAMETERS, RelPoseNode, subsample_indices
+from relpose_ros.data.synthetic import make_instance
+from relpose_ros.ros.worker import BoundedWorker
 
 REPO = Path(__file__).resolve().parents[1]
 NODE_EXE = Path(sys.executable).parent / "relpose_node"
@@ -463,7 +463,7 @@ def test_cross_process_bad_parameter_exits_1_without_traceback(tmp_path):
 
 
 def test_process_solver_reraises_and_restarts_after_crash(inst):
-    from relpose_ros.solver_process import ProcessSolver
+    from relpose_ros.ros.solver_process import ProcessSolver
 
     ps = ProcessSolver()
     try:

@@ -1,4 +1,4 @@
-"""The batched pieces of the LO-MSAC loop (relpose_ros.robust): numpy 5-point solver, batched
+"""The batched pieces of the LO-MSAC loop (relpose_ros.robust.ransac): numpy 5-point solver, batched
 scoring, sampling and 2-point Kabsch agree with their per-sample references. Seeded; no timing."""
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.degeneracy import kabsch
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.five_point import five_point, five_point_batch
-from relpose_ros.robust import (PREVIEW, RobustOptions, _draw_samples, _kabsch_batch, _sampson_sq_unit,
+from relpose_ros.degeneracy.classify import kabsch
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.robust.five_point import five_point, five_point_batch
+from relpose_ros.robust.ransac import (PREVIEW, RobustOptions, _draw_samples, _kabsch_batch, _sampson_sq_unit,
                                 sampson_many, solve_robust)
-from relpose_ros.synthetic import make_instance
+from relpose_ros.data.synthetic import make_instance
 
 
 def _essential_defect(E):

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from relpose_ros.core import solve_relative_pose, verify_certificate
-from relpose_ros.geometry import rotation_angle_deg
-from relpose_ros.gnc import tls_weights
-from relpose_ros.five_point import five_point
-from relpose_ros.robust import RobustOptions, sampson_many, solve_robust
-from relpose_ros.synthetic import make_instance
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.robust.gnc import tls_weights
+from relpose_ros.robust.five_point import five_point
+from relpose_ros.robust.ransac import RobustOptions, sampson_many, solve_robust
+from relpose_ros.data.synthetic import make_instance
 
 
 def _mask_quality(res, inst):
@@ -161,8 +161,8 @@ def test_gnc_30_percent_outliers_recovers_rotation(seed):
 
 
 def test_gnc_textbook_start_is_kept_and_rejects_bad_start():
-    from relpose_ros.gnc import run_gnc
-    from relpose_ros.problem_data import validate_bearings
+    from relpose_ros.robust.gnc import run_gnc
+    from relpose_ros.problem import validate_bearings
 
     inst = make_instance(1, 60, outlier_ratio=0.05)
     p = validate_bearings(inst.f1, inst.f2, None)

@@ -3,14 +3,14 @@ LM, and that the first start reaches the SDP's certified optimum where the linea
 import numpy as np
 import pytest
 
-from relpose_ros import starts as S
-from relpose_ros.certificate import is_certified
-from relpose_ros.essential_form import essential_data_matrix
-from relpose_ros.geometry import skew
-from relpose_ros.local_solvers import decompose_essential, refine_lm_essential
-from relpose_ros.problem_data import data_matrix, validate_bearings
-from relpose_ros.seed_pipeline import seed_inputs, solve_seed_sdp
-from relpose_ros.synthetic import make_instance
+from relpose_ros.local import starts as S
+from relpose_ros.certificate.bound import is_certified
+from relpose_ros.certificate.essential16.form import essential_data_matrix
+from relpose_ros.geometry.so3 import skew
+from relpose_ros.local.lm import decompose_essential, refine_lm_essential
+from relpose_ros.problem import data_matrix, validate_bearings
+from relpose_ros.certificate.shor40.pipeline import seed_inputs, solve_seed_sdp
+from relpose_ros.data.synthetic import make_instance
 
 HARD = {"num_points": 8, "sigma_px": 2.0, "fov_deg": 60.0}
 

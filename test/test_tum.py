@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from relpose_ros import features as ft
-from relpose_ros import tum
-from relpose_ros.bag_io import GT_TOPIC, MATCHES_TOPIC, read_matches_bag, typestore
-from relpose_ros.tools import record_tum
+from relpose_ros.data import features as ft
+from relpose_ros.data import tum
+from relpose_ros.data.bags import GT_TOPIC, MATCHES_TOPIC, read_matches_bag, typestore
+from relpose_ros.cli import record_tum
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
 
@@ -113,7 +113,7 @@ def test_bad_input_one_line(tmp_path, capsys, case):
 
 def test_bad_input_subprocess_no_traceback(tmp_path):
     d = _sequence_copy(tmp_path, "rgbd_dataset_freiburg1_x", skip=("groundtruth.txt",))
-    p = subprocess.run([sys.executable, "-m", "relpose_ros.tools.record_tum", str(d), str(tmp_path / "o")],
+    p = subprocess.run([sys.executable, "-m", "relpose_ros.cli.record_tum", str(d), str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "Traceback" not in p.stderr and "groundtruth.txt" in p.stderr
 

@@ -14,8 +14,10 @@ import shlex
 import sys
 import time
 
-from . import methods as M
-from . import plots, report, sweeps
+from relpose_ros.bench import methods as M
+from relpose_ros.bench import plots
+from relpose_ros.bench import report
+from relpose_ros.bench import sweeps
 
 DEFAULT_INSTANCES = 50  # the seed used 200 per setting (pass --instances 200); sdp costs ~0.4 s each
 QUICK_INSTANCES = 3
@@ -63,7 +65,7 @@ def _provenance() -> str:
     except (OSError, subprocess.SubprocessError):
         return "solver version: unknown (no git)"
     dirty = [ln[3:] for ln in dirty if ln.strip() and "bench/" not in ln]
-    from .. import core
+    from relpose_ros import core
 
     text = f"solver from commit {head or '?'}; core.METHODS = {core.METHODS}"
     return text + (f"; uncommitted changes in {', '.join(dirty)}" if dirty else "")

@@ -26,8 +26,8 @@ from typing import Callable
 
 import numpy as np
 
-from .. import core
-from ..synthetic import FOCAL_PX
+from relpose_ros import core
+from relpose_ros.data.synthetic import FOCAL_PX
 
 OPENCV = "opencv"
 NONMIN_MODELS = ("C2P", "C2PFast", "EssentialZhao", "EssentialGSalguero")

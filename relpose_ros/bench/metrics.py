@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from ..geometry import direction_angle_deg, rotation_angle_deg
-from .methods import MethodOutput
+from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
+from relpose_ros.bench.methods import MethodOutput
 
 BOUND_ABS_TOL = 1e-9  # core's defaults (the seed's 1e-9; relative 1e-6)
 BOUND_REL_TOL = 1e-6

@@ -93,7 +93,7 @@ def _fmt_value(v):
 
 def sweep_figure(rows, param, methods, path, label=None, dpi=72):
     """Fig. 2 style for one swept parameter: gap to f*, rotation error vs f*'s R and vs ground truth."""
-    from .sweeps import DEFAULTS, PARAM_LABELS, in_sweep
+    from relpose_ros.bench.sweeps import DEFAULTS, PARAM_LABELS, in_sweep
 
     plt = _plt()
     rows = [r for r in rows if in_sweep(r, param)]
@@ -124,7 +124,7 @@ def sweep_figure(rows, param, methods, path, label=None, dpi=72):
 
 def timing_figure(rows, methods, path, dpi=72):
     """Median wall time per solve vs N (the N sweep), 25-75 % band, log-log."""
-    from .sweeps import in_sweep
+    from relpose_ros.bench.sweeps import in_sweep
 
     plt = _plt()
     rows = [r for r in rows if in_sweep(r, "num_points")]

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .metrics import FIELDS
+from relpose_ros.bench.metrics import FIELDS
 
 CERT_TOL = 1e-9  # the seed's tolerance: |gap| below this counts as "at the certified optimum"
 SYNTH_FIELDS = ("sigma_px", "num_points", "fov_deg", "max_t", "instance", "seed", "baseline_m") + FIELDS
@@ -139,8 +139,8 @@ more than 1e-9); it should never appear."""
 
 
 def summary_markdown(synth_rows, methods, sweeps=None, real_rows=None, command="", notes=()) -> str:
-    from .plots import _fmt_value
-    from .sweeps import DEFAULTS, PARAM_LABELS, in_sweep
+    from relpose_ros.bench.plots import _fmt_value
+    from relpose_ros.bench.sweeps import DEFAULTS, PARAM_LABELS, in_sweep
 
     out = ["# relpose_bench summary", ""]
     if command:

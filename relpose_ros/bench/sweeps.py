@@ -9,9 +9,9 @@ import sys
 import time
 from dataclasses import dataclass
 
-from ..synthetic import make_instance
-from .methods import Method
-from .metrics import instance_rows
+from relpose_ros.data.synthetic import make_instance
+from relpose_ros.bench.methods import Method
+from relpose_ros.bench.metrics import instance_rows
 
 DEFAULTS = {"sigma_px": 0.5, "num_points": 10, "fov_deg": 100.0, "max_t": 2.0}  # seed §6.1
 PARAM_LABELS = {"sigma_px": "noise sigma [px]", "num_points": "N (pairs)", "fov_deg": "FOV [deg]",
@@ -175,12 +175,12 @@ def frame_tuple(frame):
 
 
 def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None) -> list[dict]:
-    """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.bag_io)."""
+    """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.data.bags)."""
     import os
 
     import numpy as np
 
-    from .. import bag_io  # written alongside; ImportError is reported by the CLI
+    from relpose_ros.data import bags as bag_io  # written alongside; ImportError is reported by the CLI
 
     frames = []
     for p in paths:

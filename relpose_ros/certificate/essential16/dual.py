@@ -1,0 +1,200 @@
+"""Closed-form-plus-tiny-eigenvalue-problem dual certificate for a local solution (issue 5).
+
+Given a candidate (R, t) and the 16-variable form of essential_form.py, a valid lower bound is
+rho + 5 min(0, lambda_min(S)) for ANY (rho, lam), S = Q0 - rho E_hh + sum_k lam_k A_k (GUIDE §3).
+1. Stationarity (closed form): at a tight optimum the three lifted directions v_h = (1,0,0,0),
+   v_e = (0,e,0,0), v_tq = (0,0,t,q) (spanning the 4 symmetric solutions, seed eq. 21) lie in the
+   null space of S; this is linear in (rho, lam): a least-squares solve leaves an affine family
+   lam = lam0 + N mu (mu has ~14 dimensions).
+2. The remaining freedom is spent on making S positive on the 13-dimensional complement of the null
+   directions: a phase-I barrier Newton method on max s s.t. W^T S(mu) W - s I PSD, stopped as soon
+   as s > 0 (strictly positive: certified up to rounding) or after max_iter steps (not certified).
+Both steps run in the canonical frame of canonical.py, where the candidate is (I, e3): the null
+directions, the stationarity pseudo-inverse, its null space, the complement W and the directions of
+step 2 are constants computed once; per solve only C' = K^T C_E K enters, linearly. The multipliers
+are mapped back to the data's frame (the constraint span is invariant under the congruence) and the
+bound is recomputed there from (rho, lam) alone, as verify_certificate does.
+Everything is independent of N; numbers are computed on the scaled objective (trace(C_E) = 1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from relpose_ros.geometry import canonical
+from relpose_ros import linalg as small_linalg
+from relpose_ros.certificate.essential16 import form as ef
+
+
+@dataclass(frozen=True)
+class FastCertificate:
+    rho: float
+    lam: np.ndarray
+    min_eigenvalue: float
+    lower_bound: float
+    newton_iterations: int
+    null_dim: int  # eigenvalues of S at most NULL_TOL of the largest (degeneracy.certificate_solution_rank)
+
+
+NULL_TOL = 1e-12  # relative: unique optima measured >= 1e-9, noise-free planar twofold <= 1e-13
+_E0 = ef.lift(np.eye(3), np.array([0.0, 0.0, 1.0]))[1:10]  # e = vec([e3]x) at the canonical point
+
+
+def _null_directions(z: np.ndarray) -> np.ndarray:
+    V = np.zeros((ef.N_E, 3))
+    V[0, 0] = 1.0
+    V[1:10, 1] = z[1:10]
+    V[10:, 2] = z[10:]
+    return V
+
+
+def _complement(V: np.ndarray) -> np.ndarray:
+    Qv, _ = np.linalg.qr(V, mode="complete")
+    return Qv[:, V.shape[1]:]
+
+
+@dataclass(frozen=True)
+class _Canonical:
+    """The data-independent part of steps 1-2 at the canonical point (I, e3)."""
+
+    P: np.ndarray  # (30, 9): least-squares stationarity solution x0 = P y, y = C' e0
+    N: np.ndarray  # (30, d): null space of the stationarity equations
+    W_E: np.ndarray  # (9, 13): rows 1:10 of the orthonormal complement W of the null directions
+    A0_lin: np.ndarray  # (169, 9): vec(W^T sum_k x0_k ops_k W) = A0_lin y
+    dirs: np.ndarray  # (m, 13, 13): orthonormal directions of W^T (sum_k (N mu)_k ops_k) W
+    B: np.ndarray  # (m, d): mu = B^T nu for unit directions nu
+    coef: np.ndarray  # (29, 256): lam = coef vec(M) for M in the span of the constraints
+    nu_iso: np.ndarray  # (m,): step-2 maximizer for isotropic data, per unit of its lambda_2(C')
+
+
+@lru_cache(maxsize=1)
+def _canonical() -> _Canonical:
+    A = ef.constraints()
+    E00 = np.zeros((ef.N_E, ef.N_E))
+    E00[0, 0] = 1.0
+    ops = np.concatenate([A, -E00[None]])  # unknowns x = (lam, rho)
+    V = _null_directions(np.concatenate([[1.0], _E0, [0, 0, 1.0, 0, 0, 1.0]]))
+    J = np.einsum("kij,jv->vik", ops, V).reshape(-1, ops.shape[0])  # S V = 0, row (v, i)
+    U, sv, Vt = np.linalg.svd(J, full_matrices=True)
+    rank = int(np.sum(sv > sv[0] * 1e-10))
+    Jpinv = Vt[:rank].T @ (U[:, :rank].T / sv[:rank, None])
+    # S V = 0 with S = Q0' + sum x_k ops_k: Q0' V vanishes except column 1, rows 1:10 (= C' e0)
+    P = -Jpinv[:, ef.N_E + 1:ef.N_E + 10]
+    N = Vt[rank:].T
+    W = _complement(V)
+    m = W.shape[1]
+    opsW = np.einsum("ia,kij,jb->abk", W, ops, W).reshape(m * m, -1)
+    As = np.einsum("ia,kij,jb->kab", W, np.tensordot(N.T, ops, 1), W)
+    Us, ss, Vts = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
+    keep = ss > ss[0] * 1e-9  # drops multipliers that do not move S
+    coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
+    dirs = Vts[keep].reshape(-1, m, m)
+    # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); measured on the
+    # seed's configurations the step-2 solutions point along it (median cosine 0.99 at N = 100)
+    # with a length ~lambda_2(C'): it saves most Newton steps
+    Ciso = (np.eye(9) - np.outer(_E0, _E0) / (_E0 @ _E0)) / 8.0
+    A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ _E0)).reshape(m, m)
+    nu_iso, _ = _phase1(0.5 * (A0 + A0.T), dirs, 200, -1.0)  # maximizes lambda_min (unreachable target)
+    return _Canonical(P, N, W[1:10], opsW @ P, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
+
+
+def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
+            mu0: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """mu maximizing lambda_min(A0 + sum mu_j As[j]) until it exceeds -target: damped Newton
+    (step 1/(1 + decrement), which stays strictly feasible for this self-concordant barrier) on
+    max tau*s + logdet(A(mu) - s I), with tau multiplied by 8 whenever the decrement is small.
+    Starts from mu0 (a warm start) when that is better than mu = 0."""
+    n, d = A0.shape[0], As.shape[0]
+    Af = As.reshape(d, n * n)
+    mu = np.zeros(d)
+    best, best_l = mu, _lmin(A0)
+    if mu0 is not None and best_l <= -target:
+        l0 = _lmin(A0 + (mu0 @ Af).reshape(n, n))
+        if l0 > best_l:
+            mu, best, best_l = mu0, mu0, l0
+    if best_l > -target:
+        return mu, 0
+    gap = max(abs(best_l), abs(target), 1e-300)
+    s = best_l - gap  # strictly below lambda_min, on its own scale
+    tau = 1.0 / gap
+    idx = np.arange(n)
+    eye = np.eye(n)
+    for it in range(1, max_iter + 1):
+        A = A0 + (mu @ Af).reshape(n, n)
+        X = A.copy()
+        X[idx, idx] -= s
+        Xi, ok = small_linalg.spd_solve(X, eye)  # X is positive definite inside the barrier
+        if not ok:
+            raise np.linalg.LinAlgError("barrier left its domain")
+        G = (Xi @ As).reshape(d, n * n)  # Xi A_j, flattened
+        grad = np.empty(d + 1)
+        grad[:d] = G[:, :: n + 1].sum(axis=1)
+        grad[d] = tau - np.trace(Xi)
+        Gt = (As @ Xi).reshape(d, n * n)  # A_k Xi = (Xi A_k)^T, so G_j . Gt_k = tr(Xi A_j Xi A_k)
+        H = np.empty((d + 1, d + 1))
+        H[:d, :d] = G @ Gt.T
+        Xi2 = (Xi @ Xi).reshape(-1)
+        H[:d, d] = H[d, :d] = -(Af @ Xi2)
+        H[d, d] = Xi2[:: n + 1].sum()
+        H.flat[:: d + 2] += 1e-12 * np.trace(H) / (d + 1)
+        step, ok = small_linalg.spd_solve(H, grad)
+        if not ok:
+            step = np.linalg.lstsq(H, grad, rcond=None)[0]
+        dec = float(np.sqrt(max(grad @ step, 0.0)))
+        alpha = 1.0 / (1.0 + dec)
+        mu, s = mu + alpha * step[:d], s + alpha * step[d]
+        lmin = _lmin(A0 + (mu @ Af).reshape(n, n))
+        if lmin > best_l:
+            best, best_l = mu, lmin
+        if best_l > -target:
+            return best, it
+        if dec < 0.5:
+            tau *= 8.0
+    return best, max_iter
+
+
+def _lmin(A: np.ndarray) -> float:
+    return float(small_linalg.eigvalsh(A)[0])
+
+
+def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
+                  max_iter: int = 60) -> FastCertificate:
+    """Dual certificate for (R, t) on the scaled essential-form objective (see module doc)."""
+    k = _canonical()
+    U, V = canonical.frame(R, t)
+    Cc = canonical.to_canonical(CE_scaled, U, V)
+    y = Cc @ _E0
+    A0 = k.W_E.T @ Cc @ k.W_E + (k.A0_lin @ y).reshape(k.W_E.shape[1], -1)
+    lam2 = small_linalg.eigvalsh(Cc)[1]
+    try:
+        nu, iters = _phase1(0.5 * (A0 + A0.T), k.dirs, max_iter, target, lam2 * k.nu_iso)
+    except np.linalg.LinAlgError:  # numerically singular barrier: keep the stationarity solution
+        nu, iters = np.zeros(k.dirs.shape[0]), -1
+    x = k.P @ y + k.N @ (k.B.T @ nu)
+    lam_c, rho = x[:-1], float(x[-1])
+    M = canonical.act(np.tensordot(lam_c, ef.constraints(), 1), U, V)  # back to the data's frame
+    lam = k.coef @ M.reshape(-1)
+    lb, ev = _bound(ef.objective(CE_scaled), rho, lam)
+    null_dim = int(np.sum(ev <= NULL_TOL * ev[-1]))
+    return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
+
+
+def certificate_eigenvalues(Q0: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
+    """Ascending eigenvalues of S = Q0 - rho E_00 + sum_k lam_k A_k (16-variable form)."""
+    S = Q0 + np.tensordot(lam, ef.constraints(), 1)
+    S[0, 0] -= rho
+    return small_linalg.eigvalsh(0.5 * (S + S.T))
+
+
+def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
+    ev = certificate_eigenvalues(Q0, rho, lam)
+    margin = Q0.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1]))
+    return float(rho + ef.NORM_SQ * (min(0.0, ev[0]) - margin)), ev
+
+
+def bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, float]:
+    """(rho + 5 min(0, lambda_min(S)) minus a rounding margin, lambda_min(S)) for the 16-var form."""
+    lb, ev = _bound(Q0, rho, lam)
+    return lb, float(ev[0])

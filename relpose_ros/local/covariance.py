@@ -1,0 +1,81 @@
+"""6x6 pose covariance of a two-view relative pose (no ROS, numpy only).
+
+Layout (geometry_msgs/PoseWithCovariance): row-major over (x, y, z, rot X, rot Y, rot Z).
+Rotation error is a left perturbation R = exp([dθ]x) R̂, i.e. small angles about the axes of the
+reference frame (camera 1, the header's frame_id).
+
+Choice (GUIDE §1): Gauss-Newton. With residuals r_i = t · (f1_i × R f2_i) (the cost of the solver) and
+the 5-dof Jacobian J over (dθ ∈ R³, dτ ∈ R² in the tangent plane of the unit t),
+Σ5 = σ² (Jᵀ W J)⁻¹ with σ² = Σ w_i r_i² / (N − 5) (residual variance at the optimum). The position
+block is B Σττ Bᵀ (direction uncertainty, B a tangent basis of t) plus UNOBSERVABLE_VARIANCE · t tᵀ:
+the magnitude of the translation (scale) is unobservable from two views, so the variance along t is
+huge. Directions without information (singular Hessian) also get UNOBSERVABLE_VARIANCE.
+Pure rotation: t is meaningless, the whole position block is UNOBSERVABLE_VARIANCE · I, and the
+rotation block comes from the alignment residuals e_i = f1_i × R f2_i (3-vectors, 2N − 3 dof).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from relpose_ros.geometry.so3 import skew, tangent_basis
+
+UNOBSERVABLE_VARIANCE = 1.0e4  # m² in units of |t| = 1: "unknown", yet keeps the matrix well conditioned
+_EIG_RTOL = 1e-12
+
+
+def epipolar_jacobian(f1, f2, R, t) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals r (N,) and Jacobian (N, 5) over (dθ left perturbation, dτ tangent of t)."""
+    g = f2 @ R.T  # R f2_i
+    m = np.cross(f1, g)
+    r = m @ t
+    j_rot = np.sum(f1 * g, axis=1)[:, None] * t - (g @ t)[:, None] * f1
+    return r, np.hstack([j_rot, m @ tangent_basis(t)])
+
+
+def safe_covariance(H: np.ndarray, sigma2: float, big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
+    """σ² H⁻¹ for a PSD H; directions with (near-)zero curvature get variance `big`."""
+    lam, V = np.linalg.eigh(0.5 * (H + H.T))
+    ok = lam > _EIG_RTOL * max(float(lam.max()), 0.0)
+    var = np.where(ok, sigma2 / np.where(ok, lam, 1.0), big)
+    return (V * np.minimum(var, big)) @ V.T
+
+
+def _prepare(f1, f2, weights):
+    f1 = np.asarray(f1, float)
+    f2 = np.asarray(f2, float)
+    f1 = f1 / np.linalg.norm(f1, axis=1, keepdims=True)
+    f2 = f2 / np.linalg.norm(f2, axis=1, keepdims=True)
+    w = np.ones(len(f1)) if weights is None else np.asarray(weights, float).reshape(-1)
+    return f1, f2, w
+
+
+def relative_pose_covariance(f1, f2, R, t, weights=None, big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
+    """6x6 covariance of (position = unit t, rotation) at the optimum (R, t); see module docstring."""
+    f1, f2, w = _prepare(f1, f2, weights)
+    t = np.asarray(t, float) / np.linalg.norm(t)
+    r, J = epipolar_jacobian(f1, f2, np.asarray(R, float), t)
+    dof = len(r) - 5
+    if dof <= 0:
+        return big * np.eye(6)
+    sigma2 = float(w @ r**2) / dof
+    S5 = safe_covariance(J.T @ (w[:, None] * J), sigma2, big)
+    M = np.zeros((6, 5))
+    M[:3, 3:] = tangent_basis(t)
+    M[3:, :3] = np.eye(3)
+    cov = M @ S5 @ M.T
+    cov[:3, :3] += big * np.outer(t, t)
+    return 0.5 * (cov + cov.T)
+
+
+def rotation_only_covariance(f1, f2, R, weights=None, big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
+    """6x6 covariance for a pure rotation: position unobservable, rotation from f1 × R f2 residuals."""
+    f1, f2, w = _prepare(f1, f2, weights)
+    g = f2 @ np.asarray(R, float).T
+    e = np.cross(f1, g)
+    J = np.stack([-skew(a) @ skew(b) for a, b in zip(f1, g)])  # (N, 3, 3)
+    dof = 2 * len(f1) - 3
+    cov = big * np.eye(6)
+    if dof > 0:
+        H = np.einsum("n,nki,nkj->ij", w, J, J)
+        cov[3:, 3:] = safe_covariance(H, float(w @ np.sum(e**2, axis=1)) / dof, big)
+    return cov
