@@ -1,150 +1,157 @@
-"""Public entry point: solve_relative_pose() and verify_certificate() (GUIDE §2). No ROS imports.
+"""Public entry point: solve_relative_pose() and verify_certificate(). No ROS imports.
 
-    res = solve_relative_pose(f1, f2, method="sdp")
+    res = solve_relative_pose(f1, f2, method="auto")
     res.R, res.t            # camera 2 in camera 1: X1 = R X2 + s t, s > 0, |t| = 1
     res.certified, res.gap  # certified only from a recomputable lower bound
-    verify_certificate(f1, f2, res)  # == res.lower_bound up to rounding (~1e-14 of the cost's scale)
+    verify_certificate(f1, f2, res)  # == res.lower_bound up to rounding
+
+Pipeline per call: validate (problem.py) -> [robust consensus (robust/), which calls back into the
+solve below on the consensus set] -> solve (certificate/essential16 fast path, extra local starts,
+certificate/shor40 SDP; or the seed's baselines) -> result with the certificate's verdict ->
+degeneracy relabelling (degeneracy/).
 """
 from __future__ import annotations
 
+import dataclasses
 import time
+from functools import partial
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from relpose_ros.certificate.bound import SEED_NORM_SQ, bound_from_multipliers, is_certified
-from relpose_ros.degeneracy.classify import apply as apply_degeneracy
-from relpose_ros.certificate.essential16.pipeline import solve_fast, verify_essential
-from relpose_ros.geometry.so3 import cheirality_counts, reflect_about, symmetric_candidates
-from relpose_ros.local.lm import eigensolver, eight_point
-from relpose_ros.problem import MIN_PAIRS, cost_direct, data_matrix, objective_matrix, validate_bearings
+from relpose_ros.certificate.bound import (DEFAULT_ABS_TOL, DEFAULT_REL_TOL, check_tolerances,
+                                           is_certified)
+from relpose_ros.certificate.essential16.pipeline import solve_fast
+from relpose_ros.certificate.outcome import Certified
+from relpose_ros.certificate.shor40.lifting import data_matrix
+from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
+from relpose_ros.degeneracy.classify import relabel
+from relpose_ros.geometry.cheirality import cheirality_counts
+from relpose_ros.geometry.essential import reflect_about, symmetric_candidates
+from relpose_ros.local.eigensolver import eigensolver
+from relpose_ros.local.linear import eight_point
+from relpose_ros.problem import MIN_PAIRS, Problem, epipolar_cost, validate_bearings
 from relpose_ros.result import RelPoseResult
-from relpose_ros.certificate.shor40.pipeline import Certified, solve_seed_sdp
+from relpose_ros.robust import dispatch as robust_dispatch
+from relpose_ros.robust.options import RobustOptions
 
 METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
-DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10)
-DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
-MAX_ABS_TOL = 1e-6  # per unit weight; looser would certify poses far above the optimum at low cost
+ROBUST_MODES = (None, "ransac", "gnc")
 
 
 def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None, *,
                         abs_tol: float = DEFAULT_ABS_TOL, rel_tol: float = DEFAULT_REL_TOL,
-                        min_pairs: int = MIN_PAIRS) -> RelPoseResult:
+                        min_pairs: int = MIN_PAIRS,
+                        robust_options: RobustOptions | None = None) -> RelPoseResult:
     """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
 
     method: "sdp" (the seed's certified relaxation), "fast" (local solve + dual certificate of
-    the 16-variable essential form, ~0.7 ms at N = 100), "auto" (default: fast, then extra local starts, then sdp;
+    the 16-variable essential form), "auto" (default: fast, then extra local starts, then sdp;
     res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
+    robust: None, "ransac" or "gnc" (robust_options: thresholds, seed, ...); res.inliers is then
+    the consensus mask and the certificate refers to those pairs.
     abs_tol is per unit weight: the absolute gap allowed is abs_tol x the smallest positive weight
     (the seed's 1e-9 for unit weights), so rescaling all weights rescales cost, bound and tolerance
     alike, and a few heavy weights cannot loosen it. abs_tol <= 1e-6, rel_tol <= 1e-3.
-    Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/method).
+    Raises ValueError on malformed input (shapes, NaN/inf, zero vectors, bad weights/arguments).
     Returns status "insufficient_data" below min_pairs (default 8) pairs.
     """
     t0 = time.perf_counter()
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    if robust not in (None, "ransac", "gnc"):
-        raise ValueError(f"unknown robust mode {robust!r}; expected None, 'ransac' or 'gnc'")
-    if not 0 < rel_tol <= 1e-3 or not 0 <= abs_tol <= MAX_ABS_TOL:
-        raise ValueError(f"rel_tol must be in (0, 1e-3] and abs_tol in [0, {MAX_ABS_TOL:g}]")
+    _check_arguments(method, robust, abs_tol, rel_tol, min_pairs)
     problem = validate_bearings(f1, f2, weights)
-    if robust is not None:  # issue 7: consensus (relpose_ros.robust.ransac), then this solver on it
-        from relpose_ros.robust.ransac import run as run_robust
-
-        return run_robust(problem, robust, lambda a, b, weights=None: solve_relative_pose(
-            a, b, method, weights, abs_tol=abs_tol, rel_tol=rel_tol, min_pairs=min_pairs), weights)
-    n = problem.num_pairs
-    n_eff = int(np.count_nonzero(problem.weights > 0))  # zero-weight pairs carry no information
-    if n_eff < max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5):
-        return _empty(method, n, "insufficient_data", t0,
-                      f"{n_eff} pairs with positive weight < minimum {max(min_pairs, 5)}")
-    abs_tol = abs_tol * problem.weight_unit  # in the cost's units
-    if method in ("fast", "auto"):  # the 27x27 seed data matrix only if the SDP fallback runs
-        return _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights)
-    C = data_matrix(problem)
+    if robust is not None:
+        inner = partial(solve_relative_pose, method=method, abs_tol=abs_tol, rel_tol=rel_tol,
+                        min_pairs=min_pairs)
+        return robust_dispatch.run(problem, robust, inner, weights, robust_options)
+    user_weights = weights is not None
+    n_eff = problem.num_effective
+    need = max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5)
+    if n_eff < need:
+        return _empty(problem, method, "insufficient_data", t0,
+                      f"{n_eff} pairs with positive weight < minimum {need}")
+    tol = (abs_tol * problem.weight_unit, rel_tol)  # abs_tol in the cost's units
+    if method in ("fast", "auto"):
+        return _solve_fast_or_fallback(problem, method, t0, tol, user_weights)
     R8, t8 = eight_point(problem)
     if method == "8pt":
-        return _result(problem, C, R8, t8, None, method, t0)
+        return _result(problem, R8, t8, None, method, t0, tol)
+    C = data_matrix(problem)
     if method == "8pt+eig":
-        R, t = eigensolver(C, R8)
-        return _result(problem, C, R, t, None, method, t0)
+        return _result(problem, *eigensolver(C, R8), None, method, t0, tol)
     try:
         out = solve_seed_sdp(C, problem.essential_data, extra_starts=symmetric_candidates(R8, t8),
-                             weights=_w(weights, problem),
-                             abs_tol=abs_tol, rel_tol=rel_tol)
+                             weights=_certificate_weights(problem, user_weights), abs_tol=tol[0],
+                             rel_tol=tol[1])
     except Exception as exc:  # Clarabel numerical failure: report, never certify
-        res = _result(problem, C, R8, t8, None, method, t0)
-        return _replace(res, status="solver_failure", info={"error": repr(exc)})
-    return _result(problem, C, out.R, out.t, out, "sdp", t0, abs_tol, rel_tol)
+        res = _result(problem, R8, t8, None, method, t0, tol)
+        return dataclasses.replace(res, status="solver_failure", info={"error": repr(exc)})
+    return _result(problem, out.R, out.t, out, "sdp", t0, tol)
 
 
 def verify_certificate(f1, f2, res: RelPoseResult) -> float:
-    """Recompute the lower bound from the data and res.certificate alone (GUIDE §3)."""
-    cert = res.certificate
-    if cert is None:
+    """Recompute the lower bound from the data and res.certificate alone (the pairs res.inliers
+    selects): equal to res.lower_bound up to rounding."""
+    if res.certificate is None:
         raise ValueError("result carries no certificate")
     f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
     if res.inliers is not None:
         f1, f2 = f1[res.inliers], f2[res.inliers]
-    problem = validate_bearings(f1, f2, cert.weights)
-    if cert.formulation == "essential16":
-        return verify_essential(problem.essential_data, cert)
-    if cert.formulation != "seed40":
-        raise ValueError(f"unknown certificate formulation {cert.formulation!r}")
-    Q0 = objective_matrix(data_matrix(problem))
-    return bound_from_multipliers(Q0, cert.rho, np.asarray(cert.multipliers), SEED_NORM_SQ)[0]
+    return res.certificate.verify(validate_bearings(f1, f2, res.certificate.weights))
 
 
-# ------------------------------------------------------------------------------------------ helpers
-def _solve_fast_or_fallback(problem, method, t0, abs_tol, rel_tol, weights):
+# ------------------------------------------------------------------------------------------ stages
+def _check_arguments(method, robust, abs_tol, rel_tol, min_pairs) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
+    if robust not in ROBUST_MODES:
+        raise ValueError(f"unknown robust mode {robust!r}; expected None, 'ransac' or 'gnc'")
+    check_tolerances(abs_tol, rel_tol)
+    if isinstance(min_pairs, bool) or not isinstance(min_pairs, (int, np.integer)) or min_pairs < 1:
+        raise ValueError(f"min_pairs must be a positive integer, got {min_pairs!r}")
+
+
+def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_weights: bool):
     """fast: one local solve + certificate. auto: that, then extra starts (8pt, its reflection,
     random rotations), then the seed's SDP; res.method says which path produced the result."""
     CE = problem.essential_data
-    w = _w(weights, problem)
-    out = solve_fast(CE, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
-    res = _result(problem, None, out.R, out.t, out, "fast", t0, abs_tol, rel_tol)
-    tight = (min(abs_tol, DEFAULT_ABS_TOL * problem.weight_unit), min(rel_tol, DEFAULT_REL_TOL))
-    if method == "fast" or _settled(res, *tight):
+    w = _certificate_weights(problem, user_weights)
+    out = solve_fast(CE, abs_tol=tol[0], rel_tol=tol[1], weights=w)
+    res = _result(problem, out.R, out.t, out, "fast", t0, tol)
+    tight = (min(tol[0], DEFAULT_ABS_TOL * problem.weight_unit), min(tol[1], DEFAULT_REL_TOL))
+    if method == "fast" or _settled(res, tight):
         return res
-    starts = _extra_starts(problem, out.R, out.t)
-    out2 = solve_fast(CE, starts=starts, abs_tol=abs_tol, rel_tol=rel_tol, weights=w)
-    res2 = _result(problem, None, out2.R, out2.t, out2, "fast+starts", t0, abs_tol, rel_tol)
-    if _settled(res2, *tight):
+    out2 = solve_fast(CE, starts=_extra_starts(problem, out.R, out.t), abs_tol=tol[0], rel_tol=tol[1],
+                      weights=w)
+    res2 = _result(problem, out2.R, out2.t, out2, "fast+starts", t0, tol)
+    if _settled(res2, tight):
         return res2
-    C = data_matrix(problem)
     try:
-        sdp = solve_seed_sdp(C, CE, extra_starts=[(out2.R, out2.t), (out.R, out.t)], weights=w,
-                             abs_tol=abs_tol, rel_tol=rel_tol)
+        sdp = solve_seed_sdp(data_matrix(problem), CE, extra_starts=[(out2.R, out2.t), (out.R, out.t)],
+                             weights=w, abs_tol=tol[0], rel_tol=tol[1])
     except Exception as exc:  # keep the best local answer, uncertified
-        return _replace(res2, info=dict(res2.info, sdp_error=repr(exc)))
-    return _result(problem, C, sdp.R, sdp.t, sdp, "sdp", t0, abs_tol, rel_tol)
+        return dataclasses.replace(res2, info=dict(res2.info, sdp_error=repr(exc)))
+    return _result(problem, sdp.R, sdp.t, sdp, "sdp", t0, tol)
 
 
-def _settled(res, abs_tol: float, rel_tol: float) -> bool:
+def _settled(res: RelPoseResult, tight) -> bool:
     """Certified, or degenerate at an optimum certified at the default tolerances or tighter (a
     degenerate label on an uncertified local minimum is not final: a better minimum may be found;
     a loose user tolerance must not stop the search there either)."""
-    if res.certified:
-        return True
-    return bool(res.info.get("optimum_certified")) and is_certified(res.cost, res.lower_bound, abs_tol, rel_tol)
+    return res.certified or (res.optimum_certified and is_certified(res.cost, res.lower_bound, *tight))
 
 
-def _extra_starts(problem, R, t, n_random: int = 4):
+def _extra_starts(problem: Problem, R, t, n_random: int = 4):
     """Local starts for a second try: 8pt, the reflected rotation, seeded random rotations."""
-    from scipy.spatial.transform import Rotation
-
-    R8, t8 = eight_point(problem)
-    starts = [(R8, t8), (reflect_about(t) @ R, t)]
     rots = Rotation.random(n_random, random_state=12345).as_matrix()
-    return starts + [(Rr @ R, t) for Rr in rots]
+    return [eight_point(problem), (reflect_about(t) @ R, t)] + [(Rr @ R, t) for Rr in rots]
 
 
-def _w(weights, problem):
-    return None if weights is None else problem.weights.copy()
+def _certificate_weights(problem: Problem, user_weights: bool):
+    return problem.weights.copy() if user_weights else None
 
 
-def _disambiguate(problem, R, t):
+def _disambiguate(problem: Problem, R, t):
     """The 4 symmetric candidates and the one with most points in front of both cameras."""
     cands = symmetric_candidates(R, t)  # (R, t), (R, -t), (P_t R, t), (P_t R, -t)
     counts = [*cheirality_counts(problem.f1, problem.f2, R, t),
@@ -152,30 +159,26 @@ def _disambiguate(problem, R, t):
     return tuple(cands), cands[int(np.argmax(counts))], max(counts)
 
 
-def _result(problem, C, R, t, cert: Certified | None, method, t0, abs_tol=DEFAULT_ABS_TOL,
-            rel_tol=DEFAULT_REL_TOL) -> RelPoseResult:
+def _result(problem: Problem, R, t, out: Certified | None, method: str, t0: float, tol) -> RelPoseResult:
+    """The result of one solve: cheirality choice, cost from the bearings, the certificate's
+    verdict (gap within tol), then the degeneracy relabelling."""
     cands, (R, t), n_front = _disambiguate(problem, R, t)
-    f = cost_direct(problem, R, t)  # from the bearings: no cancellation in a quadratic form
+    f = epipolar_cost(problem, R, t)  # from the bearings: no cancellation in a quadratic form
     info = {"cheirality_inliers": n_front}
-    if cert is None:
-        return apply_degeneracy(problem, C, RelPoseResult(
-            R, t, f, None, None, False, "uncertified", method, cands, problem.num_pairs,
-            np.ones(problem.num_pairs, bool), time.perf_counter() - t0, None, info))
-    info.update(cert.info)
-    ok = is_certified(f, cert.lower_bound, abs_tol, rel_tol)
-    info["optimum_certified"] = ok  # before any degeneracy relabelling
-    return apply_degeneracy(problem, C, RelPoseResult(
-        R, t, f, cert.lower_bound, f - cert.lower_bound, ok, "certified" if ok else "uncertified",
-        method, cands, problem.num_pairs, np.ones(problem.num_pairs, bool), time.perf_counter() - t0,
-        cert.certificate, info))
+    common = dict(R=R, t=t, cost=f, method=method, candidates=cands, num_pairs=problem.num_pairs,
+                  inliers=np.ones(problem.num_pairs, bool))
+    if out is None:
+        res = RelPoseResult(status="uncertified", info=info, **common)
+    else:
+        ok = is_certified(f, out.lower_bound, *tol)
+        res = RelPoseResult(status="certified" if ok else "uncertified", lower_bound=out.lower_bound,
+                            gap=f - out.lower_bound, certified=ok, optimum_certified=ok,
+                            certificate=out.certificate, info={**info, **out.info}, **common)
+    res = relabel(problem, res)
+    return dataclasses.replace(res, solve_time_s=time.perf_counter() - t0)
 
 
-def _empty(method, n, status, t0, reason):
-    return RelPoseResult(None, None, float("nan"), None, None, False, status, method, (), n, None,
-                         time.perf_counter() - t0, None, {"reason": reason})
-
-
-def _replace(res: RelPoseResult, **kw) -> RelPoseResult:
-    import dataclasses
-
-    return dataclasses.replace(res, **kw)
+def _empty(problem: Problem, method: str, status: str, t0: float, reason: str) -> RelPoseResult:
+    return RelPoseResult(R=None, t=None, cost=float("nan"), status=status, method=method,
+                         num_pairs=problem.num_pairs, solve_time_s=time.perf_counter() - t0,
+                         info={"reason": reason})

@@ -1,4 +1,4 @@
-"""LAPACK called directly for the 3x3 to 16x16 decompositions of the fast path.
+"""LAPACK called directly for the 3x3 to 16x16 decompositions of the fast path, and scalings.
 
 At these sizes numpy.linalg's wrappers (type dispatch, error-state contexts) cost more than the
 decomposition itself (a 3x3 SVD: 8 us through numpy, 2.6 us here). Same routines numpy uses
@@ -45,3 +45,9 @@ def spd_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
 def det3(A: np.ndarray) -> float:
     (a, b, c), (d, e, f), (g, h, i) = A.tolist()
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def trace_scale(M: np.ndarray) -> float:
+    """1 / trace(M) (1 for a zero matrix): the scaling that makes a PSD data matrix O(1)."""
+    tr = float(np.trace(M))
+    return 1.0 / tr if tr > 1e-300 else 1.0

@@ -1,8 +1,8 @@
-"""Problem data: input validation, the 27x27 data matrix C and the 40x40 objective Q0.
+"""The problem: validated bearing pairs with weights, and its O(N) data matrix C_E.
 
-Variable ordering (supp. §4, eq. 24-25): z~ = vec(X~) = t~ (x) r~ with t~ = [1; t], r~ = [1; vec(R)]
-(column-major vec), so z~[10 a + b] = t~_a r~_b, z~[0] = 1, z~[1:10] = r, z~[10 a] = t_a and the
-remaining 27 entries are x = vec(X), X = r t^T (seed eq. 5-6).
+Every solver works on Problem: f1, f2 unit rows (camera 1, camera 2), weights w >= 0, and
+C_E = sum_i w_i (f2_i (x) f1_i)(f2_i (x) f1_i)^T (9x9), with which f1^T E f2 = (f2 (x) f1) . vec(E)
+(column-major vec) and the seed's objective (eq. 3) at E = [t]x R is vec(E)^T C_E vec(E).
 """
 from __future__ import annotations
 
@@ -11,22 +11,11 @@ from functools import cached_property
 
 import numpy as np
 
-from relpose_ros.geometry.so3 import cross_rows
+from relpose_ros.geometry.essential import essential
+from relpose_ros.geometry.residuals import algebraic
 
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
 WEIGHT_RANGE = (1e-100, 1e100)  # outside it, squares in norms and the noise floor under-/overflow
-N_Z = 40
-HOMOG = 0  # index of the homogeneous entry of z~
-
-
-def z_index(a: int, b: int) -> int:
-    """Index in z~ of t~_a * r~_b (a in 0..3, b in 0..9)."""
-    return 10 * a + b
-
-
-R_IDX = np.arange(1, 10)
-T_IDX = np.array([10, 20, 30])
-X_IDX = np.array([z_index(a, b) for a in range(1, 4) for b in range(1, 10)])  # = vec(X), X = r t^T
 
 
 @dataclass(frozen=True)
@@ -49,11 +38,25 @@ class Problem:
         return self.f1.shape[0]
 
     @cached_property
-    def essential_data(self) -> np.ndarray:
-        """C_E (9x9) of essential_form.essential_data_matrix, built once per problem (O(N))."""
-        from relpose_ros.certificate.essential16.form import essential_data_matrix
+    def num_effective(self) -> int:
+        """Pairs with positive weight (zero-weight pairs carry no information)."""
+        return int(np.count_nonzero(self.weights > 0))
 
+    @cached_property
+    def essential_data(self) -> np.ndarray:
+        """C_E (9x9), built once per problem (O(N))."""
         return essential_data_matrix(self.f1, self.f2, self.weights)
+
+    def subset(self, mask: np.ndarray, weights: np.ndarray | None = None) -> "Problem":
+        """The pairs selected by mask (with other weights if given); already validated."""
+        w = self.weights[mask] if weights is None else np.asarray(weights, float)[mask]
+        return Problem(self.f1[mask], self.f2[mask], w)
+
+
+def essential_data_matrix(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """C_E = sum_i w_i a_i a_i^T, a_i = f2_i (x) f1_i, so f1^T E f2 = a_i . vec(E)."""
+    A = np.einsum("ni,nj->nij", f2, f1).reshape(-1, 9)
+    return (A * w[:, None]).T @ A
 
 
 def validate_bearings(f1, f2, weights=None) -> Problem:
@@ -74,60 +77,31 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
     n2 = np.linalg.norm(f2, axis=1)
     if np.any(n1 < 1e-12) or np.any(n2 < 1e-12):
         raise ValueError("bearing vectors contain zero vectors")
+    return Problem(f1 / n1[:, None], f2 / n2[:, None], _weights(weights, f1.shape[0]))
+
+
+def _weights(weights, n: int) -> np.ndarray:
     if weights is None:
-        w = np.ones(f1.shape[0])
-    else:
-        w = np.asarray(weights, dtype=float).reshape(-1)
-        if w.shape[0] != f1.shape[0]:
-            raise ValueError(f"weights has length {w.shape[0]}, expected {f1.shape[0]}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValueError("weights must be finite and non-negative")
-        pos = w[w > 0]
-        if pos.size and (pos.min() < WEIGHT_RANGE[0] or pos.max() > WEIGHT_RANGE[1]):
-            raise ValueError(f"positive weights must lie in [{WEIGHT_RANGE[0]:g}, {WEIGHT_RANGE[1]:g}] "
-                             f"(got {pos.min():.3g} .. {pos.max():.3g}; rescale them)")
-    return Problem(f1 / n1[:, None], f2 / n2[:, None], w)
+        return np.ones(n)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    if w.shape[0] != n:
+        raise ValueError(f"weights has length {w.shape[0]}, expected {n}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError("weights must be finite and non-negative")
+    pos = w[w > 0]
+    if pos.size and (pos.min() < WEIGHT_RANGE[0] or pos.max() > WEIGHT_RANGE[1]):
+        raise ValueError(f"positive weights must lie in [{WEIGHT_RANGE[0]:g}, {WEIGHT_RANGE[1]:g}] "
+                         f"(got {pos.min():.3g} .. {pos.max():.3g}; rescale them)")
+    return w
 
 
-def residual_rows(f1: np.ndarray, f2: np.ndarray) -> np.ndarray:
-    """Rows a_i (N x 27) with a_i . vec(r t^T) = t . (f1_i x R f2_i) (seed eq. 89, supp. eq. 9-10).
-
-    t.(f x R f') = sum_a t_a r . (f' (x) (e_a x f)), so block a of a_i is f' (x) (e_a x f).
-    """
-    eye = np.eye(3)
-    blocks = []
-    for a in range(3):
-        ea_x_f = np.cross(eye[a][None, :], f1)  # (N, 3)
-        blocks.append(np.einsum("ni,nj->nij", f2, ea_x_f).reshape(-1, 9))  # f' (x) v: index 3i + j
-    return np.concatenate(blocks, axis=1)
+def epipolar_cost(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:
+    """sum_i w_i (t . (f1_i x R f2_i))^2 from the bearings (seed eq. 3): no cancellation, unlike a
+    quadratic form in the data matrix."""
+    return float(problem.weights @ algebraic(problem.f1, problem.f2, R, t) ** 2)
 
 
-def data_matrix(problem: Problem) -> np.ndarray:
-    """C (27x27) with cost = vec(X)^T C vec(X) (supp. eq. 17-18); O(N) vectorized."""
-    A = residual_rows(problem.f1, problem.f2)
-    C = (A * problem.weights[:, None]).T @ A
-    return 0.5 * (C + C.T)
-
-
-def objective_matrix(C: np.ndarray) -> np.ndarray:
-    """Q0 (40x40): C on the (x, x) block, zero elsewhere (supp. §4.1)."""
-    Q0 = np.zeros((N_Z, N_Z))
-    Q0[np.ix_(X_IDX, X_IDX)] = C
-    return Q0
-
-
-def lift(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """z~ = [1; t] (x) [1; vec(R)] (supp. eq. 25)."""
-    return np.kron(np.concatenate([[1.0], t]), np.concatenate([[1.0], R.reshape(-1, order="F")]))
-
-
-def cost(C: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
-    """f(R, t) = x^T C x with x = vec(R) (x) t-block ordering of X = r t^T (seed eq. 7)."""
-    x = np.kron(t, R.reshape(-1, order="F"))
-    return float(x @ C @ x)
-
-
-def cost_direct(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:
-    """sum_i w_i (t . (f1_i x R f2_i))^2 computed from the bearings (seed eq. 3, supp. eq. 89)."""
-    m = cross_rows(problem.f1, problem.f2 @ R.T)
-    return float(problem.weights @ (m @ t) ** 2)
+def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
+    """e^T C_E e with e = vec([t]x R) (column-major): the same cost as a quadratic form in the data."""
+    e = essential(R, t).reshape(-1, order="F")
+    return float(e @ CE @ e)

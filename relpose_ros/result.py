@@ -1,14 +1,18 @@
-"""The one result type of solve_relative_pose()."""
+"""The one result type of solve_relative_pose(), and the statuses it can carry."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from relpose_ros.certificate.bound import Certificate
+from relpose_ros.certificate.certificate import Certificate
 
 STATUSES = ("certified", "uncertified", "pure_rotation", "ambiguous", "insufficient_data",
-            "invalid_input", "solver_failure")
+            "invalid_input", "solver_failure", "no_consensus", "solver_timeout")
+# severity of each status for a consumer (ROS diagnostics level): a pose is fused only at "ok"
+SEVERITY = {"certified": "ok", "uncertified": "warn", "pure_rotation": "warn", "ambiguous": "warn",
+            "insufficient_data": "error", "invalid_input": "error", "solver_failure": "error",
+            "no_consensus": "error", "solver_timeout": "error"}
 
 
 @dataclass(frozen=True)
@@ -17,19 +21,22 @@ class RelPoseResult:
 
     cost: sum_i w_i (t . (f1_i x R f2_i))^2 at (R, t) (seed eq. 3); lower_bound: a valid lower bound
     on the global minimum recomputable by verify_certificate() (None for uncertifiable methods);
-    gap = cost - lower_bound; certified only from that bound. candidates: the 4 symmetric solutions
-    (seed eq. 21), the returned one chosen by cheirality. inliers: bool mask of the pairs the
-    solution and certificate refer to (all True without robust mode).
+    gap = cost - lower_bound; certified only from that bound and only for a non-degenerate status;
+    optimum_certified: the bound certified the solver's optimum before any degeneracy relabelling.
+    candidates: the 4 symmetric solutions (seed eq. 21), the returned one chosen by cheirality.
+    inliers: bool mask of the pairs the solution and certificate refer to (all True without robust
+    mode). info: diagnostics of the stages (free-form, for people and logs).
     """
 
     R: np.ndarray | None
     t: np.ndarray | None
     cost: float
-    lower_bound: float | None
-    gap: float | None
-    certified: bool
     status: str
     method: str
+    lower_bound: float | None = None
+    gap: float | None = None
+    certified: bool = False
+    optimum_certified: bool = False
     candidates: tuple = ()
     num_pairs: int = 0
     inliers: np.ndarray | None = None

@@ -15,16 +15,18 @@ from scipy.spatial.transform import Rotation
 
 import relpose_ros.certificate.shor40.sdp as sdp_mod
 import relpose_ros.certificate.shor40.pipeline as pipeline_mod
-from relpose_ros.certificate.bound import bound_from_multipliers, is_certified
+from relpose_ros.certificate.bound import is_certified, lower_bound
+from relpose_ros.certificate.shor40.multipliers import certificate_matrix
 from relpose_ros.certificate.shor40.constraints import all_constraints, independent_constraints
 from relpose_ros.core import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, solve_relative_pose, verify_certificate
-from relpose_ros.geometry.so3 import cheirality_count
-from relpose_ros.local.lm import eigensolver
-from relpose_ros.problem import (N_Z, cost, cost_direct, data_matrix, lift, objective_matrix,
-                                      validate_bearings)
+from relpose_ros.geometry.cheirality import cheirality_count
+from relpose_ros.local.eigensolver import eigensolver
+from relpose_ros.certificate.shor40.lifting import N_Z, NORM_SQ, data_matrix, lift, objective_matrix
+from relpose_ros.problem import epipolar_cost as cost_direct, validate_bearings
 from relpose_ros.result import STATUSES
 from relpose_ros.certificate.shor40.sdp import SdpSolution
 from relpose_ros.data.synthetic import make_instance
+from oracles import seed_form_cost
 
 NUM_STAT_INSTANCES = 100
 NUM_EIG_STARTS = 20
@@ -120,18 +122,18 @@ def test_objective_matrix_reproduces_cost(seed):
     for R, t in feasible_points(5, seed):
         direct = sum(w[i] * (t @ np.cross(u1[i], R @ u2[i])) ** 2 for i in range(n))  # GUIDE §1
         z = lift(R, t)
-        for value in (z @ Q0 @ z, cost(C, R, t), cost_direct(problem, R, t)):
+        for value in (z @ Q0 @ z, seed_form_cost(C, R, t), cost_direct(problem, R, t)):
             assert value == pytest.approx(direct, rel=1e-11, abs=1e-14)
 
 
 def test_cost_symmetries():
     """(R, +-t), (P_t R, +-t) have equal cost (seed eq. 20-21)."""
-    from relpose_ros.geometry.so3 import symmetric_candidates
+    from relpose_ros.geometry.essential import symmetric_candidates
 
     inst = make_instance(seed=11)
     problem, C = problem_of(inst)
     for R, t in feasible_points(3, seed=4):
-        costs = [cost(C, Rk, tk) for Rk, tk in symmetric_candidates(R, t)]
+        costs = [seed_form_cost(C, Rk, tk) for Rk, tk in symmetric_candidates(R, t)]
         assert np.allclose(costs, costs[0], rtol=1e-12, atol=1e-15)
 
 
@@ -197,10 +199,10 @@ def test_certified_cost_not_above_eigensolver_from_random_starts(default_config_
         if not res.certified:
             continue
         starts = random_rotations(NUM_EIG_STARTS, 1000 + k)
-        best = min(cost(C, *eigensolver(C, R0)) for R0 in starts)
+        best = min(seed_form_cost(C, *eigensolver(C, R0)) for R0 in starts)
         assert res.cost <= best + tolerance(best), (k, res.cost, best)
         assert res.lower_bound <= best + 1e-15, (k, res.lower_bound, best)
-        gt = cost(C, inst.R, inst.t)
+        gt = seed_form_cost(C, inst.R, inst.t)
         assert res.cost <= gt + tolerance(gt) and res.lower_bound <= gt, (k, res.cost, gt)
 
 
@@ -251,7 +253,7 @@ def test_certificate_is_tied_to_its_data(one_certified):
     f2[0] = f2[1]
     lb = verify_certificate(inst.f1, f2, res)
     problem = validate_bearings(inst.f1, f2)
-    assert lb <= cost(data_matrix(problem), res.R, res.t)
+    assert lb <= seed_form_cost(data_matrix(problem), res.R, res.t)
     assert lb < res.lower_bound - 1e-6
 
 
@@ -262,11 +264,11 @@ def test_any_multipliers_give_a_valid_bound():
     _, C = problem_of(inst)
     Q0 = objective_matrix(C)
     pts = feasible_points(10, seed=9) + [(inst.R, inst.t)]
-    min_cost = min(cost(C, R, t) for R, t in pts)
+    min_cost = min(seed_form_cost(C, R, t) for R, t in pts)
     for _ in range(20):
         rho = rng.normal() * 10.0 ** rng.uniform(-8, 1)
         lam = rng.normal(size=505) * 10.0 ** rng.uniform(-8, 0)
-        assert bound_from_multipliers(Q0, rho, lam)[0] <= min_cost
+        assert lower_bound(rho, np.linalg.eigvalsh(certificate_matrix(Q0, rho, lam)), NORM_SQ) <= min_cost
 
 
 # ---------------------------------------------------------------------------------- baselines
@@ -444,7 +446,7 @@ def test_garbage_solver_output_never_gives_false_certificate(monkeypatch):
     res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
     assert res.status in STATUSES
     if res.lower_bound is not None:
-        assert res.lower_bound <= cost(C, inst.R, inst.t)
+        assert res.lower_bound <= seed_form_cost(C, inst.R, inst.t)
         lb = verify_certificate(inst.f1, inst.f2, res)
         assert lb == pytest.approx(res.lower_bound, rel=0, abs=1e-12)
     if res.certified:

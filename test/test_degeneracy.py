@@ -5,10 +5,13 @@ import numpy as np
 import pytest
 
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.degeneracy.classify import classify, kabsch, parallax_test
-from relpose_ros.geometry.so3 import exp_so3, rotation_angle_deg
-from relpose_ros.local.lm import eigensolver, eight_point
-from relpose_ros.problem import data_matrix, validate_bearings
+from relpose_ros.certificate.shor40.lifting import data_matrix
+from relpose_ros.degeneracy.classify import classify
+from relpose_ros.degeneracy.pure_rotation import parallax_test
+from relpose_ros.geometry.so3 import exp_so3, kabsch, rotation_angle_deg
+from relpose_ros.local.eigensolver import eigensolver
+from relpose_ros.local.linear import eight_point
+from relpose_ros.problem import validate_bearings
 from relpose_ros.data.synthetic import make_instance
 
 PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)  # 0.5 mm at ~4 m
@@ -88,10 +91,10 @@ def test_five_pairs_ambiguous():
     assert res.status == "ambiguous" and not res.certified
 
 
-def test_moment_rank_above_four_is_ambiguous():
+def test_solution_rank_above_four_is_ambiguous():
     p, C, R, t = _local(make_instance(1, 30))
-    assert classify(p, C, R, t, moment_rank=4).status is None
-    assert classify(p, C, R, t, moment_rank=6).status == "ambiguous"
+    assert classify(p, R, t, solution_rank=4).status is None
+    assert classify(p, R, t, solution_rank=6).status == "ambiguous"
 
 
 @pytest.mark.parametrize("robust", ["ransac", "gnc"])

@@ -10,14 +10,18 @@ from relpose_ros.certificate.essential16 import pipeline as fast
 from relpose_ros.certificate.bound import is_certified
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.geometry.so3 import rotation_angle_deg
-from relpose_ros.problem import data_matrix, validate_bearings
-from relpose_ros.certificate.shor40.pipeline import seed_inputs, solve_seed_sdp
+from relpose_ros.certificate.shor40.lifting import data_matrix
+from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
+from relpose_ros.problem import essential_cost, validate_bearings
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.local.linear import linear_start
+from oracles import seed_form_cost
 
 
 def _sdp_optimum(inst):
     """Certified optimum of the seed's relaxation (bypassing degeneracy relabelling)."""
-    out = solve_seed_sdp(*seed_inputs(validate_bearings(inst.f1, inst.f2)))
+    problem = validate_bearings(inst.f1, inst.f2)
+    out = solve_seed_sdp(data_matrix(problem), problem.essential_data)
     assert is_certified(out.cost, out.lower_bound, 1e-9, 1e-6)
     return out
 
@@ -36,11 +40,8 @@ def test_essential_constraints_vanish_on_feasible_points():
 def test_essential_objective_equals_seed_cost():
     inst = make_instance(seed=4, num_points=30)
     p = validate_bearings(inst.f1, inst.f2)
-    CE = ef.essential_data_matrix(p.f1, p.f2, p.weights)
-    from relpose_ros.problem import cost
-
-    assert fast.essential_cost(CE, inst.R, inst.t) == pytest.approx(cost(data_matrix(p), inst.R, inst.t),
-                                                                     rel=1e-10)
+    assert essential_cost(p.essential_data, inst.R, inst.t) == pytest.approx(
+        seed_form_cost(data_matrix(p), inst.R, inst.t), rel=1e-10)
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -136,7 +137,7 @@ def test_auto_does_not_stop_at_a_flagged_local_minimum(monkeypatch):
 
     def flag_uncertified(*a, **k):
         res = real(*a, **k)
-        if not res.info.get("optimum_certified"):
+        if not res.optimum_certified:
             return dataclasses.replace(res, status="pure_rotation", certified=False)
         return res
 
@@ -184,22 +185,21 @@ def test_lm_converges_to_a_stationary_point_of_the_essential_cost():
     for seed in range(5):
         inst = make_instance(seed=seed, num_points=30, sigma_px=1.0)
         p = validate_bearings(inst.f1, inst.f2)
-        CE = ef.essential_data_matrix(p.f1, p.f2, p.weights)
-        CE /= np.trace(CE)
-        R0, t0 = fast.essential_start(CE)
+        CE = p.essential_data / np.trace(p.essential_data)
+        R0, t0 = linear_start(CE)
         R, t, _ = refine_lm_essential(CE, R0, t0)
-        f = fast.essential_cost(CE, R, t)
-        assert f <= fast.essential_cost(CE, R0, t0) + 1e-18
+        f = essential_cost(CE, R, t)
+        assert f <= essential_cost(CE, R0, t0) + 1e-18
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-13) and np.linalg.norm(t) == pytest.approx(1.0)
         h = 1e-6
         for k in range(3):
             w = np.zeros(3)
             w[k] = h
-            d = (fast.essential_cost(CE, R @ exp_so3(w), t) - fast.essential_cost(CE, R @ exp_so3(-w), t)) / (2 * h)
+            d = (essential_cost(CE, R @ exp_so3(w), t) - essential_cost(CE, R @ exp_so3(-w), t)) / (2 * h)
             assert abs(d) < 1e-9
         for b in np.linalg.svd(t[None, :])[2][1:]:  # tangent directions of S^2 at t
             tp, tm = t + h * b, t - h * b
-            d = (fast.essential_cost(CE, R, tp / np.linalg.norm(tp)) - fast.essential_cost(CE, R, tm / np.linalg.norm(tm))) / (2 * h)
+            d = (essential_cost(CE, R, tp / np.linalg.norm(tp)) - essential_cost(CE, R, tm / np.linalg.norm(tm))) / (2 * h)
             assert abs(d) < 1e-9
 
 

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.degeneracy.classify import kabsch
-from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.geometry.residuals import sampson_angular_sq_batch
+from relpose_ros.geometry.so3 import kabsch, project_so3_batch, rotation_angle_deg
 from relpose_ros.robust.five_point import five_point, five_point_batch
-from relpose_ros.robust.ransac import (PREVIEW, RobustOptions, _draw_samples, _kabsch_batch, _sampson_sq_unit,
-                                sampson_many, solve_robust)
+from relpose_ros.robust.consensus import PREVIEW, draw_samples
+from relpose_ros.robust.options import RobustOptions
 from relpose_ros.data.synthetic import make_instance
+from oracles import sampson_many
 
 
 def _essential_defect(E):
@@ -21,7 +22,7 @@ def _essential_defect(E):
 
 def _samples(seed, k, n=30, **kw):
     inst = make_instance(seed, n, **kw)
-    idx = _draw_samples(np.random.default_rng(seed), n, k, 5)
+    idx = draw_samples(np.random.default_rng(seed), n, k, 5)
     return inst, idx
 
 
@@ -70,7 +71,7 @@ def test_five_point_batch_any_bearing_direction_and_degenerate_member():
 
 @pytest.mark.parametrize("n", [5, 7, 40, 64, 65, 300])
 def test_draw_samples_rows_are_distinct_indices(n):
-    idx = _draw_samples(np.random.default_rng(n), n, 200, 5)
+    idx = draw_samples(np.random.default_rng(n), n, 200, 5)
     assert idx.shape == (200, 5) and idx.min() >= 0 and idx.max() < n
     assert all(len(set(row)) == 5 for row in idx.tolist())
     if n >= 40:  # all pairs get drawn
@@ -80,15 +81,15 @@ def test_draw_samples_rows_are_distinct_indices(n):
 def test_sampson_sq_unit_matches_sampson_many():
     inst = make_instance(8, 60, outlier_ratio=0.3)
     Es = np.random.default_rng(0).normal(size=(7, 3, 3))
-    e2 = _sampson_sq_unit(inst.f1.T, inst.f2.T, Es)
+    e2 = sampson_angular_sq_batch(inst.f1.T, inst.f2.T, Es)
     assert np.allclose(e2, sampson_many(inst.f1, inst.f2, Es) ** 2, rtol=1e-8, atol=1e-14)
 
 
 def test_kabsch_batch_matches_kabsch():
     inst = make_instance(9, 40, outlier_ratio=0.5)
-    idx = _draw_samples(np.random.default_rng(1), 40, 30, 2)
+    idx = draw_samples(np.random.default_rng(1), 40, 30, 2)
     H = np.einsum("bki,bkj->bij", inst.f1[idx], inst.f2[idx])
-    Rs = _kabsch_batch(H)
+    Rs = project_so3_batch(H)
     for b in range(30):
         R = kabsch(inst.f1[idx[b]], inst.f2[idx[b]], np.ones(2))
         assert np.allclose(Rs[b], R, atol=1e-9)
@@ -105,7 +106,7 @@ def test_outlier_free_ransac_draws_min_iterations():
 def test_ransac_with_preview_and_outliers():
     n = 4 * PREVIEW + 100  # the preview ranking path
     inst = make_instance(13, n, outlier_ratio=0.5)
-    res = solve_robust(inst.f1, inst.f2, "ransac", method="8pt+eig", options=RobustOptions(seed=3))
+    res = solve_relative_pose(inst.f1, inst.f2, "8pt+eig", robust="ransac", robust_options=RobustOptions(seed=3))
     inl = ~inst.outliers
     assert np.sum(res.inliers & inl) / inl.sum() > 0.95 and np.sum(res.inliers & ~inl) <= 0.02 * n
     assert rotation_angle_deg(res.R, inst.R) < 0.2

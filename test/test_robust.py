@@ -12,8 +12,9 @@ from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.robust.gnc import tls_weights
 from relpose_ros.robust.five_point import five_point
-from relpose_ros.robust.ransac import RobustOptions, sampson_many, solve_robust
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.robust.options import RobustOptions
+from oracles import sampson_many
 
 
 def _mask_quality(res, inst):
@@ -70,7 +71,7 @@ def test_ransac_is_deterministic():
     a = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig", robust="ransac")
     b = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig", robust="ransac")
     assert np.array_equal(a.inliers, b.inliers) and np.allclose(a.R, b.R)
-    c = solve_robust(inst.f1, inst.f2, "ransac", method="8pt+eig", options=RobustOptions(seed=1))
+    c = solve_relative_pose(inst.f1, inst.f2, "8pt+eig", robust="ransac", robust_options=RobustOptions(seed=1))
     assert abs(int(c.inliers.sum()) - int(a.inliers.sum())) <= 5
 
 
@@ -137,7 +138,7 @@ def test_gnc_low_outlier_rate():
 def test_gnc_inner_solves_are_certified_with_sdp():
     inst = make_instance(1, 20, outlier_ratio=0.1)
     opt = RobustOptions(gnc_factor=4.0, gnc_max_iterations=7)
-    res = solve_robust(inst.f1, inst.f2, "gnc", method="sdp", options=opt)
+    res = solve_relative_pose(inst.f1, inst.f2, "sdp", robust="gnc", robust_options=opt)
     n, k = res.info["gnc_inner_solves"], res.info["gnc_inner_certified"]
     assert 2 <= n <= 9 and 0 < k <= n  # all-pairs + consensus start + at most 7 rounds
     if res.certified:

@@ -5,11 +5,12 @@ import pytest
 
 from relpose_ros.local import starts as S
 from relpose_ros.certificate.bound import is_certified
-from relpose_ros.certificate.essential16.form import essential_data_matrix
 from relpose_ros.geometry.so3 import skew
-from relpose_ros.local.lm import decompose_essential, refine_lm_essential
-from relpose_ros.problem import data_matrix, validate_bearings
-from relpose_ros.certificate.shor40.pipeline import seed_inputs, solve_seed_sdp
+from relpose_ros.certificate.shor40.lifting import data_matrix
+from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
+from relpose_ros.geometry.essential import decompose_essential
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import essential_data_matrix, validate_bearings
 from relpose_ros.data.synthetic import make_instance
 
 HARD = {"num_points": 8, "sigma_px": 2.0, "fov_deg": 60.0}
@@ -71,7 +72,8 @@ def test_first_start_reaches_the_sdp_optimum_more_often_than_the_linear_start():
     n_cert = n_first = n_linear = 0
     for seed in range(20):
         inst = make_instance(seed=seed, **HARD)
-        out = solve_seed_sdp(*seed_inputs(validate_bearings(inst.f1, inst.f2)))
+        problem = validate_bearings(inst.f1, inst.f2)
+        out = solve_seed_sdp(data_matrix(problem), problem.essential_data)
         if not is_certified(out.cost, out.lower_bound, 1e-9, 1e-6):
             continue
         n_cert += 1

@@ -1,0 +1,1 @@
+"""Degenerate configurations: pure rotation, planar scenes and other ambiguities."""

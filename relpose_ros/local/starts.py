@@ -1,4 +1,4 @@
-"""Local starts for the fast path (issue 5): many essential-matrix candidates, screened cheaply.
+"""Local starts for the fast path: many essential-matrix candidates, screened cheaply.
 
 From the single linear start (smallest eigenvector of C_E, projected) the local solver ends in a wrong
 local minimum on ~14% of instances at sigma = 2 px, N = 8, FOV 60 deg (docs/bench_fast.md). The global
@@ -22,14 +22,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.local.lm import _E0, _GEN, _J0  # canonical point, so(3) generators, constant Jacobian
+from relpose_ros import linalg
+from relpose_ros.geometry.canonical import E0, J0
+from relpose_ros.geometry.essential import W
+from relpose_ros.geometry.so3 import GENERATORS, exp_so3_batch
 
 __all__ = ["essential_starts", "null_space_candidates", "frames_from_essentials", "batch_lm"]
 
-_GENF = _GEN.reshape(3, 9)
-_W = np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]])
+_GENF = GENERATORS.reshape(3, 9)
 _I5 = np.eye(5)
-_E0J0 = np.concatenate([_E0[:, None], _J0], axis=1)
+_E0J0 = np.concatenate([E0[:, None], J0], axis=1)
 
 
 def _fibonacci_half_sphere(n: int) -> np.ndarray:
@@ -57,12 +59,12 @@ def frames_from_essentials(Es: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     U, _, Vt = np.linalg.svd(Es)
     U = U * np.sign(np.linalg.det(U))[:, None, None]
     Vt = Vt * np.sign(np.linalg.det(Vt))[:, None, None]
-    return U, np.swapaxes(Vt, 1, 2) @ _W.T  # R = U W V_E^T = U V^T
+    return U, np.swapaxes(Vt, 1, 2) @ W.T  # R = U W V_E^T = U V^T
 
 
 def _costs(CE: np.ndarray, U: np.ndarray, V: np.ndarray) -> np.ndarray:
     """e^T C_E e for e = vec(U [e3]x V^T) = vec([t]x R)."""
-    e = (V @ (_GEN[2].T @ np.swapaxes(U, 1, 2))).reshape(U.shape[0], 9)  # rows of E^T = vec(E)
+    e = (V @ (GENERATORS[2].T @ np.swapaxes(U, 1, 2))).reshape(U.shape[0], 9)  # rows of E^T = vec(E)
     return np.einsum("ki,ki->k", e @ CE, e)
 
 
@@ -80,15 +82,7 @@ def batch_lm(CE: np.ndarray, U: np.ndarray, V: np.ndarray, iters: int, mu0: floa
         f, g, H = G[:, 0, 0], G[:, 1:, 0], G[:, 1:, 1:]
         D = mu[:, None] * (np.diagonal(H, axis1=1, axis2=2) + 1e-12)
         st = -np.linalg.solve(H + D[:, :, None] * _I5, g[:, :, None])[:, :, 0]
-        w = st[:, :3]
-        th2 = np.einsum("ki,ki->k", w, w)
-        small = th2 < 1e-24
-        th2s = np.where(small, 1.0, th2)
-        th = np.sqrt(th2s)
-        a = np.where(small, 1.0, np.sin(th) / th)
-        b = np.where(small, 0.5, (1.0 - np.cos(th)) / th2s)
-        Wx = (w @ _GENF).reshape(K, 3, 3)
-        Ew = I3 + a[:, None, None] * Wx + b[:, None, None] * (Wx @ Wx)  # exp(omega)
+        Ew = exp_so3_batch(st[:, :3])  # exp(omega)
         d0, d1 = st[:, 3], st[:, 4]
         c = 1.0 / np.sqrt(1.0 + d0 * d0 + d1 * d1)  # n = normalize(e3 + delta)
         kx = (np.stack([-d1 * c, d0 * c, zero], axis=1) @ _GENF).reshape(K, 3, 3)  # [e3 x n]x
@@ -118,7 +112,7 @@ def essential_starts(CE: np.ndarray, n: int = 64, schedule=((2, 8), (2, 2))
     solve_fast(CE, starts=essential_starts(CE)) (starts[1] is tried only if starts[0] fails).
     """
     CE = np.asarray(CE, float)
-    CEs = CE / max(float(np.trace(CE)), 1e-300)
+    CEs = CE * linalg.trace_scale(CE)
     U, V = frames_from_essentials(null_space_candidates(CEs, n))
     f = None
     for iters, keep in schedule:

@@ -25,8 +25,10 @@ import time
 import numpy as np
 
 from relpose_ros.problem import Problem
-from relpose_ros.robust.ransac import (RobustOptions, _finish, _residuals, _solve_subset, ransac_essential,
-                     rotation_alternative)
+from relpose_ros.robust.consensus import finish, residuals, solve_subset
+from relpose_ros.robust.options import RobustOptions
+from relpose_ros.robust.ransac import ransac_essential
+from relpose_ros.robust.rotation_model import rotation_alternative
 
 
 WEIGHT_EPS = 1e-12
@@ -34,7 +36,7 @@ WEIGHT_EPS = 1e-12
 
 def tls_weights(e: np.ndarray, c: float, mu: float) -> np.ndarray:
     """GNC-TLS weight update (Yang et al. 2020, eq. 14). Weights below WEIGHT_EPS are set to 0:
-    they carry nothing, and they keep the inner solves' weights inside problem_data.WEIGHT_RANGE."""
+    they carry nothing, and they keep the inner solves' weights inside problem.WEIGHT_RANGE."""
     e2, c2 = e * e, c * c
     w = c / np.maximum(e, 1e-300) * np.sqrt(mu * (mu + 1)) - mu
     w = np.where(e2 >= (mu + 1) / mu * c2, 0.0, w)
@@ -68,7 +70,7 @@ def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOp
     rng = np.random.default_rng(opt.seed)
     res = solve(problem.f1, problem.f2, weights=weights)
     inner = [res]
-    e, d = _residuals(problem, res)
+    e, d = residuals(problem, res)
     info = {"robust": "gnc", "threshold_rad": c, "gnc_start": "allpairs"}
     if start == "consensus" and n >= 5:
         _, e_s, iters = ransac_essential(problem, opt, rng)
@@ -76,7 +78,7 @@ def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOp
         if e_s is not None and np.count_nonzero(e_s <= c) >= 5:
             res_s = solve(problem.f1, problem.f2, weights=base * (e_s <= c))
             inner.append(res_s)
-            e2, d2 = _residuals(problem, res_s)
+            e2, d2 = residuals(problem, res_s)
             if tls_cost(e2, c, base) < tls_cost(e, c, base):
                 res, e, d, info["gnc_start"] = res_s, e2, d2, "consensus"
     mu = initial_mu(e, c, mu0_quantile)
@@ -87,7 +89,7 @@ def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOp
         res = solve(problem.f1, problem.f2, weights=base * w_new / d)
         inner.append(res)
         rounds += 1
-        e, d = _residuals(problem, res)
+        e, d = residuals(problem, res)
         binary = np.all((w_new < 1e-6) | (w_new > 1 - 1e-6))
         converged = binary and np.max(np.abs(w_new - w)) < 1e-6
         w, mu = w_new, mu * opt.gnc_factor
@@ -98,6 +100,6 @@ def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOp
                 gnc_inner_certified=int(sum(r.certified for r in inner)), gnc_final_mu=mu)
     alt = rotation_alternative(problem, solve, weights, mask, opt, rng, info)
     if alt is not None:
-        return _finish(alt[0], alt[1], t0, info)
-    final = _solve_subset(solve, problem, mask, weights)
-    return _finish(final, mask, t0, info)
+        return finish(alt[0], alt[1], t0, info)
+    final = solve_subset(solve, problem, mask, weights)
+    return finish(final, mask, t0, info)

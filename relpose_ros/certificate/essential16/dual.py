@@ -1,4 +1,4 @@
-"""Closed-form-plus-tiny-eigenvalue-problem dual certificate for a local solution (issue 5).
+"""Closed-form-plus-tiny-eigenvalue-problem dual certificate for a local solution.
 
 Given a candidate (R, t) and the 16-variable form of essential_form.py, a valid lower bound is
 rho + 5 min(0, lambda_min(S)) for ANY (rho, lam), S = Q0 - rho E_hh + sum_k lam_k A_k (GUIDE §3).
@@ -23,9 +23,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from relpose_ros.geometry import canonical
-from relpose_ros import linalg as small_linalg
+from relpose_ros import linalg
+from relpose_ros.certificate import bound
+from relpose_ros.certificate.certificate import NULL_TOL
 from relpose_ros.certificate.essential16 import form as ef
+from relpose_ros.geometry import canonical
+from relpose_ros.geometry.canonical import E0
 
 
 @dataclass(frozen=True)
@@ -35,11 +38,9 @@ class FastCertificate:
     min_eigenvalue: float
     lower_bound: float
     newton_iterations: int
-    null_dim: int  # eigenvalues of S at most NULL_TOL of the largest (degeneracy.certificate_solution_rank)
+    null_dim: int  # eigenvalues of S within NULL_TOL of the largest
 
 
-NULL_TOL = 1e-12  # relative: unique optima measured >= 1e-9, noise-free planar twofold <= 1e-13
-_E0 = ef.lift(np.eye(3), np.array([0.0, 0.0, 1.0]))[1:10]  # e = vec([e3]x) at the canonical point
 
 
 def _null_directions(z: np.ndarray) -> np.ndarray:
@@ -75,7 +76,7 @@ def _canonical() -> _Canonical:
     E00 = np.zeros((ef.N_E, ef.N_E))
     E00[0, 0] = 1.0
     ops = np.concatenate([A, -E00[None]])  # unknowns x = (lam, rho)
-    V = _null_directions(np.concatenate([[1.0], _E0, [0, 0, 1.0, 0, 0, 1.0]]))
+    V = _null_directions(np.concatenate([[1.0], E0, [0, 0, 1.0, 0, 0, 1.0]]))
     J = np.einsum("kij,jv->vik", ops, V).reshape(-1, ops.shape[0])  # S V = 0, row (v, i)
     U, sv, Vt = np.linalg.svd(J, full_matrices=True)
     rank = int(np.sum(sv > sv[0] * 1e-10))
@@ -94,8 +95,8 @@ def _canonical() -> _Canonical:
     # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); measured on the
     # seed's configurations the step-2 solutions point along it (median cosine 0.99 at N = 100)
     # with a length ~lambda_2(C'): it saves most Newton steps
-    Ciso = (np.eye(9) - np.outer(_E0, _E0) / (_E0 @ _E0)) / 8.0
-    A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ _E0)).reshape(m, m)
+    Ciso = (np.eye(9) - np.outer(E0, E0) / (E0 @ E0)) / 8.0
+    A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ E0)).reshape(m, m)
     nu_iso, _ = _phase1(0.5 * (A0 + A0.T), dirs, 200, -1.0)  # maximizes lambda_min (unreachable target)
     return _Canonical(P, N, W[1:10], opsW @ P, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
 
@@ -125,7 +126,7 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
         A = A0 + (mu @ Af).reshape(n, n)
         X = A.copy()
         X[idx, idx] -= s
-        Xi, ok = small_linalg.spd_solve(X, eye)  # X is positive definite inside the barrier
+        Xi, ok = linalg.spd_solve(X, eye)  # X is positive definite inside the barrier
         if not ok:
             raise np.linalg.LinAlgError("barrier left its domain")
         G = (Xi @ As).reshape(d, n * n)  # Xi A_j, flattened
@@ -139,7 +140,7 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
         H[:d, d] = H[d, :d] = -(Af @ Xi2)
         H[d, d] = Xi2[:: n + 1].sum()
         H.flat[:: d + 2] += 1e-12 * np.trace(H) / (d + 1)
-        step, ok = small_linalg.spd_solve(H, grad)
+        step, ok = linalg.spd_solve(H, grad)
         if not ok:
             step = np.linalg.lstsq(H, grad, rcond=None)[0]
         dec = float(np.sqrt(max(grad @ step, 0.0)))
@@ -156,7 +157,7 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
 
 
 def _lmin(A: np.ndarray) -> float:
-    return float(small_linalg.eigvalsh(A)[0])
+    return float(linalg.eigvalsh(A)[0])
 
 
 def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
@@ -165,9 +166,9 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
     k = _canonical()
     U, V = canonical.frame(R, t)
     Cc = canonical.to_canonical(CE_scaled, U, V)
-    y = Cc @ _E0
+    y = Cc @ E0
     A0 = k.W_E.T @ Cc @ k.W_E + (k.A0_lin @ y).reshape(k.W_E.shape[1], -1)
-    lam2 = small_linalg.eigvalsh(Cc)[1]
+    lam2 = linalg.eigvalsh(Cc)[1]
     try:
         nu, iters = _phase1(0.5 * (A0 + A0.T), k.dirs, max_iter, target, lam2 * k.nu_iso)
     except np.linalg.LinAlgError:  # numerically singular barrier: keep the stationarity solution
@@ -181,20 +182,6 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
     return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
 
 
-def certificate_eigenvalues(Q0: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
-    """Ascending eigenvalues of S = Q0 - rho E_00 + sum_k lam_k A_k (16-variable form)."""
-    S = Q0 + np.tensordot(lam, ef.constraints(), 1)
-    S[0, 0] -= rho
-    return small_linalg.eigvalsh(0.5 * (S + S.T))
-
-
 def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
-    ev = certificate_eigenvalues(Q0, rho, lam)
-    margin = Q0.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1]))
-    return float(rho + ef.NORM_SQ * (min(0.0, ev[0]) - margin)), ev
-
-
-def bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, float]:
-    """(rho + 5 min(0, lambda_min(S)) minus a rounding margin, lambda_min(S)) for the 16-var form."""
-    lb, ev = _bound(Q0, rho, lam)
-    return lb, float(ev[0])
+    ev = linalg.eigvalsh(ef.certificate_matrix(Q0, rho, lam))
+    return bound.lower_bound(rho, ev, ef.NORM_SQ), ev

@@ -1,4 +1,4 @@
-"""A 16-variable QCQP of the same objective, for the fast certificate (issue 5).
+"""A 16-variable QCQP of the same objective, for the fast certificate.
 
 Variables z = [h, vec(E), t, q] (h homogeneous, E = [t]x R column-major, t in S^2, q = R^T t),
 as in the redundant essential-matrix form of Garcia-Salguero, Briales, Gonzalez-Jimenez (JMIV 2022).
@@ -13,6 +13,8 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+
+from relpose_ros.geometry.essential import essential
 
 N_E = 16
 H = 0
@@ -84,20 +86,21 @@ def constraints() -> np.ndarray:
     return out
 
 
-def essential_data_matrix(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """C_E (9x9): sum_i w_i (f2_i (x) f1_i)(f2_i (x) f1_i)^T, so f1^T E f2 = (f2 (x) f1) . vec(E)."""
-    A = np.einsum("ni,nj->nij", f2, f1).reshape(-1, 9)
-    return (A * w[:, None]).T @ A
-
-
 def objective(CE: np.ndarray) -> np.ndarray:
+    """Q0 (16x16): C_E on the vec(E) block."""
     Q0 = np.zeros((N_E, N_E))
     Q0[1:10, 1:10] = CE
     return Q0
 
 
-def lift(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    from relpose_ros.geometry.so3 import skew
+def certificate_matrix(Q0: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
+    """S = Q0 - rho E_00 + sum_k lam_k A_k, symmetrized."""
+    S = Q0 + np.tensordot(lam, constraints(), 1)
+    S[0, 0] -= rho
+    return 0.5 * (S + S.T)
 
-    E = skew(t) @ R
+
+def lift(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """z = [1, vec([t]x R), t, R^T t]."""
+    E = essential(R, t)
     return np.concatenate([[1.0], E.reshape(-1, order="F"), t, R.T @ t])

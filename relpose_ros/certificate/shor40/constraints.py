@@ -16,7 +16,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.linalg
 
-from relpose_ros.problem import HOMOG, N_Z
+from relpose_ros.certificate.shor40.lifting import HOMOG, N_Z
 
 
 def _sym(n: int, i: int, j: int) -> np.ndarray:

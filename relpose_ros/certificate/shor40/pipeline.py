@@ -5,65 +5,48 @@ the reported cost, bound and multipliers are unscaled.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from relpose_ros.certificate.bound import Certificate, bound_from_multipliers, polish_multipliers
-from relpose_ros.local.lm import refine_lm_essential
-from relpose_ros.problem import Problem, cost, data_matrix, objective_matrix
+from relpose_ros import linalg
+from relpose_ros.certificate import bound
+from relpose_ros.certificate.certificate import Certificate, Formulation
+from relpose_ros.certificate.outcome import Certified
+from relpose_ros.certificate.shor40.lifting import NORM_SQ, objective_matrix
+from relpose_ros.certificate.shor40.multipliers import certificate_matrix, polish_multipliers
 from relpose_ros.certificate.shor40.recovery import candidates_from_moment
 from relpose_ros.certificate.shor40.sdp import solve_relaxation
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import essential_cost
 
 
-@dataclass(frozen=True)
-class Certified:
-    """Outcome of one certification attempt (bound is valid whatever the solver said)."""
-
-    R: np.ndarray
-    t: np.ndarray
-    cost: float
-    lower_bound: float
-    certificate: Certificate
-    info: dict
-
-
-def data_scale(C: np.ndarray) -> float:
-    tr = float(np.trace(C))
-    return 1.0 / tr if tr > 1e-300 else 1.0
-
-
-def best_candidate(C: np.ndarray, cands) -> tuple[np.ndarray, np.ndarray]:
-    costs = [cost(C, R, t) for R, t in cands]
+def best_candidate(CE: np.ndarray, cands) -> tuple[np.ndarray, np.ndarray]:
+    costs = [essential_cost(CE, R, t) for R, t in cands]
     return cands[int(np.argmin(costs))]
 
 
-def certify_multipliers(C: np.ndarray, R: np.ndarray, t: np.ndarray, rho_lams, weights=None) -> Certified:
+def certify_multipliers(C: np.ndarray, CE: np.ndarray, R: np.ndarray, t: np.ndarray, rho_lams,
+                        weights=None) -> Certified:
     """Best valid bound over several (rho, lam) in scaled units, after polishing each on (R, t)."""
-    s = data_scale(C)
+    s = linalg.trace_scale(C)
     Q0s = objective_matrix(C) * s
-    f_s = cost(C, R, t) * s
+    f_s = essential_cost(CE, R, t) * s
     best = None
     for rho, lam in rho_lams:
         for r_, l_ in ((rho, lam), (f_s, polish_multipliers(Q0s, lam, R, t, f_s))):
-            lb, lmin = bound_from_multipliers(Q0s, r_, l_)
+            ev = np.linalg.eigvalsh(certificate_matrix(Q0s, r_, l_))
+            lb = bound.lower_bound(r_, ev, NORM_SQ)
             if best is None or lb > best[0]:
-                best = (lb, lmin, r_, l_)
+                best = (lb, float(ev[0]), r_, l_)
     lb, lmin, rho, lam = best
-    cert = Certificate("seed40", rho / s, lam / s, lmin / s, weights)
+    cert = Certificate(Formulation.SEED40, rho / s, lam / s, lmin / s, weights)
     return Certified(R, t, f_s / s, lb / s, cert, {})
 
 
 def _retry_factors(C: np.ndarray) -> tuple[float, ...]:
-    """Objective scalings tried in turn (relative to trace(C) = 1). Measured on real TUM pairs:
-    Clarabel stalled at 1-3% relative gap on some instances with trace scaling and converged with
-    lambda_max scaling or x100 (README, "SDP numerics")."""
+    """Objective scalings tried in turn (relative to trace(C) = 1): Clarabel stalled at 1-3% relative
+    gap on some real pairs with trace scaling and converged with lambda_max scaling or x100
+    (docs/bench_sdp.md)."""
     return (1.0, float(np.trace(C) / max(np.linalg.eigvalsh(C)[-1], 1e-300)), 100.0)
-
-
-def seed_inputs(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """(C, C_E): the 27x27 and 9x9 data matrices of a problem, as solve_seed_sdp takes them."""
-    return data_matrix(problem), problem.essential_data
 
 
 def solve_seed_sdp(C: np.ndarray, CE: np.ndarray, extra_starts=(), weights=None, tol: float = 1e-11,
@@ -72,14 +55,13 @@ def solve_seed_sdp(C: np.ndarray, CE: np.ndarray, extra_starts=(), weights=None,
     C: the seed's 27x27 data matrix; CE: the same data as the 9x9 essential data matrix (the LM's).
     A return whose bound does not certify is retried with other objective scalings; the tightest
     valid bound is kept."""
-    s = data_scale(C)
+    s = linalg.trace_scale(C)
     best = None
     for attempt, k in enumerate(_retry_factors(C)):
         sol = solve_relaxation(objective_matrix(C) * (s * k), tol=tol)
-        cands = candidates_from_moment(sol.Z) + list(extra_starts)
-        R, t = best_candidate(C, cands)
-        R, t, _ = refine_lm_essential(CE, R, t, grad_tol=1e-15)  # tighter than the fast path: the SDP costs 0.4 s
-        out = certify_multipliers(C, R, t, [(sol.rho / k, sol.lam / k)], weights)
+        R, t = best_candidate(CE, candidates_from_moment(sol.Z) + list(extra_starts))
+        R, t, _ = refine_lm_essential(CE, R, t, grad_tol=1e-15)  # tighter than the fast path: the SDP costs more
+        out = certify_multipliers(C, CE, R, t, [(sol.rho / k, sol.lam / k)], weights)
         ev = np.linalg.eigvalsh(sol.Z)[::-1]
         info = {"sdp_status": sol.status, "sdp_iterations": sol.iterations,
                 "sdp_value": sol.rho / (s * k), "sdp_attempts": attempt + 1,
@@ -87,6 +69,6 @@ def solve_seed_sdp(C: np.ndarray, CE: np.ndarray, extra_starts=(), weights=None,
         out = Certified(out.R, out.t, out.cost, out.lower_bound, out.certificate, info)
         if best is None or out.cost - out.lower_bound < best.cost - best.lower_bound:
             best = out
-        if best.cost - best.lower_bound <= max(abs_tol, rel_tol * best.cost):
+        if bound.is_certified(best.cost, best.lower_bound, abs_tol, rel_tol):
             break
     return best

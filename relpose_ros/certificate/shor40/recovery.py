@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.geometry.so3 import project_so3, symmetric_candidates
-from relpose_ros.problem import R_IDX, T_IDX
+from relpose_ros.geometry.essential import symmetric_candidates
+from relpose_ros.geometry.so3 import project_so3
+from relpose_ros.certificate.shor40.lifting import R_IDX, T_IDX
 
 
 def _rotation_in_plane(b1: np.ndarray, b2: np.ndarray, grid: int = 180) -> list[np.ndarray]:

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from relpose_ros.certificate.shor40.constraints import homogeneous_selector, independent_constraints, smat, svec
-from relpose_ros.problem import N_Z
+from relpose_ros.certificate.shor40.lifting import N_Z
 
 
 @dataclass(frozen=True)

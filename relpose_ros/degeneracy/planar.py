@@ -1,0 +1,73 @@
+"""Planar scenes: does a homography explain the data, and does it give a second valid pose?
+
+A plane explains the data when the same F test as the pure-rotation one, with a homography (8 fitted
+dof), does not reject it; its twofold decomposition then gives a second physically valid (R, t)
+whose refined cost can be statistically equal to the optimum (the twisted pair).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from relpose_ros import linalg
+from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
+from relpose_ros.geometry.cheirality import cheirality_count
+from relpose_ros.geometry.essential import symmetric_candidates
+from relpose_ros.geometry.residuals import homography_sq
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import Problem, epipolar_cost
+
+
+_SWAP = np.arange(9).reshape(3, 3).T.reshape(-1)  # index of f2_b f1_a in C_E for f1_a f2_b
+
+
+def homography_dlt(CE: np.ndarray) -> np.ndarray:
+    """H with f1 ~ H f2 (weighted DLT on unit bearings, rows of f1 x (H f2) = 0) from the 9x9 normal
+    matrix sum_i w_i [f1_i]x^T [f1_i]x (x) f2_i f2_i^T = I (x) G2 - sum w (f1 (x) f2)(f1 (x) f2)^T,
+    G2 = sum w f2 f2^T. Both come from the essential data matrix C_E = sum w (f2 (x) f1)(f2 (x) f1)^T:
+    the second term is C_E with the Kronecker factors swapped, G2 its partial trace over f1 (|f1| = 1).
+    O(1) given C_E."""
+    B2 = CE[np.ix_(_SWAP, _SWAP)]
+    G2 = np.einsum("ajbj->ab", CE.reshape(3, 3, 3, 3))
+    A = -B2
+    for k in range(3):
+        A[3 * k:3 * k + 3, 3 * k:3 * k + 3] += G2  # I (x) G2
+    return linalg.eigh(A)[1][:, 0].reshape(3, 3)
+
+
+def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
+    """Same F test with a homography (8 fitted dof)."""
+    f1, f2, w = positive_pairs(problem)
+    n = w.shape[0]
+    if n < 9:
+        return {"planar": False}
+    H = homography_dlt(problem.essential_data)
+    F = f_ratio(float(w @ homography_sq(f1, f2, H)), 2.0 * (2 * n - 8), s_epi, n - 5, problem.weight_unit)
+    q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
+    return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
+
+
+def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray,
+                   alpha: float = ALPHA) -> dict:
+    """Refine the homography decompositions; report a distinct physically valid near-tie."""
+    import cv2
+
+    f0 = epipolar_cost(problem, R, t)
+    n = problem.num_pairs
+    front0 = cheirality_count(problem.f1, problem.f2, R, t)
+    tol = f0 * f_quantile(1 - alpha, n - 5, n - 5) + 1e-15
+    _, Rs, ts, _ = cv2.decomposeHomographyMat(H / np.cbrt(np.linalg.det(H) or 1.0), np.eye(3))
+    best = None
+    for Rh, th in zip(Rs, ts):
+        th = th.ravel()
+        if np.linalg.norm(th) < 1e-12:
+            continue
+        R2, t2, _ = refine_lm_essential(problem.essential_data, Rh, th)  # X1 = Rh X2 + th d
+        if min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t)) < 1.0:
+            continue  # the same minimum (or one of its symmetric copies)
+        f2c = epipolar_cost(problem, R2, t2)
+        front = max(cheirality_count(problem.f1, problem.f2, Rk, tk)
+                    for Rk, tk in symmetric_candidates(R2, t2))
+        if f2c <= tol and front >= 0.9 * front0 and (best is None or f2c < best[0]):
+            best = (f2c, R2, t2)
+    return {"second_minimum_cost": None if best is None else best[0], "ambiguous": best is not None}

@@ -1,0 +1,64 @@
+"""Pure rotation (seed §6, last remark): is the rotation-only model as good as the epipolar one?
+
+With no parallax every t fits, the 4 symmetric solutions (seed eq. 21) collapse in pairs and the
+cheirality vote is a coin toss. We test whether the rotation-only model f1_i ~ R f2_i explains the
+data as well as the epipolar model does, in noise units estimated from the epipolar fit itself:
+
+    F = [S_rot / (2 (2n - 3))] / [S_epi / (n - 5)],
+    S_rot = sum_i w_i |f1_i - R_o f2_i|^2     (2 tangent dof per pair, variance 2 sigma^2 each,
+                                                R_o the Kabsch minimizer: 3 fitted dof)
+    S_epi = sum_i w_i e_i(R*, t*)^2             (angular Sampson error, 1 dof, variance sigma^2,
+                                                5 fitted dof)
+
+Under pure rotation and isotropic bearing noise F ~ F(2n-3, n-5) (approximately); parallax p adds
+about p^2 / (4 sigma^2). We flag "pure_rotation" when F is below the (1 - alpha) quantile, capped
+for small n (docs/robust.md). info["m_eig_ratio"] = lambda_2/lambda_1 of M(R*) (seed eq. 1) is
+reported, not used (it overlaps between pure rotation and generic motion at small n).
+
+Rotation-only estimate: R_o = argmin_R sum_i w_i |f1_i - R f2_i|^2 over SO(3), the weighted
+orthogonal Procrustes problem, solved exactly by one SVD (Kabsch/Umeyama with the det fix). It is
+globally optimal by construction for that chordal cost; it carries no dual certificate and none is
+claimed for t.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from relpose_ros import linalg
+from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
+from relpose_ros.geometry.essential import essential
+from relpose_ros.geometry.residuals import rotation_sq, sampson_angular
+from relpose_ros.geometry.so3 import kabsch, skew
+from relpose_ros.problem import Problem
+
+PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (the 99% quantile explodes with few dof)
+
+
+def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
+    """F statistic of the rotation-only model against the epipolar fit (module docstring)."""
+    f1, f2, w = positive_pairs(problem)
+    n = w.shape[0]
+    R_o = kabsch(f1, f2, w)
+    s_rot = float(w @ rotation_sq(f1, f2, R_o))
+    s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
+    F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
+    # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes (27 at
+    # n = 8); a missed pure rotation returns a meaningless t, so the cap errs towards flagging
+    q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
+    ev = linalg.eigvalsh(m_matrix(problem, R))
+    ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
+    return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
+            "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
+            "pure_rotation": bool(F <= q)}
+
+
+def m_matrix(problem: Problem, R: np.ndarray) -> np.ndarray:
+    """M(R) = sum w m m^T, m_i = f1_i x R f2_i (seed eq. 1), as L^T C_E L: vec([t]x R) = L t with
+    L = -[[r_1]x; [r_2]x; [r_3]x] (r_c the columns of R), and t^T M t = e^T C_E e. O(1) given C_E."""
+    L = -np.concatenate([skew(R[:, c]) for c in range(3)])
+    return L.T @ problem.essential_data @ L
+
+
+def least_squares_translation(problem: Problem, R: np.ndarray) -> np.ndarray:
+    """The unit t minimizing the epipolar cost at fixed R (smallest eigenvector of M(R), seed eq. 2)."""
+    return np.linalg.eigh(m_matrix(problem, R))[1][:, 0]

@@ -1,0 +1,30 @@
+"""Triangulated depths and the cheirality count (points in front of both cameras, Alg. 1 step 11)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def triangulation_depths(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray):
+    """Depths (d1, d2) with d1 f1 ~= R (d2 f2) + t, per pair (midpoint least squares)."""
+    g = f2 @ R.T  # R f2 in camera-1 frame
+    # [f1, -g] [d1, d2]^T = t in least squares, per pair (2x2 normal equations)
+    a = np.einsum("ij,ij->i", f1, f1)
+    b = -np.einsum("ij,ij->i", f1, g)
+    c = np.einsum("ij,ij->i", g, g)
+    p = f1 @ t
+    q = -(g @ t)
+    det = a * c - b * b
+    safe = np.where(np.abs(det) < 1e-15, np.nan, det)
+    return (c * p - b * q) / safe, (a * q - b * p) / safe
+
+
+def cheirality_counts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[int, int]:
+    """Pairs in front of both cameras for (R, t) and for (R, -t), from one triangulation (depths
+    flip sign with t)."""
+    d1, d2 = triangulation_depths(f1, f2, R, t)
+    return int(np.count_nonzero((d1 > 0) & (d2 > 0))), int(np.count_nonzero((d1 < 0) & (d2 < 0)))
+
+
+def cheirality_count(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> int:
+    """Number of pairs whose triangulated point is in front of both cameras."""
+    return cheirality_counts(f1, f2, R, t)[0]

@@ -1,0 +1,56 @@
+"""Per-pair residuals of the epipolar, rotation-only and homography models (numpy, no ROS)."""
+from __future__ import annotations
+
+import numpy as np
+
+_P1, _P2 = [1, 2, 0], [2, 0, 1]
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (N, 3) arrays (np.cross without its axis bookkeeping)."""
+    return a[:, _P1] * b[:, _P2] - a[:, _P2] * b[:, _P1]
+
+
+def algebraic(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """r_i = t . (f1_i x R f2_i), the seed's residual (eq. 3; the cost is sum w_i r_i^2)."""
+    return cross_rows(f1, f2 @ R.T) @ t
+
+
+def sampson_angular(f1: np.ndarray, f2: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """First-order angular error (rad) of f1^T E f2 = 0 over both bearings' tangent planes.
+
+    e_i = |r_i| / sqrt(|P1 E f2|^2 + |P2 E^T f1|^2), r_i = f1^T E f2, P = I - f f^T. With
+    tangent-plane noise sigma per axis on each bearing, e_i ~ N(0, sigma^2) to first order.
+    """
+    Ef2 = f2 @ E.T
+    Etf1 = f1 @ E
+    r = np.einsum("ij,ij->i", f1, Ef2)
+    g1 = Ef2 - r[:, None] * f1
+    g2 = Etf1 - r[:, None] * f2
+    den = np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)
+    return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
+
+
+def sampson_angular_sq_batch(f1T: np.ndarray, f2T: np.ndarray, Es: np.ndarray) -> np.ndarray:
+    """(k, N) squared sampson_angular of k hypotheses Es (k, 3, 3) for unit bearings given
+    transposed (3, N): |P1 E f2|^2 = |E f2|^2 - r^2 when |f1| = 1 (same for the other side)."""
+    Ef2 = Es @ f2T
+    Etf1 = Es.transpose(0, 2, 1) @ f1T
+    r = np.einsum("in,kin->kn", f1T, Ef2)
+    r2 = r * r
+    den = np.einsum("kin,kin->kn", Ef2, Ef2) + np.einsum("kin,kin->kn", Etf1, Etf1) - 2 * r2
+    return r2 / np.maximum(den, 1e-300)
+
+
+def rotation_sq(f1: np.ndarray, f2: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """|f1_i - R f2_i|^2, the rotation-only model's residuals."""
+    d = f1 - f2 @ R.T
+    return np.einsum("ij,ij->i", d, d)
+
+
+def homography_sq(f1: np.ndarray, f2: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """|f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
+    g = f2 @ H.T
+    g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+    g *= np.sign(np.einsum("ij,ij->i", g, f1))[:, None]
+    return rotation_sq(f1, g, np.eye(3))

@@ -1,0 +1,56 @@
+"""The rotation-only competitor of the epipolar consensus (pure rotation): 2-point Kabsch MSAC."""
+from __future__ import annotations
+
+import numpy as np
+
+from relpose_ros.geometry.residuals import rotation_sq
+from relpose_ros.geometry.so3 import kabsch, project_so3_batch
+from relpose_ros.problem import Problem
+from relpose_ros.robust.consensus import BATCH, draw_samples, iterations_needed, solve_subset
+from relpose_ros.robust.options import RobustOptions
+
+
+def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) -> np.ndarray:
+    """Inlier mask of the best 2-point rotation-only MSAC (threshold factor * th on |f1 - R f2|).
+    Batched like ransac_essential; |f1 - R f2|^2 = 2 - 2 f1^T R f2 for unit bearings."""
+    n = problem.num_pairs
+    th = opt.threshold * opt.rotation_threshold_factor
+    th2 = th * th
+    F12 = (problem.f1[:, :, None] * problem.f2[:, None, :]).reshape(n, 9)  # f1_i f2_j
+    best, best_mask = np.inf, np.zeros(n, bool)
+    k, it = float(iterations), 0
+    while it < min(k, iterations):
+        left = int(np.ceil(min(k, iterations))) - it
+        b = max(1, min(left, opt.min_iterations if it == 0 else BATCH))
+        it += b
+        idx = draw_samples(rng, n, b, 2)
+        Rs = project_so3_batch(F12[idx].sum(axis=1).reshape(b, 3, 3))
+        d2 = np.maximum(2.0 - 2.0 * Rs.reshape(b, 9) @ F12.T, 0.0)  # (b, n)
+        sc = np.minimum(d2, th2).sum(axis=1)
+        j = int(np.argmin(sc))
+        if sc[j] < best:
+            mask = d2[j] <= th2
+            R = kabsch(problem.f1[mask], problem.f2[mask], problem.weights[mask])  # LO: refit
+            d2r = rotation_sq(problem.f1, problem.f2, R)
+            best, best_mask = min(sc[j], np.minimum(d2r, th2).sum()), d2r <= th2
+            k = max(opt.min_iterations, iterations_needed(float(best_mask.mean()), 2, opt.confidence))
+    return best_mask
+
+
+def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, opt: RobustOptions,
+                         rng, info: dict):
+    """(result, mask) of the rotation-only consensus when it reaches rotation_ratio of the epipolar
+    one and its solve is classified pure_rotation, else None. Only then can the parallax test run on
+    a set free of the outliers an arbitrary E = [t]x R admits. Updates info."""
+    # enough 2-point samples to find a model of that size with the requested confidence
+    w_needed = opt.rotation_ratio * float(mask_e.mean())
+    k_rot = min(opt.max_iterations, iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
+    mask_r = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))))
+    info.update(rotation_consensus=int(mask_r.sum()), consensus_model="essential")
+    if not (mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0):
+        return None
+    res = solve_subset(solve, problem, mask_r, weights)
+    if res.status == "pure_rotation" or mask_e.sum() == 0:
+        info["consensus_model"] = "rotation"
+        return res, mask_r
+    return None
