@@ -1,10 +1,15 @@
-"""relpose_ros: certifiably globally optimal two-view relative pose (Briales et al., CVPR 2018) for ROS 2."""
-import os
+"""relpose_ros: certifiably globally optimal two-view relative pose (Briales et al., CVPR 2018) for ROS 2.
 
-# All linear algebra here is on matrices of at most 40x40 (or thin N x 27 products): BLAS threads only
-# add overhead, and on a loaded 2-core machine they made solves ~10x slower (measured, see README).
-# Effective when relpose_ros is imported before numpy (console scripts); users may override it.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-
+Solve with relpose_ros.core.solve_relative_pose; everything else is layered under it (see README).
+"""
 __version__ = "0.1.0"
+
+
+def single_threaded_blas():
+    """Limit BLAS/OpenMP pools to one thread for this process (threadpoolctl), whatever was imported
+    first: every matrix here is at most 40x40, where threads only add overhead (docs/bench_sdp.md).
+    Called by the solver process, the node, the CLI tools and the benchmarks; returns the limiter
+    (call .restore_original_limits() to undo)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)

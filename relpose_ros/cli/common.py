@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import sys
 
+from relpose_ros import single_threaded_blas
+
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
 
@@ -12,7 +14,9 @@ class CliError(Exception):
 
 
 def run(prog: str, fn, argv=None, expected=(CliError, ValueError, OSError)) -> int:
-    """Call fn(argv) -> exit code; map expected errors to exit 2, anything else to exit 3."""
+    """Call fn(argv) -> exit code (BLAS single-threaded); map expected errors to exit 2, anything
+    else to exit 3."""
+    single_threaded_blas()
     try:
         return int(fn(argv) or 0)
     except KeyboardInterrupt:

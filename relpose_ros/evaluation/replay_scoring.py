@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from relpose_ros.core import DEFAULT_ABS_TOL, DEFAULT_REL_TOL
+from relpose_ros.certificate.bound import DEFAULT_ABS_TOL, is_certified
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 
 LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
@@ -88,7 +88,7 @@ def _stat(fn, xs):
 
 def is_tight(r: PairRow) -> bool:
     """Gap within the default certificate tolerance (independent of the degeneracy status)."""
-    return math.isfinite(r.gap) and r.gap <= max(DEFAULT_ABS_TOL, DEFAULT_REL_TOL * r.cost)
+    return math.isfinite(r.gap) and is_certified(r.cost, r.cost - r.gap)
 
 
 def summarize(rows: list[PairRow], dropped: int) -> dict:

@@ -53,7 +53,7 @@ def solve_subset(solve, problem: Problem, mask: np.ndarray, weights) -> RelPoseR
     return solve(problem.f1[mask], problem.f2[mask], weights=w)
 
 
-def score(problem: Problem, res: RelPoseResult, th: float) -> float:
+def msac_score(problem: Problem, res: RelPoseResult, th: float) -> float:
     return float(msac(residuals(problem, res)[0], th)) if res.R is not None else np.inf
 
 

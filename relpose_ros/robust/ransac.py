@@ -32,7 +32,7 @@ from relpose_ros.geometry.residuals import sampson_angular, sampson_angular_sq_b
 from relpose_ros.local.linear import essential_from_data
 from relpose_ros.problem import Problem, essential_data_matrix
 from relpose_ros.robust.consensus import (BATCH, PREVIEW, draw_samples, finish, iterations_needed,
-                                          msac, residuals, score, solve_subset)
+                                          msac, msac_score, residuals, solve_subset)
 from relpose_ros.robust.five_point import five_point_batch
 from relpose_ros.robust.options import RobustOptions
 from relpose_ros.robust.rotation_model import rotation_alternative
@@ -117,14 +117,14 @@ def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: Robust
     """Solve the consensus set; re-select inliers with that solution and re-solve while the MSAC
     score improves (at most opt.reconsensus solves more). Returns (result, its mask, rounds)."""
     res = solve_subset(solve, problem, mask, weights)
-    score = score(problem, res, opt.threshold)
+    score = msac_score(problem, res, opt.threshold)
     for k in range(opt.reconsensus):
         e = residuals(problem, res)[0]
         new = e <= opt.threshold
         if np.array_equal(new, mask) or new.sum() < 5:
             return res, mask, k
         res2 = solve_subset(solve, problem, new, weights)
-        s2 = score(problem, res2, opt.threshold)
+        s2 = msac_score(problem, res2, opt.threshold)
         if not s2 < score:
             return res, mask, k
         res, mask, score = res2, new, s2

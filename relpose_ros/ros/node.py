@@ -31,6 +31,7 @@ from msg_adapters.ros_messages import (ERROR, OK, WARN, diagnostic_array, diagno
                                        diagnostic_from_result, level_for_status, matches_from_cloud,
                                        pose_from_result)
 
+from relpose_ros import single_threaded_blas
 from relpose_ros.core import METHODS, solve_relative_pose
 from relpose_ros.problem import validate_bearings
 from relpose_ros.ros.worker import BoundedWorker
@@ -271,6 +272,7 @@ def main(args=None) -> int:
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     node, code = None, 0
     try:
+        single_threaded_blas()  # in-process solves (solver_process false)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = RelPoseNode()
         _spin_until_stopped(node, stop)

@@ -69,7 +69,10 @@ def _serve() -> None:
         signal.signal(sig, signal.SIG_IGN)
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # stray prints of the solver go to stderr, not into the protocol
+    from relpose_ros import single_threaded_blas
     from relpose_ros.core import solve_relative_pose
+
+    single_threaded_blas()
 
     inp = sys.stdin.buffer
     while True:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros import linalg
+from relpose_ros.certificate.bound import is_certified
 from relpose_ros.certificate.certificate import Certificate, Formulation
 from relpose_ros.certificate.essential16.dual import certify_local
 from relpose_ros.certificate.outcome import Certified
@@ -45,7 +46,7 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
         cand = (f_s - fc.lower_bound, R, t, f_s, fc, iters)
         if best is None or cand[0] < best[0]:
             best = cand
-        if cand[0] <= max(abs_tol * s, rel_tol * f_s):  # in the scaled units of f_s
+        if is_certified(f_s, fc.lower_bound, abs_tol * s, rel_tol):  # in the scaled units of f_s
             break
     _, R, t, f_s, fc, iters = best
     cert = Certificate(Formulation.ESSENTIAL16, fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights,

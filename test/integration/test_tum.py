@@ -14,7 +14,7 @@ from relpose_ros.data import tum
 from relpose_ros.data.bags import GT_TOPIC, MATCHES_TOPIC, read_matches_bag, typestore
 from relpose_ros.cli import record_tum
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
 
 
 @pytest.fixture(scope="module")

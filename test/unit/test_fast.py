@@ -64,7 +64,7 @@ def test_wrong_local_minimum_is_never_certified():
         inst = make_instance(seed=seed, sigma_px=2.0, num_points=8, fov_deg=60)
         ref = _sdp_optimum(inst)
         p = validate_bearings(inst.f1, inst.f2)
-        CE = ef.essential_data_matrix(p.f1, p.f2, p.weights)
+        CE = p.essential_data
         for k in range(6):
             R0 = Rotation.random(random_state=100 + k).as_matrix() @ ref.R
             out = fast.solve_fast(CE, starts=[(R0, ref.t)])

@@ -36,7 +36,7 @@ from relpose_ros.ros.node import PARAMETERS, RelPoseNode, subsample_indices
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.ros.worker import BoundedWorker
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 NODE_EXE = Path(sys.executable).parent / "relpose_node"
 TIMEOUT = 60.0  # generous: the machine is shared; every wait polls and returns early
 

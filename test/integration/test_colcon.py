@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 TIMEOUT = 120.0
 _SOURCES = ("setup.py", "setup.cfg", "package.xml", "resource", "config", "relpose_ros", "msg_adapters")
