@@ -1,6 +1,6 @@
 """rclpy message <-> numpy / RelPoseResult conversions (pure functions, no node).
 
-- cloud_from_matches / matches_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
+- cloud_from_matches / matches_from_cloud: the `matches` PointCloud2, built on
   msg_adapters.pointcloud (point_step, offsets, datatypes, endianness and row_step honoured).
 - pose_from_result: RelPoseResult -> PoseWithCovarianceStamped (covariance: relpose_ros.local.covariance).
 - diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus.

@@ -1,7 +1,7 @@
 """LAPACK called directly for the 3x3 to 16x16 decompositions of the fast path, and scalings.
 
 At these sizes numpy.linalg's wrappers (type dispatch, error-state contexts) cost more than the
-decomposition itself (a 3x3 SVD: 8 us through numpy, 2.6 us here). Same routines numpy uses
+decomposition itself (docs/bench_fast.md). Same routines numpy uses
 (gesdd, syevd, posv); failures raise numpy.linalg.LinAlgError like numpy does.
 """
 from __future__ import annotations

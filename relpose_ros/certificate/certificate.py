@@ -13,8 +13,8 @@ from relpose_ros.certificate.shor40 import lifting as shor40
 from relpose_ros.certificate.shor40.multipliers import certificate_matrix as shor40_matrix
 from relpose_ros.problem import Problem
 
-NULL_TOL = 1e-12  # relative eigenvalue threshold of S's numerical null space: unique optima
-#  measured >= 1e-9 there, noise-free planar twofold optima <= 1e-13
+NULL_TOL = 1e-12  # relative eigenvalue threshold of S's numerical null space: between the smallest
+#  complement eigenvalue of unique optima and that of noise-free planar twofold optima (docs/bench_fast.md)
 
 
 class Formulation(str, Enum):

@@ -1,6 +1,6 @@
 """Matches bags (rosbag2 via `rosbags`, no ROS install needed): write and read MatchFrames.
 
-Topics (GUIDE §2): /matches (sensor_msgs/msg/PointCloud2, layout of msg_adapters.pointcloud) and
+Topics: /matches (sensor_msgs/msg/PointCloud2, layout of msg_adapters.pointcloud) and
 /ground_truth/relative_pose (geometry_msgs/msg/PoseStamped, T_12 = camera 2 in camera 1, metric
 translation), both with header.stamp = the current view's stamp; the bag timestamp is that stamp.
 Storage: MCAP by default, sqlite3 as an option; rosbag2 format version 9 (Jazzy).

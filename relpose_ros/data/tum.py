@@ -2,7 +2,7 @@
 
 A sequence folder as the benchmark ships it: `rgb.txt` (`stamp filename`), `groundtruth.txt`
 (`stamp tx ty tz qx qy qz qw`, camera-to-world of the colour camera's optical centre) and `rgb/*.png`.
-Relative ground truth of pair (i, j): T_12 = inv(T_w1) @ T_w2 (camera j in camera i, GUIDE §1),
+Relative ground truth of pair (i, j): T_12 = inv(T_w1) @ T_w2 (camera j in camera i),
 with the metric translation (its direction is the solver's t).
 Feature matching and bearings live in relpose_ros.data.features.
 """

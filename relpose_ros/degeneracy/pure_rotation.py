@@ -42,8 +42,8 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     s_rot = float(w @ rotation_sq(f1, f2, R_o))
     s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
     F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
-    # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes (27 at
-    # n = 8); a missed pure rotation returns a meaningless t, so the cap errs towards flagging
+    # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes; a
+    # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
     ev = linalg.eigvalsh(m_matrix(problem, R))
     ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)

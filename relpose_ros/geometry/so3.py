@@ -23,7 +23,7 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
-    """exp([w]x) by Rodrigues' formula (on Python floats: a 3x3 in ~1 us)."""
+    """exp([w]x) by Rodrigues' formula (on Python floats: cheaper than numpy at 3x3)."""
     w0, w1, w2 = np.asarray(w, float).tolist()
     th2 = w0 * w0 + w1 * w1 + w2 * w2
     if th2 < 1e-24:

@@ -4,7 +4,7 @@ Layout (geometry_msgs/PoseWithCovariance): row-major over (x, y, z, rot X, rot Y
 Rotation error is a left perturbation R = exp([dθ]x) R̂, i.e. small angles about the axes of the
 reference frame (camera 1, the header's frame_id).
 
-Choice (GUIDE §1): Gauss-Newton. With residuals r_i = t · (f1_i × R f2_i) (the cost of the solver) and
+Choice: Gauss-Newton. With residuals r_i = t · (f1_i × R f2_i) (the cost of the solver) and
 the 5-dof Jacobian J over (dθ ∈ R³, dτ ∈ R² in the tangent plane of the unit t),
 Σ5 = σ² (Jᵀ W J)⁻¹ with σ² = Σ w_i r_i² / (N − 5) (residual variance at the optimum). The position
 block is B Σττ Bᵀ (direction uncertainty, B a tangent basis of t) plus UNOBSERVABLE_VARIANCE · t tᵀ:

@@ -1,14 +1,14 @@
 """Local starts for the fast path: many essential-matrix candidates, screened cheaply.
 
 From the single linear start (smallest eigenvector of C_E, projected) the local solver ends in a wrong
-local minimum on ~14% of instances at sigma = 2 px, N = 8, FOV 60 deg (docs/bench_fast.md). The global
+local minimum on a sizeable fraction of hard instances (sigma = 2 px, N = 8, FOV 60 deg; docs/bench_fast.md). The global
 minimum e* = vec(E*) has a tiny e*^T C_E e*, so it lies close to the span of the few smallest
 eigenvectors of C_E. This module samples that span, as the 7-point algorithm does with the 2-dimensional
 null space (Hartley and Zisserman, Multiple View Geometry, 2nd ed., §11.1.2) and the 5-point algorithm
 with the 4-dimensional one (Nistér, TPAMI 2004), here on the 3 smallest eigenvectors: unit
 combinations on a Fibonacci half-sphere, each projected to the essential manifold (decomposition of
 Hartley and Zisserman §9.6.2). Reduced costs at the projected points rank the basins poorly
-(scripts/diag_fast_starts.py), so every candidate gets 2 vectorized Levenberg-Marquardt steps on
+(experiments/fast_starts.py), so every candidate gets 2 vectorized Levenberg-Marquardt steps on
 SO(3) x S^2 (the canonical-frame parametrization of local_solvers.refine_lm_essential: R = U V^T,
 t = U e3, constant Jacobian at the canonical point), the best few 2 more, and the survivors are
 returned best first. A multi-start with a cheap batched pre-descent is the standard remedy for
@@ -102,13 +102,11 @@ def essential_starts(CE: np.ndarray, n: int = 64, schedule=((2, 8), (2, 2))
 
     n candidates from null_space_candidates, then for each (iters, keep) in schedule: `iters`
     batched LM steps on all survivors, keep the `keep` lowest-cost ones. Default: 64 candidates,
-    2 steps, best 8, 2 more steps, best 2 returned, ~0.7 ms. Measured on seeds 0..499
-    (scripts/diag_fast_starts.py): refine_lm_essential from starts[0] reaches the SDP's certified
-    optimum on 497/497 SDP-certified instances at sigma = 0.5 px / N = 10 / FOV 100 and 470/471 at
-    sigma = 2 px / N = 8 / FOV 60 (linear start: 99.6% and 85.8%). Survivors are pre-descended
+    2 steps, best 8, 2 more steps, best 2 returned (how often refine_lm_essential from starts[0]
+    reaches the SDP's certified optimum: experiments/fast_starts.py, docs/bench_fast.md). Survivors are pre-descended
     points, not converged ones: refine them with the full local solver. C_E in any scale.
 
-    Intended use (fast.solve_fast): the linear start first; only if its certificate fails,
+    Intended use (certificate.essential16.pipeline.solve_fast): the linear start first; only if its certificate fails,
     solve_fast(CE, starts=essential_starts(CE)) (starts[1] is tried only if starts[0] fails).
     """
     CE = np.asarray(CE, float)

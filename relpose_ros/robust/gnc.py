@@ -11,10 +11,10 @@ rotation-only competitor as ransac's runs on the result (pure rotation).
 Start (docs/robust.md, "gnc"): the textbook GNC start -- all-pairs estimate, mu0 = c^2/(2 max e^2 - c^2)
 -- fails here: at mu0 the surrogate is L1 on the angular error, whose minimum is pulled degrees away by
 outliers (their residuals are bounded by the field of view, so each keeps a constant pull, mostly
-along the weakly constrained rotation/translation coupling). Measured at 30% outliers: started from
-the fit on the true inliers, that schedule still ends > 0.5 deg in 5 of 20 instances. So GNC starts
+along the weakly constrained rotation/translation coupling); even started from the fit on the true
+inliers that schedule often ends far from it (docs/robust.md). So GNC starts
 from the better (lower TLS cost) of the all-pairs solve and a weighted solve on the consensus of a
-seeded 5-point MSAC sample search (robust.ransac_essential), with mu0 from the start's median residual
+seeded 5-point MSAC sample search (ransac.ransac_essential), with mu0 from the start's median residual
 (cutoff sqrt(2) median e instead of sqrt(2) max e): the annealing then only has to refine.
 start="allpairs" with mu0_quantile=1.0 is the textbook variant (kept for comparison).
 """

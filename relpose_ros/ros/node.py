@@ -1,6 +1,6 @@
 """ROS 2 node `relpose` (console script relpose_node): matched bearings in, certified pose out.
 
-sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight], GUIDE §2)
+sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight])
 pub  relative_pose    geometry_msgs/PoseWithCovarianceStamped (camera 2 in camera 1, |t| = 1)
 pub  /diagnostics     diagnostic_msgs/DiagnosticArray, status "<node name>: certificate"
 

@@ -1,4 +1,4 @@
-"""Tests of the certified core (issue 2): constraints, objective, SDP + recovery + certificate,
+"""Tests of the certified core: constraints, objective, SDP + recovery + certificate,
 baselines, bad input and solver failure. Deterministic (all randomness is seeded).
 
 The 100-instance statistical tests (seed default configuration: 100 SDP solves, then 20 eigensolver
@@ -120,7 +120,7 @@ def test_objective_matrix_reproduces_cost(seed):
     u1 = problem.f1
     u2 = problem.f2
     for R, t in feasible_points(5, seed):
-        direct = sum(w[i] * (t @ np.cross(u1[i], R @ u2[i])) ** 2 for i in range(n))  # GUIDE §1
+        direct = sum(w[i] * (t @ np.cross(u1[i], R @ u2[i])) ** 2 for i in range(n))
         z = lift(R, t)
         for value in (z @ Q0 @ z, seed_form_cost(C, R, t), cost_direct(problem, R, t)):
             assert value == pytest.approx(direct, rel=1e-11, abs=1e-14)

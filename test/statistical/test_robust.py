@@ -1,4 +1,4 @@
-"""Robust mode (issue 7): LO-MSAC consensus, GNC-TLS, certificate on the inlier set. Seeded.
+"""Robust mode: LO-MSAC consensus, GNC-TLS, certificate on the inlier set. Seeded.
 
 Most cases use method "8pt+eig" (the consensus is the point, not the certificate); a few use the
 certified SDP path on small N.

@@ -1,4 +1,4 @@
-"""Pure rotation and ambiguity detection (issue 7). Seeded; SDP only where certification matters."""
+"""Pure rotation and ambiguity detection. Seeded; SDP only where certification matters."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Fast certifiable path (issue 5): soundness, agreement with the seed's SDP, verification."""
+"""Fast certifiable path: soundness, agreement with the seed's SDP, verification."""
 import dataclasses
 
 import numpy as np

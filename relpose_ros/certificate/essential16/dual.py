@@ -1,7 +1,7 @@
 """Closed-form-plus-tiny-eigenvalue-problem dual certificate for a local solution.
 
 Given a candidate (R, t) and the 16-variable form of essential_form.py, a valid lower bound is
-rho + 5 min(0, lambda_min(S)) for ANY (rho, lam), S = Q0 - rho E_hh + sum_k lam_k A_k (GUIDE §3).
+rho + 5 min(0, lambda_min(S)) for ANY (rho, lam), S = Q0 - rho E_hh + sum_k lam_k A_k.
 1. Stationarity (closed form): at a tight optimum the three lifted directions v_h = (1,0,0,0),
    v_e = (0,e,0,0), v_tq = (0,0,t,q) (spanning the 4 symmetric solutions, seed eq. 21) lie in the
    null space of S; this is linear in (rho, lam): a least-squares solve leaves an affine family
@@ -92,9 +92,9 @@ def _canonical() -> _Canonical:
     keep = ss > ss[0] * 1e-9  # drops multipliers that do not move S
     coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
     dirs = Vts[keep].reshape(-1, m, m)
-    # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); measured on the
-    # seed's configurations the step-2 solutions point along it (median cosine 0.99 at N = 100)
-    # with a length ~lambda_2(C'): it saves most Newton steps
+    # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); on the seed's
+    # configurations the step-2 solutions point along it with a length ~lambda_2(C')
+    # (experiments/fast_certificate.py): it saves most Newton steps
     Ciso = (np.eye(9) - np.outer(E0, E0) / (E0 @ E0)) / 8.0
     A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ E0)).reshape(m, m)
     nu_iso, _ = _phase1(0.5 * (A0 + A0.T), dirs, 200, -1.0)  # maximizes lambda_min (unreachable target)
