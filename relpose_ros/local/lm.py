@@ -43,9 +43,9 @@ def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: 
         Hgn = J0.T @ Cc @ J0
         Hx = Hgn + (y @ T2).reshape(5, 5)
         while True:
-            step, ok = _damped_step(Hx, g, mu)
+            step, ok = damped_step(Hx, g, mu)
             if not ok:  # exact Hessian indefinite here: Gauss-Newton (PSD) instead
-                step, ok = _damped_step(Hgn, g, mu)
+                step, ok = damped_step(Hgn, g, mu)
             Ew = exp_so3(step[:3])
             N, Rn = _tilt(step[3:])
             de = (Ew.T @ N).reshape(-1) - E0  # vec([n]x Ew) - e0 (column-major vec)
@@ -65,7 +65,7 @@ def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: 
     return U @ V.T, U[:, 2].copy(), it
 
 
-def _damped_step(H: np.ndarray, g: np.ndarray, mu: float) -> tuple[np.ndarray, bool]:
+def damped_step(H: np.ndarray, g: np.ndarray, mu: float) -> tuple[np.ndarray, bool]:
     """-(H + mu (diag(H) + 1e-12))^-1 g by Cholesky; ok=False if that matrix is not positive definite."""
     A = H.copy()
     A.flat[::6] += mu * (np.diag(H) + 1e-12)

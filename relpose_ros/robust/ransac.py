@@ -36,6 +36,7 @@ from relpose_ros.robust.consensus import (BATCH, PREVIEW, draw_samples, finish, 
 from relpose_ros.robust.five_point import five_point_batch
 from relpose_ros.robust.options import RobustOptions
 from relpose_ros.robust.rotation_model import rotation_alternative
+from relpose_ros.robust.support import check_support
 
 
 def _local_opt(problem: Problem, E: np.ndarray, th: float, iters: int):
@@ -108,9 +109,14 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = Robus
             "epipolar_consensus": int(mask_e.sum())}
     alt = rotation_alternative(problem, solve, weights, mask_e, opt, rng, info)
     if alt is not None:
-        return finish(alt[0], alt[1], t0, info)
-    res, mask, rounds = _reconsensus(problem, solve, weights, mask_e, opt)
-    return finish(res, mask, t0, dict(info, consensus_model="essential", reconsensus_rounds=rounds))
+        res, mask = alt
+    else:
+        res, mask, rounds = _reconsensus(problem, solve, weights, mask_e, opt)
+        info.update(consensus_model="essential", reconsensus_rounds=rounds)
+    n_tests = 10 * iters + info.get("rotation_iterations", 0)  # up to 10 five-point roots per sample
+    res = check_support(problem, res, mask, n_tests, opt.threshold,
+                        opt.threshold * opt.rotation_threshold_factor, rng)
+    return finish(res, mask, t0, info)
 
 
 def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: RobustOptions):

@@ -10,8 +10,9 @@ from relpose_ros.robust.consensus import BATCH, draw_samples, iterations_needed,
 from relpose_ros.robust.options import RobustOptions
 
 
-def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) -> np.ndarray:
-    """Inlier mask of the best 2-point rotation-only MSAC (threshold factor * th on |f1 - R f2|).
+def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) -> tuple[np.ndarray, int]:
+    """(inlier mask, samples drawn) of the best 2-point rotation-only MSAC (threshold factor * th
+    on |f1 - R f2|).
     Batched like ransac_essential; |f1 - R f2|^2 = 2 - 2 f1^T R f2 for unit bearings."""
     n = problem.num_pairs
     th = opt.threshold * opt.rotation_threshold_factor
@@ -34,7 +35,7 @@ def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) 
             d2r = rotation_sq(problem.f1, problem.f2, R)
             best, best_mask = min(sc[j], np.minimum(d2r, th2).sum()), d2r <= th2
             k = max(opt.min_iterations, iterations_needed(float(best_mask.mean()), 2, opt.confidence))
-    return best_mask
+    return best_mask, it
 
 
 def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, opt: RobustOptions,
@@ -45,8 +46,8 @@ def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, o
     # enough 2-point samples to find a model of that size with the requested confidence
     w_needed = opt.rotation_ratio * float(mask_e.mean())
     k_rot = min(opt.max_iterations, iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
-    mask_r = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))))
-    info.update(rotation_consensus=int(mask_r.sum()), consensus_model="essential")
+    mask_r, it = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))))
+    info.update(rotation_consensus=int(mask_r.sum()), rotation_iterations=it, consensus_model="essential")
     if not (mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0):
         return None
     res = solve_subset(solve, problem, mask_r, weights)

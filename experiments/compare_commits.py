@@ -1,0 +1,105 @@
+"""Side-by-side check that a change kept behaviour and speed: this checkout against another commit.
+
+    .venv/bin/python experiments/compare_commits.py --base 565ca01 [--instances 300] [--soundness 200]
+
+The base commit is checked out as a git worktree in a temporary folder; both trees are measured
+through the public API only (relpose_ros.core.solve_relative_pose), each in its own child process
+with PYTHONPATH pointing at its tree, alternating in rounds so machine load hits both alike.
+Printed per tree: median `fast` time at N = 100 (seeded instances of the seed's default setting),
+fractions certified by `fast` and `auto` at the seed default and at sigma 2 px / N 8 / FOV 60, and
+the soundness count: `fast` certificates whose cost exceeds the certified `sdp` optimum (must be 0).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+CHILD = r'''
+import json, sys, time
+import numpy as np
+from threadpoolctl import threadpool_limits
+threadpool_limits(1)
+import relpose_ros
+from relpose_ros.core import solve_relative_pose
+try:
+    from relpose_ros.data.synthetic import make_instance
+except ImportError:
+    from relpose_ros.synthetic import make_instance
+task, a, b = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+out = {"file": relpose_ros.__file__}
+if task == "time":
+    insts = [make_instance(seed=s, num_points=100) for s in range(a, b)]
+    ts = []
+    for inst in insts:
+        t0 = time.perf_counter(); solve_relative_pose(inst.f1, inst.f2, method="fast"); ts.append(time.perf_counter() - t0)
+    out["times"] = ts
+elif task == "fractions":
+    for name, kw in (("default", {}), ("hard", dict(sigma_px=2.0, num_points=8, fov_deg=60))):
+        for m in ("fast", "auto"):
+            out[f"{name}_{m}"] = sum(solve_relative_pose(*(lambda i: (i.f1, i.f2))(make_instance(seed=s, **kw)),
+                                                         method=m).certified for s in range(a, b))
+elif task == "soundness":
+    compared = false = 0
+    for s in range(a, b):
+        inst = make_instance(seed=s, sigma_px=2.0, num_points=8, fov_deg=60) if s % 2 else make_instance(seed=s)
+        ref = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+        fast = solve_relative_pose(inst.f1, inst.f2, method="fast")
+        if ref.certified and fast.certified:
+            compared += 1
+            false += fast.cost > ref.cost * (1 + 1e-6) + 1e-9
+    out.update(compared=compared, false=false)
+print(json.dumps(out))
+'''
+
+
+def run(tree: str, task: str, a: int, b: int) -> dict:
+    env = {**os.environ, "PYTHONPATH": tree}
+    res = subprocess.run([sys.executable, "-c", CHILD, task, str(a), str(b)], env=env, capture_output=True,
+                         text=True, check=True, cwd=tree)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if not out["file"].startswith(tree):
+        raise RuntimeError(f"{tree}: imported {out['file']}")
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--base", required=True, help="commit to compare against")
+    p.add_argument("--instances", type=int, default=300, help="instances for timing and fractions")
+    p.add_argument("--soundness", type=int, default=200, help="instances of the soundness check")
+    p.add_argument("--rounds", type=int, default=5, help="timing rounds, alternating the trees")
+    args = p.parse_args(argv)
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with tempfile.TemporaryDirectory() as tmp:
+        base = os.path.join(tmp, "base")
+        subprocess.run(["git", "-C", here, "worktree", "add", "-q", "--detach", base, args.base], check=True)
+        try:
+            trees = {"base " + args.base: base, "this checkout": here}
+            import numpy as np
+
+            times = {k: [] for k in trees}
+            step = max(1, args.instances // args.rounds)
+            for r in range(args.rounds):
+                for k, tree in (trees.items() if r % 2 == 0 else reversed(list(trees.items()))):
+                    times[k] += run(tree, "time", r * step, (r + 1) * step)["times"]
+                print(f"timing round {r + 1}/{args.rounds}", file=sys.stderr)
+            for k, tree in trees.items():
+                fr = run(tree, "fractions", 0, args.instances)
+                sd = run(tree, "soundness", 0, args.soundness)
+                print(f"{k:>22}: fast N=100 median {1e3 * float(np.median(times[k])):.3f} ms | certified "
+                      f"default fast {fr['default_fast']}/{args.instances} auto {fr['default_auto']}/{args.instances}"
+                      f" | hard fast {fr['hard_fast']}/{args.instances} auto {fr['hard_auto']}/{args.instances}"
+                      f" | soundness {sd['false']} false of {sd['compared']} compared")
+            ratio = float(np.median(times["this checkout"]) / np.median(times["base " + args.base]))
+            print(f"time ratio this/base: {ratio:.3f}")
+        finally:
+            subprocess.run(["git", "-C", here, "worktree", "remove", "--force", base], check=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Is a consensus statistically significant? An a-contrario test with a permutation null.
+
+A consensus of k inliers among n pairs at threshold th is meaningful when random correspondences
+would almost never produce it (Moisan and Stival, IJCV 2004, ORSA; Moisan, Moulon, Monasse, IPOL
+2012): NFA = n_tests * C(k, m) * P[Binomial(n - m, p) >= k - m] <= EPSILON, with n_tests the
+number of models the search tried, m = 5 the pairs a minimal sample fits exactly (they are inliers
+by construction, and C(k, m) counts which of the k could have been the sample), and p the
+probability that an unrelated pair is an inlier of the final model. p is
+estimated for THESE bearings: each view's bearings are kept and the pairing is shuffled (a few
+seeded permutations), which keeps the field of view and feature layout of both images and breaks
+every true correspondence; the upper 2-sigma bound of that fraction is used, so the test errs
+towards "not significant". A result that fails gets status no_consensus (no pose to fuse).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.special
+import scipy.stats
+
+from relpose_ros.geometry.essential import essential
+from relpose_ros.geometry.residuals import rotation_sq, sampson_angular
+from relpose_ros.problem import Problem
+from relpose_ros.result import RelPoseResult
+
+EPSILON = 1e-3  # bound on the expected number of meaningless consensus sets accepted per input
+PERMUTATIONS = 4
+
+
+def null_inlier_probability(problem: Problem, inlier_of, rng, permutations: int = PERMUTATIONS) -> float:
+    """Upper 2-sigma bound of the inlier fraction of shuffled pairs (f1_i, f2_pi(i))."""
+    n = problem.num_pairs
+    hits = sum(int(np.count_nonzero(inlier_of(problem.f1, problem.f2[rng.permutation(n)])))
+               for _ in range(permutations))
+    m = n * permutations
+    p = hits / m
+    return float(min(1.0, p + 2.0 * np.sqrt(max(p * (1 - p), 1.0 / m) / m)))
+
+
+SAMPLE = 5  # pairs of a minimal (five-point) sample
+
+
+def log10_nfa(k: int, n: int, p: float, n_tests: float, m: int = SAMPLE) -> float:
+    """log10 of n_tests * C(k, m) * P[Binomial(n - m, p) >= k - m] (0 tail when k <= m)."""
+    if k <= m:
+        return float(np.log10(max(n_tests, 1.0)))
+    tail = scipy.stats.binom.logsf(k - m - 1, n - m, p) / np.log(10.0)
+    choose = (scipy.special.gammaln(k + 1) - scipy.special.gammaln(m + 1) - scipy.special.gammaln(k - m + 1))
+    return float(np.log10(max(n_tests, 1.0)) + choose / np.log(10.0) + tail)
+
+
+def model_residual_test(res: RelPoseResult, threshold: float, rotation_threshold: float):
+    """inlier_of(f1, f2) -> bool mask for the model of a result (rotation-only for pure_rotation)."""
+    if res.status == "pure_rotation":
+        return lambda f1, f2: rotation_sq(f1, f2, res.R) <= rotation_threshold ** 2
+    E = essential(res.R, res.t)
+    return lambda f1, f2: sampson_angular(f1, f2, E) <= threshold
+
+
+def check_support(problem: Problem, res: RelPoseResult, mask: np.ndarray, n_tests: float,
+                  threshold: float, rotation_threshold: float, rng) -> RelPoseResult:
+    """res with info["support_log10_nfa"]; relabelled no_consensus (never certified) when the
+    consensus mask is not meaningful at EPSILON."""
+    if res.R is None or res.t is None:
+        return res
+    p = null_inlier_probability(problem, model_residual_test(res, threshold, rotation_threshold), rng)
+    lnfa = log10_nfa(int(mask.sum()), problem.num_pairs, p, n_tests)
+    info = dict(res.info, support_log10_nfa=lnfa, support_null_probability=p)
+    if lnfa <= np.log10(EPSILON):
+        return dataclasses.replace(res, info=info)
+    info["degeneracy"] = (f"consensus of {int(mask.sum())}/{problem.num_pairs} is not significant "
+                          f"(NFA 10^{lnfa:.1f} > {EPSILON:g})")
+    return dataclasses.replace(res, certified=False, status="no_consensus", info=info)
