@@ -24,7 +24,7 @@ setup(
     entry_points={
         "console_scripts": [
             "relpose_demo = relpose_ros.cli.demo:main",
-            "relpose_bench = relpose_ros.bench.cli:main",
+            "relpose_bench = relpose_ros.bench.commands:main",
             "relpose_node = relpose_ros.ros.node:main",
             "relpose_record_tum = relpose_ros.cli.record_tum:main",
             "relpose_synth_bag = relpose_ros.cli.synth_bag:main",

@@ -1,7 +1,6 @@
 """Diagnostics of the fast certificate quoted in docs/bench_fast.md and docs/robust.md.
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/diag_fast_certificate.py [--instances 100]
-        [--tightness-seeds 49 182]
+    .venv/bin/python experiments/fast_certificate.py [--instances 100] [--tightness-seeds 49 182]
 
 Prints (1) how many phase-I Newton steps certify_local needs after the warm start, per setting
 (N = 100, the seed default N = 10, and 2 px / N = 8 / FOV 60); (2) for the given hard-setting seeds,
@@ -9,20 +8,22 @@ the value of the 16-variable relaxation's own SDP (cvxpy + Clarabel) against the
 the seed's relaxation: a relative gap > 0 means the fast certificate cannot exist there; (3) the median
 time of degeneracy.classify at N = 200 and 1000 (C_E already built).
 """
-import relpose_ros  # noqa: F401  (single-threaded BLAS before numpy)
 import argparse
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from relpose_ros.degeneracy import classify as degeneracy
-from relpose_ros.certificate.essential16 import pipeline as fast
 from relpose_ros.certificate.essential16 import form as ef
-from relpose_ros.core import solve_relative_pose
 from relpose_ros.certificate.essential16.dual import certify_local
-from relpose_ros.local.lm import refine_lm_essential
-from relpose_ros.problem import validate_bearings
+from relpose_ros.certificate.essential16.pipeline import STRICT_MARGIN
+from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.degeneracy.classify import classify
+from relpose_ros.linalg import trace_scale
+from relpose_ros.local.linear import linear_start
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import essential_cost, validate_bearings
 
 HARD = dict(num_points=8, sigma_px=2.0, fov_deg=60.0)
 SETTINGS = {"N=100": dict(num_points=100), "seed default N=10": {}, "hard 2 px N=8 FOV 60": HARD}
@@ -30,7 +31,7 @@ SETTINGS = {"N=100": dict(num_points=100), "seed default N=10": {}, "hard 2 px N
 
 def _scaled_CE(inst):
     CE = validate_bearings(inst.f1, inst.f2).essential_data
-    return CE / np.trace(CE)
+    return CE * trace_scale(CE)
 
 
 def newton_steps(k: int) -> None:
@@ -39,9 +40,9 @@ def newton_steps(k: int) -> None:
         steps = []
         for s in range(k):
             CE = _scaled_CE(make_instance(seed=s, **cfg))
-            R, t, _ = refine_lm_essential(CE, *fast.essential_start(CE))
-            c = certify_local(CE, R, t, target=-fast.STRICT_MARGIN)
-            f = fast.essential_cost(CE, R, t)
+            R, t, _ = refine_lm_essential(CE, *linear_start(CE))
+            c = certify_local(CE, R, t, target=-STRICT_MARGIN)
+            f = essential_cost(CE, R, t)
             if f - c.lower_bound <= 1e-6 * f:
                 steps.append(c.newton_iterations)
         steps = np.array(steps)
@@ -58,7 +59,7 @@ def tightness(seeds) -> None:
         inst = make_instance(seed=s, **HARD)
         ref = solve_relative_pose(inst.f1, inst.f2, method="sdp")
         CE = _scaled_CE(inst)
-        f = fast.essential_cost(CE, ref.R, ref.t)
+        f = essential_cost(CE, ref.R, ref.t)
         Z = cp.Variable((ef.N_E, ef.N_E), PSD=True)
         cons = [Z[0, 0] == 1] + [cp.trace(A[k] @ Z) == 0 for k in range(A.shape[0])]
         prob = cp.Problem(cp.Minimize(cp.trace(ef.objective(CE) @ Z)), cons)
@@ -77,7 +78,7 @@ def classify_timing() -> None:
             res = solve_relative_pose(inst.f1, inst.f2, method="fast")
             _ = p.essential_data
             t0 = time.perf_counter()
-            degeneracy.classify(p, None, res.R, res.t)
+            classify(p, res.R, res.t)
             ts.append(time.perf_counter() - t0)
         print(f"- N={n}: {1e3 * np.median(ts):.2f} ms")
 
@@ -87,9 +88,10 @@ def main(argv=None) -> int:
     ap.add_argument("--instances", type=int, default=100)
     ap.add_argument("--tightness-seeds", type=int, nargs="*", default=[49, 182])
     args = ap.parse_args(argv)
-    newton_steps(args.instances)
-    tightness(args.tightness_seeds)
-    classify_timing()
+    with threadpool_limits(1):  # matrices here are at most 40x40: threads only add overhead
+        newton_steps(args.instances)
+        tightness(args.tightness_seeds)
+        classify_timing()
     return 0
 
 

@@ -1,32 +1,36 @@
 """Diagnostic: which local starts make the fast path's LM land in the SDP's certified optimum?
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/diag_fast_starts.py [--instances 200] [--cache DIR]
+    .venv/bin/python experiments/fast_starts.py [--instances 200] [--cache DIR] [--certify]
 
 For seeded instances at the seed default (0.5 px, N=10, FOV 100) and the hard setting (2 px, N=8,
 FOV 60), the SDP optimum (solve_relative_pose(method="sdp"), ~0.4 s each) is cached as .npz in
 --cache. For each start strategy, on the instances the SDP certifies: the fraction where
 refine_lm_essential from the strategy's first start reaches the SDP cost (relative 1e-6), the fraction
 with its fallback starts too (tried in order while the previous one missed: the certificate plays
-that role in fast.solve_fast), and the median extra wall time over the plain linear start (start
+that role in essential16.pipeline.solve_fast), and the median extra wall time over the plain linear start (start
 generation + the LMs actually run; the certificate's time is not included).
 """
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-from relpose_ros.local import starts as S  # noqa: E402
-from relpose_ros.certificate.essential16.form import essential_data_matrix  # noqa: E402
-from relpose_ros.geometry.so3 import project_so3, reflect_about, skew  # noqa: E402
-from relpose_ros.local.lm import decompose_essential, refine_lm_essential  # noqa: E402
-from relpose_ros.problem import validate_bearings  # noqa: E402
-from relpose_ros.data.synthetic import make_instance  # noqa: E402
+from relpose_ros.certificate.bound import is_certified
+from relpose_ros.certificate.essential16.pipeline import solve_fast
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.data.synthetic import make_instance
+from relpose_ros.geometry.essential import decompose_essential, reflect_about
+from relpose_ros.geometry.so3 import GENERATORS, project_so3
+from relpose_ros.linalg import trace_scale
+from relpose_ros.local import starts as S
+from relpose_ros.local.linear import linear_start
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import essential_cost as cost
+from relpose_ros.problem import essential_data_matrix, validate_bearings
 
 SETTINGS = {"default": {}, "hard": {"sigma_px": 2.0, "num_points": 8, "fov_deg": 60.0}}
 LABELS = {"default": "seed default (0.5 px, N=10, FOV 100)", "hard": "hard (2 px, N=8, FOV 60)"}
@@ -35,21 +39,14 @@ LABELS = {"default": "seed default (0.5 px, N=10, FOV 100)", "hard": "hard (2 px
 def sdp_optimum(setting: str, seed: int, cache: str):
     path = os.path.join(cache, f"sdp_{setting}_{seed}.npz")
     if not os.path.exists(path):
-        from relpose_ros.core import solve_relative_pose
-
         inst = make_instance(seed=seed, **SETTINGS[setting])
         r = solve_relative_pose(inst.f1, inst.f2, method="sdp")
         nan = np.full((3, 3), np.nan)
         np.savez(path, certified=r.certified, status=r.status, cost=r.cost,
-                 optimum_certified=bool(r.info.get("optimum_certified", False)),
+                 optimum_certified=r.optimum_certified,
                  R=r.R if r.R is not None else nan, t=r.t if r.t is not None else nan[0])
     d = np.load(path)
     return bool(d["certified"]), float(d["cost"])
-
-
-def cost(CE, R, t):
-    e = (skew(t) @ R).T.reshape(-1)
-    return float(e @ CE @ e)
 
 
 # ------------------------------------------------------------------ candidate generators (C_E scaled)
@@ -63,7 +60,7 @@ def _unvec(v):
 
 def reduced(CE, Rs):
     """(lambda_min(M(R)), t) per rotation: Kneip-Lynen's reduced cost on C_E."""
-    A = np.einsum("kab,nbc->nkac", S._GEN, Rs).transpose(0, 1, 3, 2).reshape(-1, 3, 9).transpose(0, 2, 1)
+    A = np.einsum("kab,nbc->nkac", GENERATORS, Rs).transpose(0, 1, 3, 2).reshape(-1, 3, 9).transpose(0, 2, 1)
     w, V = np.linalg.eigh(np.einsum("kia,ij,kjb->kab", A, CE, A))
     return w[:, 0], V[:, :, 0]
 
@@ -183,15 +180,21 @@ def sdp_certified(setting: str, args):
             yield f_sdp, validate_bearings(inst.f1, inst.f2)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=200)
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--cache", default="/tmp/helperB")
+    ap.add_argument("--cache", default="/tmp/relpose_fast_starts", help="folder of the cached SDP optima")
     ap.add_argument("--certify", action="store_true",
-                    help="also run fast.solve_fast (LM + certificate) with the candidate start policies")
-    args = ap.parse_args()
+                    help="also run solve_fast (LM + certificate) with the candidate start policies")
+    args = ap.parse_args(argv)
     os.makedirs(args.cache, exist_ok=True)
+    with threadpool_limits(1):  # matrices here are at most 40x40: threads only add overhead
+        run(args)
+    return 0
+
+
+def run(args) -> None:
     names = list(STRATEGIES) + [POLICY]
     for setting in SETTINGS:
         first = {k: 0 for k in names}
@@ -201,8 +204,8 @@ def main() -> None:
         for f_sdp, p in sdp_certified(setting, args):
             n_cert += 1
             CE = essential_data_matrix(p.f1, p.f2, p.weights)
-            fs = f_sdp / np.trace(CE)
-            CE = CE / np.trace(CE)
+            fs = f_sdp * trace_scale(CE)
+            CE = CE * trace_scale(CE)
             t0 = time.perf_counter()
             lin_ok = run_lms(CE, g_linear(CE, p), fs, 1)[0]
             t_base = time.perf_counter() - t0
@@ -237,12 +240,9 @@ def main() -> None:
 
 
 def certify(setting: str, args) -> None:
-    """fast.solve_fast end to end (LM + dual certificate; no degeneracy labels) per start policy."""
-    from relpose_ros.certificate.bound import is_certified
-    from relpose_ros.certificate.essential16.pipeline import essential_start, solve_fast
-
+    """solve_fast end to end (LM + dual certificate; no degeneracy labels) per start policy."""
     policies = {
-        "linear start (current)": lambda CE: [essential_start(CE)],
+        "linear start (current)": lambda CE: [linear_start(CE)],
         "essential_starts()[:1]": lambda CE: S.essential_starts(CE)[:1],
         "essential_starts() (both)": lambda CE: S.essential_starts(CE),
         "linear, then essential_starts() on failure": None,
@@ -261,7 +261,7 @@ def certify(setting: str, args) -> None:
                 out = solve_fast(CE, starts=pol(CE))
             times[name].append(time.perf_counter() - t0)
             ok[name] += is_certified(out.cost, out.lower_bound, 1e-9, 1e-6)
-    print(f"\nfast.solve_fast certified (cost vs its own bound, before degeneracy labels), {n_cert} "
+    print(f"\nsolve_fast certified (cost vs its own bound, before degeneracy labels), {n_cert} "
           "sdp-certified instances:")
     print("| policy | certified | median ms | mean ms |\n|---|---|---|---|")
     for k in policies:
@@ -270,4 +270,4 @@ def certify(setting: str, args) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

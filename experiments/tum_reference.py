@@ -1,7 +1,7 @@
-#!/usr/bin/env python3
-"""Issue 7: how well does TUM freiburg1_xyz's ground truth explain its own images? (diagnostic)
+"""How well does TUM freiburg1_xyz's ground truth explain its own images? (diagnostic)
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/diag_tum_reference.py --plot docs/tum_reference.png
+    .venv/bin/python experiments/tum_reference.py --data SEQ --plot docs/tum_reference.png
+        # SEQ: the TUM sequence folder rgbd_dataset_freiburg1_xyz (rgb.txt, groundtruth.txt, rgb/)
 
 Measures the reference, not an estimator, on the recorder's raw matches (relpose_ros.data.tum.match_pairs,
 what `relpose_record_tum --step K` writes):
@@ -22,7 +22,7 @@ what `relpose_record_tum --step K` writes):
    truth smoothed by local polynomials; a rolling-shutter time per image row for the ground-truth
    poses of each match; a radial correction x (1 + k r²) of the bearings before our solve.
 
-Nothing here feeds back into a solve or into the acceptance figure (scripts/bench_tum_raw.py).
+Nothing here feeds back into a solve or into the acceptance figure (relpose_bench tum-raw).
 """
 from __future__ import annotations
 
@@ -31,21 +31,26 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from relpose_ros.data import tum
 from relpose_ros.bench.methods import make_opencv
 from relpose_ros.core import solve_relative_pose
+from relpose_ros.data import tum
 from relpose_ros.data.features import epipolar_error_deg
 from relpose_ros.geometry.so3 import rotation_angle_deg
-from relpose_ros.robust.ransac import RobustOptions, solve_robust
+from relpose_ros.robust.options import RobustOptions
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
 OPENCV = ("opencv", "opencv-ransac")
+
+
+def ransac(f1, f2):
+    """Our robust solve as the figures use it: robust="ransac", method auto, sampling seed 0."""
+    return solve_relative_pose(f1, f2, robust="ransac", robust_options=RobustOptions(seed=0))
 
 
 def estimate_all(frames, cv_threshold: float) -> dict:
     """name -> list of (R, t) per frame, plus our consensus masks under "inliers"."""
-    ours = [solve_robust(f.f1, f.f2, "ransac", options=RobustOptions(seed=0)) for f in frames]
+    ours = [ransac(f.f1, f.f2) for f in frames]
     out = {"ours": [(r.R, r.t) for r in ours], "inliers": [r.inliers for r in ours]}
     for name in OPENCV:
         m = make_opencv(name, cv_threshold)
@@ -122,7 +127,7 @@ def hand_eye_check(seq, camera, frames):
     from scipy.spatial.transform import Rotation
 
     fit = tum.match_pairs(seq, camera, tum.frame_pairs(len(seq.stamps), 1))
-    Rs = [solve_robust(f.f1, f.f2, "ransac", options=RobustOptions(seed=0)).R for f in fit]
+    Rs = [ransac(f.f1, f.f2).R for f in fit]
 
     def resid(x, Rs, gts):
         X = Rotation.from_rotvec(x).as_matrix()
@@ -130,7 +135,7 @@ def hand_eye_check(seq, camera, frames):
 
     x = least_squares(resid, np.zeros(3), args=(Rs, [f.R for f in fit]), loss="soft_l1", f_scale=5e-3).x
     X = Rotation.from_rotvec(x).as_matrix()
-    ours = [solve_robust(f.f1, f.f2, "ransac", options=RobustOptions(seed=0)).R for f in frames]
+    ours = [ransac(f.f1, f.f2).R for f in frames]
     e = np.median([rotation_angle_deg(R, X @ f.R @ X.T) for R, f in zip(ours, frames)])
     print(f"hand-eye rotation fitted on step 1: {np.degrees(np.linalg.norm(x)):.2f} deg; "
           f"ours against X R_gt Xᵀ: median {e:.3f} deg")
@@ -190,8 +195,7 @@ def radial_check(frames):
         return g / np.linalg.norm(g, axis=1, keepdims=True)
 
     for k in (-0.06, -0.03, 0.0, 0.03, 0.06):
-        e = [rotation_angle_deg(solve_robust(warp(f.f1, k), warp(f.f2, k), "ransac",
-                                             options=RobustOptions(seed=0)).R, f.R) for f in frames]
+        e = [rotation_angle_deg(ransac(warp(f.f1, k), warp(f.f2, k)).R, f.R) for f in frames]
         print(f"radial correction k {k:+.2f}: ours median {np.median(e):.3f} deg")
 
 
@@ -205,7 +209,7 @@ def plot(path, motion_rows, align_rows):
     for n in ("ours",) + OPENCV:
         a.plot(steps, [r[3][n] for r in motion_rows], "o-", label=n)
     a.plot(steps, [0.25 * r[2] for r in motion_rows], "k--", label="ground-truth rotation / 4")
-    a.axhline(0.5, color="r", lw=0.8, label="issue 7 target (step 5)")
+    a.axhline(0.5, color="r", lw=0.8, label="0.5 deg target (step 5)")
     a.set(xlabel="pair step (frames)", ylabel="median rotation error (deg)", title="error grows with the motion")
     a.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))
     offs = [1e3 * r[0] for r in align_rows]
@@ -224,9 +228,9 @@ def plot(path, motion_rows, align_rows):
     print(f"wrote {path}")
 
 
-def main():
+def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--data", default=str(DATA))
+    p.add_argument("--data", required=True, help="TUM sequence folder (rgb.txt, groundtruth.txt, rgb/)")
     p.add_argument("--steps", type=int, nargs="+", default=[1, 2, 3, 5, 8])
     p.add_argument("--step", type=int, default=5, help="pair step of parts 2-4")
     p.add_argument("--cv-threshold", type=float, default=1.5e-3)
@@ -235,7 +239,14 @@ def main():
     p.add_argument("--fit-threshold", type=float, default=2.0, help="px, ground-truth MSAC cost")
     p.add_argument("--plot", help="PNG path")
     p.add_argument("--alternatives", action="store_true", help="part 5 (about 1 min more)")
-    a = p.parse_args()
+    a = p.parse_args(argv)
+    warnings.simplefilter("ignore")
+    with threadpool_limits(1):  # matrices here are at most 40x40: threads only add overhead
+        run(a)
+    return 0
+
+
+def run(a) -> None:
     seq = tum.load_sequence(a.data)
     camera = tum.camera_for(a.data)
     focal = 0.5 * (camera.fx + camera.fy)
@@ -261,5 +272,4 @@ def main():
 
 
 if __name__ == "__main__":
-    warnings.simplefilter("ignore")
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
-"""Benchmark of the fast certifiable path (issue 5 targets), side by side on seeded instances.
+"""Benchmark of the fast certifiable path, side by side on seeded instances.
 
-    .venv/bin/python scripts/bench_fast.py [--instances 200] [--sdp-instances 20] [--soundness 1000]
-                                           [--plot docs/bench_fast_timing.png]
+    relpose_bench fast [--instances 200] [--sdp-instances 20] [--soundness 1000]
+                       [--plot docs/bench_fast_timing.png]
 
 Prints: median time of `fast` at N = 10, 100, 1000, 10000 (data matrix included) against `sdp` and
 the nonmin-pose models (when installed) on the same instances; fractions certified by `fast` alone
@@ -11,7 +11,6 @@ soundness check: every `fast` certificate's cost equals the SDP's certified opti
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 import numpy as np
@@ -21,20 +20,14 @@ from relpose_ros.bench.plots import timing_figure
 from relpose_ros.bench.sweeps import DEFAULTS
 from relpose_ros.certificate.bound import is_certified
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.problem import data_matrix, validate_bearings
-from relpose_ros.certificate.shor40.pipeline import seed_inputs, solve_seed_sdp
+from relpose_ros.certificate.shor40.lifting import data_matrix
+from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.problem import validate_bearings
+from relpose_ros.progress import progress
 
 SETTINGS = {"seed default (0.5 px, N=10, FOV 100)": {},
             "hard (2 px, N=8, FOV 60)": {"sigma_px": 2.0, "num_points": 8, "fov_deg": 60.0}}
-
-
-def progress(label: str, i: int, n: int, t0: float) -> None:
-    done = (i + 1) / n
-    eta = (time.perf_counter() - t0) / done * (1 - done)
-    sys.stderr.write(f"\r{label}: {i + 1}/{n} ({100 * done:.0f}%, ETA {eta:.0f} s)   ")
-    if i + 1 == n:
-        sys.stderr.write("\n")
 
 
 def timed(fn, *args, **kw):
@@ -72,8 +65,7 @@ def fractions(args) -> None:
     print("\n## Certified fraction")
     for label, cfg in SETTINGS.items():
         n_fast = n_auto = n_sdp = n_both = n_fast_sdp = 0
-        t0 = time.perf_counter()
-        for s in range(args.instances):
+        for s in progress(range(args.instances), label=label, enabled=args.progress):
             inst = make_instance(seed=s, **cfg)
             f = solve_relative_pose(inst.f1, inst.f2, method="fast").certified
             n_fast += f
@@ -84,40 +76,40 @@ def fractions(args) -> None:
                 n_sdp += d
                 n_both += a and d
                 n_fast_sdp += f and d
-            progress(label, s, args.instances, t0)
         k = min(args.sdp_instances, args.instances)
         print(f"- {label}: fast alone {n_fast}/{args.instances} ({100 * n_fast / args.instances:.1f}%); "
               f"on the first {k}: auto {n_auto}/{k}, sdp {n_sdp}/{k}, auto certified where sdp is: "
               f"{n_both}/{n_sdp}, fast alone certified where sdp is: {n_fast_sdp}/{n_sdp} "
               f"({100 * n_fast_sdp / max(n_sdp, 1):.1f}%)")
-    print("  (statuses pure_rotation/ambiguous count as not certified: see relpose_ros/degeneracy.py)")
+    print("  (statuses pure_rotation/ambiguous count as not certified: see relpose_ros/degeneracy/)")
 
 
 def soundness(args) -> None:
     """Whenever fast certifies, its cost must equal the SDP's certified optimum (within tolerance)."""
     checked = false_cert = 0
-    t0 = time.perf_counter()
-    for s in range(args.soundness):
+    for s in progress(range(args.soundness), label="soundness", enabled=args.progress):
         cfg = list(SETTINGS.values())[s % 2]
         inst = make_instance(seed=10_000 + s, **cfg)
         res = solve_relative_pose(inst.f1, inst.f2, method="fast")
         if res.certificate is not None and res.gap is not None and is_certified(res.cost, res.lower_bound, 1e-9, 1e-6):
-            ref = solve_seed_sdp(*seed_inputs(validate_bearings(inst.f1, inst.f2)))
+            p = validate_bearings(inst.f1, inst.f2)
+            ref = solve_seed_sdp(data_matrix(p), p.essential_data)
             if is_certified(ref.cost, ref.lower_bound, 1e-9, 1e-6):
                 checked += 1
                 false_cert += res.cost > ref.cost + max(1e-9, 1e-6 * ref.cost)
-        progress("soundness", s, args.soundness, t0)
     print(f"\n## Soundness: {args.soundness} instances, {checked} fast certificates compared with a "
           f"certified SDP optimum: {false_cert} false certificates")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="relpose_bench fast", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=200)
     ap.add_argument("--sdp-instances", type=int, default=20)
     ap.add_argument("--timing-instances", type=int, default=30)
     ap.add_argument("--soundness", type=int, default=200)
     ap.add_argument("--plot", help="PNG of the timing table (time per solve vs N, log-log)")
+    ap.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     args = ap.parse_args(argv)
     rows = timing(args) if args.timing_instances > 0 else []
     if args.plot and rows:

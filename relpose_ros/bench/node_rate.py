@@ -1,4 +1,3 @@
-#!/usr/bin/env python3
 """End-to-end benchmark of relpose_node over real DDS (node in its own process, as deployed).
 
 Per method: latency publish -> pose received (N = 100, one message in flight, median; next to it the
@@ -8,7 +7,7 @@ saturation (inputs published at twice the one-in-flight rate, queue_size 1, so t
 work without the flood eating the CPU), then a check run at 80 % of it that
 reports how many inputs were dropped or got no pose. Figures are medians / rates on this machine.
 
-    .venv/bin/python scripts/bench_node.py [--methods sdp auto 8pt] [--duration 5] [--domain 39]
+    relpose_bench node [--methods sdp auto 8pt] [--duration 5] [--domain 39]
 """
 from __future__ import annotations
 
@@ -97,7 +96,7 @@ def warm_up(c: Client, msg, timeout=60.0) -> bool:
     end = time.perf_counter() + timeout
     while time.perf_counter() < end:
         k = c.send(msg)
-        c.spin_for(3.0, until=lambda: k in c.arrived)
+        c.spin_for(3.0, until=lambda k=k: k in c.arrived)
         if k in c.arrived:
             return True
     return False
@@ -109,7 +108,7 @@ def latency(c: Client, msg, count: int, budget: float) -> tuple[float, float]:
     while len(samples) < count and time.perf_counter() < end:
         t0 = time.perf_counter()
         k = c.send(msg)
-        c.spin_for(30.0, until=lambda: k in c.arrived and k in c.solve_ms)
+        c.spin_for(30.0, until=lambda k=k: k in c.arrived and k in c.solve_ms)
         if k in c.arrived:
             samples.append(1e3 * (c.arrived[k] - t0))
             solve.append(c.solve_ms.get(k, float("nan")))
@@ -159,7 +158,8 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="relpose_bench node", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--methods", nargs="+", default=list(METHODS))
     ap.add_argument("--duration", type=float, default=5.0, help="seconds per rate phase")
     ap.add_argument("--count", type=int, default=20, help="latency samples per method")

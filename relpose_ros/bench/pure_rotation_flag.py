@@ -1,17 +1,17 @@
-"""Pure-rotation flag rates at small N (the cap on the F threshold in relpose_ros/degeneracy.py).
+"""Pure-rotation flag rates at small N (the cap on the F threshold in degeneracy/pure_rotation.py).
 
-    .venv/bin/python scripts/bench_pure_rotation_flag.py [--instances 60]
+    relpose_bench pure-rotation [--instances 60]
 
 Prints, per setting, the fraction of instances that solve_relative_pose(method="fast") labels
 "pure_rotation", and how many it certifies: true pure rotations (|t| = 0.5 mm at 3.5-4.5 m) should be
 flagged (a certified one carries a meaningless t), generic motions (the seed's default and
 sigma = 2 px, N = 8, FOV 60) should not.
 """
-import relpose_ros  # noqa: F401  (single-threaded BLAS before numpy)
 import argparse
 
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.progress import progress
 
 PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)
 SETTINGS = {"pure rotation, N=10": dict(num_points=10, **PURE),
@@ -22,11 +22,17 @@ SETTINGS = {"pure rotation, N=10": dict(num_points=10, **PURE),
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="relpose_bench pure-rotation", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=60)
-    k = ap.parse_args(argv).instances
+    ap.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    args = ap.parse_args(argv)
+    k = args.instances
+    if k < 1:
+        raise ValueError(f"--instances must be >= 1, got {k}")
     for name, cfg in SETTINGS.items():
-        res = [solve_relative_pose(i.f1, i.f2, method="fast") for i in (make_instance(s, **cfg) for s in range(k))]
+        res = [solve_relative_pose(i.f1, i.f2, method="fast")
+               for i in (make_instance(s, **cfg) for s in progress(range(k), label=name, enabled=args.progress))]
         flagged = sum(r.status == "pure_rotation" for r in res)
         cert = sum(r.certified for r in res)
         print(f"{name:36s} flagged pure_rotation {flagged}/{k} ({100 * flagged / k:.1f}%); "

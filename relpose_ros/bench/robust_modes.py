@@ -1,8 +1,7 @@
-#!/usr/bin/env python3
-"""Acceptance figures of issue 7 (robust mode, pure rotation), seeded; prints one line per figure.
+"""Figures of the robust modes and the pure-rotation label, seeded; prints one line per figure.
 
-    .venv/bin/python scripts/bench_robust.py                 # full: 200 instances per figure
-    .venv/bin/python scripts/bench_robust.py --instances 20  # quick
+    relpose_bench robust                 # full: 200 instances per figure
+    relpose_bench robust --instances 20  # quick
 
 Figures: (1) 30% outliers, sigma 0.5 px, N 200: median rotation error, certified fraction, inlier
 mask precision/recall; OpenCV findEssentialMat + recoverPose on the same data for reference.
@@ -16,15 +15,20 @@ from __future__ import annotations
 import argparse
 import time
 import warnings
+from functools import partial
 
 import numpy as np
 
 from relpose_ros.core import METHODS, solve_relative_pose
-from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.data.synthetic import FOCAL_PX, make_instance
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.problem import validate_bearings
+from relpose_ros.progress import progress
+from relpose_ros.robust.gnc import run_gnc
+from relpose_ros.robust.options import RobustOptions
 
 PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)
-THRESHOLD_RAD = 2.5e-3  # RobustOptions default; also OpenCV's threshold (normalized coordinates)
+THRESHOLD_RAD = RobustOptions.threshold  # also OpenCV's threshold here (normalized coordinates)
 
 
 def opencv_pose(inst, threshold=THRESHOLD_RAD):
@@ -50,7 +54,7 @@ def mask_quality(res, inst):
 
 def outlier_figure(k, ratio, method, seed0):
     errs, cert, prec, rec, cv_errs = [], [], [], [], []
-    for s in range(seed0, seed0 + k):
+    for s in progress(range(seed0, seed0 + k), label=f"{int(ratio * 100)}% outliers"):
         inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio)
         res = solve_relative_pose(inst.f1, inst.f2, method=method, robust="ransac")
         errs.append(rotation_angle_deg(res.R, inst.R))
@@ -68,7 +72,7 @@ def outlier_figure(k, ratio, method, seed0):
 
 def pure_rotation_figure(k, method, seed0, ratio, robust):
     flagged, errs, cert_t = [], [], 0
-    for s in range(seed0, seed0 + k):
+    for s in progress(range(seed0, seed0 + k), label="pure rotation"):
         inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio, **PURE)
         res = solve_relative_pose(inst.f1, inst.f2, method=method, robust=robust)
         flagged.append(res.status == "pure_rotation")
@@ -81,7 +85,7 @@ def pure_rotation_figure(k, method, seed0, ratio, robust):
 
 def timing_figure(k, method, seed0):
     ours, cv = [], []
-    for s in range(seed0, seed0 + k):
+    for s in progress(range(seed0, seed0 + k), label="timing"):
         inst = make_instance(s, 500, sigma_px=0.5, outlier_ratio=0.3)
         t0 = time.perf_counter()
         solve_relative_pose(inst.f1, inst.f2, method=method, robust="ransac")
@@ -93,19 +97,14 @@ def timing_figure(k, method, seed0):
 
 
 def gnc_figure(k, method, seed0):
-    """GNC-TLS (default start: better of all-pairs and a 5-point consensus; see relpose_ros/gnc.py),
+    """GNC-TLS (default start: better of all-pairs and a 5-point consensus; see relpose_ros/robust/gnc.py),
     plus the textbook all-pairs start at 30% for reference."""
-    from functools import partial
-
-    from relpose_ros.robust.gnc import run_gnc
-    from relpose_ros.problem import validate_bearings
-
     def solve(a, b, weights=None):
         return solve_relative_pose(a, b, method=method, weights=weights)
 
     for ratio, variant in ((0.05, None), (0.1, None), (0.3, None), (0.5, None), (0.3, "textbook")):
         errs, cert, inner, times, solves = [], [], [], [], []
-        for s in range(seed0, seed0 + k):
+        for s in progress(range(seed0, seed0 + k), label=f"gnc {int(ratio * 100)}%"):
             inst = make_instance(s, 200, sigma_px=0.5, outlier_ratio=ratio)
             t0 = time.perf_counter()
             if variant is None:
@@ -120,21 +119,23 @@ def gnc_figure(k, method, seed0):
             inner.append(res.info["gnc_inner_certified"] / res.info["gnc_inner_solves"])
         name = "gnc" if variant is None else "gnc textbook all-pairs start"
         print(f"[{name} {int(ratio * 100)}% outliers, N 200, {k} instances, method {method}] median rot err "
-              f"{np.median(errs):.4f} deg (max {np.max(errs):.3f}); within 0.5 deg {np.mean(np.array(errs) < 0.5) * 100:.0f}%; "
+              f"{np.median(errs):.4f} deg (max {np.max(errs):.3f}); "
+              f"within 0.5 deg {np.mean(np.array(errs) < 0.5) * 100:.0f}%; "
               f"final certified {np.mean(cert) * 100:.0f}%; inner solves certified {np.mean(inner) * 100:.0f}%; "
               f"inner solves median {np.median(solves):.0f}; time median {np.median(times) * 1e3:.1f} ms")
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="relpose_bench robust", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=200, help="instances per figure (default 200)")
     ap.add_argument("--timing-instances", type=int, default=None, help="default: min(instances, 50); 0 skips")
     ap.add_argument("--gnc-instances", type=int, default=None, help="default: min(instances, 20); 0 skips")
     ap.add_argument("--method", default="fast" if "fast" in METHODS else "sdp")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
     k = a.instances
-    print(f"# bench_robust: method {a.method}, focal {FOCAL_PX:.0f} px, threshold {THRESHOLD_RAD} rad")
+    print(f"# relpose_bench robust: method {a.method}, focal {FOCAL_PX:.0f} px, threshold {THRESHOLD_RAD} rad")
     if k > 0:  # --instances 0: only the timing / gnc figures
         outlier_figure(k, 0.3, a.method, 0)
         outlier_figure(k, 0.6, a.method, 10_000)
@@ -146,7 +147,8 @@ def main():
         timing_figure(kt, a.method, 40_000)
     if kg > 0:
         gnc_figure(kg, a.method, 50_000)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,14 +1,13 @@
-#!/usr/bin/env python3
 """Wall time of the seed's SDP path (method "sdp") per stage, against a naive per-call cvxpy build.
 
-    .venv/bin/python scripts/bench_sdp.py --instances 20
+    relpose_bench sdp --instances 20
 
 For N in --sizes (default 10 100 1000) and K seeded instances of the seed's default configuration
 (sigma 0.5 px, FOV 100 deg, |t| <= 2 m; make_instance(seed=k, num_points=N)), it times
-  build     validate_bearings + data matrix C (27x27, O(N)) + scaled Q0 (40x40)
+  build     validate_bearings + data matrices C (27x27) and C_E (9x9), O(N), + scaled Q0 (40x40)
   solve     sdp.solve_relaxation: Clarabel on the dual SDP (constraint operator cached, only b changes)
   rec+cert  8pt extra starts, candidates_from_moment, best candidate, LM refinement, polished
-            certificate (the rest of seed_pipeline.solve_seed_sdp's first attempt, same calls in the
+            certificate (the rest of shor40.pipeline.solve_seed_sdp's first attempt, same calls in the
             same order; solve_seed_sdp retries with other objective scalings only when the bound does
             not certify: the api column includes those retries, the summary counts them)
   api       solve_relative_pose(f1, f2, method="sdp") end to end (adds degeneracy labelling etc.)
@@ -20,44 +19,31 @@ adds y (Z00 - 1) with the sign that makes the bound -y) with ours (sol.rho), bot
 """
 from __future__ import annotations
 
+import argparse
 import os
+import platform
+import statistics
 import sys
+import time
 
-
-def _preparse_blas_threads(argv) -> str:
-    """--blas-threads must act before numpy loads OpenBLAS (default 1: on a shared, oversubscribed
-    machine OpenBLAS's spinning worker threads slow a 160x505 lstsq ~17x and Clarabel ~2x)."""
-    for k, a in enumerate(argv):
-        if a == "--blas-threads" and k + 1 < len(argv):
-            return argv[k + 1]
-        if a.startswith("--blas-threads="):
-            return a.split("=", 1)[1]
-    return "1"
-
-
-BLAS_THREADS = _preparse_blas_threads(sys.argv[1:])
-if BLAS_THREADS != "default":
-    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[_var] = BLAS_THREADS
-
-import argparse  # noqa: E402
-import platform  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np
+from threadpoolctl import threadpool_limits
 
 from relpose_ros.certificate.shor40.constraints import independent_constraints
-from relpose_ros.core import solve_relative_pose
-from relpose_ros.geometry.so3 import symmetric_candidates
-from relpose_ros.local.lm import eight_point, refine_lm_essential
-from relpose_ros.problem import data_matrix, objective_matrix, validate_bearings
+from relpose_ros.certificate.shor40.lifting import data_matrix, objective_matrix
+from relpose_ros.certificate.shor40.pipeline import best_candidate, certify_multipliers
 from relpose_ros.certificate.shor40.recovery import candidates_from_moment
 from relpose_ros.certificate.shor40.sdp import _settings, solve_relaxation
-from relpose_ros.certificate.shor40.pipeline import best_candidate, certify_multipliers, data_scale
+from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.geometry.essential import symmetric_candidates
+from relpose_ros.linalg import trace_scale
+from relpose_ros.local.linear import eight_point
+from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.problem import validate_bearings
 
-SDP_TOL = 1e-11  # seed_pipeline.solve_seed_sdp's default
+OWN_THREAD_LIMITS = True  # relpose_bench does not wrap this command in threadpool_limits(1): --blas-threads
+SDP_TOL = 1e-11  # shor40.pipeline.solve_seed_sdp's default
 
 
 def ours(f1, f2):
@@ -65,17 +51,18 @@ def ours(f1, f2):
     t0 = time.perf_counter()
     problem = validate_bearings(f1, f2)
     C = data_matrix(problem)
-    s = data_scale(C)
+    CE = problem.essential_data
+    s = trace_scale(C)
     Q0s = objective_matrix(C) * s
     t1 = time.perf_counter()
     sol = solve_relaxation(Q0s, tol=SDP_TOL)
     t2 = time.perf_counter()
     extra = symmetric_candidates(*eight_point(problem))
     cands = candidates_from_moment(sol.Z) + list(extra)
-    R, t = best_candidate(C, cands)
-    R, t, _ = refine_lm_essential(problem.essential_data, R, t)
-    out = certify_multipliers(C, R, t, [(sol.rho, sol.lam)])
-    np.linalg.eigvalsh(sol.Z)  # seed_pipeline's moment-rank info
+    R, t = best_candidate(CE, cands)
+    R, t, _ = refine_lm_essential(CE, R, t, grad_tol=1e-15)
+    out = certify_multipliers(C, CE, R, t, [(sol.rho, sol.lam)])
+    np.linalg.eigvalsh(sol.Z)  # solve_seed_sdp's moment-rank info
     t3 = time.perf_counter()
     times = {"build": t1 - t0, "solve": t2 - t1, "rec+cert": t3 - t2, "total": t3 - t0}
     return times, sol, out, s, Q0s
@@ -107,14 +94,23 @@ def med(xs):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="relpose_bench sdp", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=20, help="K seeded instances per N (default 20)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000])
     ap.add_argument("--no-naive", action="store_true", help="skip the cvxpy comparison")
     ap.add_argument("--seed0", type=int, default=0, help="first instance seed")
     ap.add_argument("--blas-threads", default="1",
-                    help="OpenBLAS/OMP threads (set before numpy loads; 'default' leaves the environment)")
+                    help="BLAS/OpenMP threads (threadpoolctl; default 1: on a shared, oversubscribed machine "
+                         "spinning BLAS workers slow the small lstsq and Clarabel); 'default' leaves them")
     args = ap.parse_args(argv)
+    if args.blas_threads != "default" and not (args.blas_threads.isdigit() and int(args.blas_threads) > 0):
+        raise ValueError(f"--blas-threads must be a positive integer or 'default', got {args.blas_threads!r}")
+    with threadpool_limits(None if args.blas_threads == "default" else int(args.blas_threads)):
+        return run(args)
+
+
+def run(args) -> int:
 
     cons = independent_constraints()
     solve_relaxation(objective_matrix(np.eye(27)) / 27.0)  # warm caches (constraint operator)
@@ -122,11 +118,11 @@ def main(argv=None) -> int:
     if not args.no_naive:
         import cvxpy  # noqa: F401  (import time not charged to the first instance)
 
-    print(f"# bench_sdp: K={args.instances} instances per N, seeds {args.seed0}.."
+    print(f"# relpose_bench sdp: K={args.instances} instances per N, seeds {args.seed0}.."
           f"{args.seed0 + args.instances - 1}, sigma 0.5 px, FOV 100 deg, |t| <= 2 m")
     load = open("/proc/loadavg").read().split()[:3] if sys.platform == "linux" else "?"
     print(f"# python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-          f"{os.cpu_count()} cpus, load average at start {load}, BLAS threads {BLAS_THREADS}")
+          f"{os.cpu_count()} cpus, load average at start {load}, BLAS threads {args.blas_threads}")
     print("# times: median ms per solve")
     hdr = (f"{'N':>5} | {'build':>7} {'solve':>7} {'rec+cert':>8} {'ours':>7} | {'api':>7} | "
            f"{'naive':>7} {'compile':>7} {'clarabel':>8} | {'ratio':>6} | {'dual rel diff (max)':>19} | cert")

@@ -1,13 +1,12 @@
-#!/usr/bin/env python3
-"""Issue 7, TUM raw-match figure in-process: ours (ransac) vs OpenCV on the recorder's matches.
+"""TUM raw-match figure in-process: ours (ransac) vs OpenCV on the recorder's matches.
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_tum_raw.py                  # defaults
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_tum_raw.py --weights scale --seeds 0 1 2 3
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/bench_tum_raw.py --gt-offsets -0.03 -0.02 -0.01 0
+    relpose_bench tum-raw --data SEQ                  # SEQ: a TUM sequence folder, e.g. freiburg1_xyz
+    relpose_bench tum-raw --data SEQ --weights scale --seeds 0 1 2 3
+    relpose_bench tum-raw --data SEQ --gt-offsets -0.03 -0.02 -0.01 0
 
 Matches come from relpose_ros.data.tum.match_pairs, i.e. what `relpose_record_tum --step 5` writes
 (same detector / ratio / weights options), without the bag round trip. Each pair is solved with
-solve_robust(f1, f2, "ransac", method, weights) for every --threshold and --seeds, and with OpenCV
+solve_relative_pose(f1, f2, method, weights, robust="ransac") for every --threshold and --seeds, and with OpenCV
 findEssentialMat (USAC_ACCURATE and classic RANSAC, --cv-threshold in normalized units, the
 relpose_bench adapters) + recoverPose on the same bearings. Ground truth is used only for scoring.
 
@@ -23,13 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from relpose_ros.data import tum
 from relpose_ros.bench.methods import make_opencv
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.data import tum
 from relpose_ros.data.features import DETECTORS, WEIGHTINGS
 from relpose_ros.geometry.so3 import rotation_angle_deg
-from relpose_ros.robust.ransac import RobustOptions, solve_robust
-
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz"
+from relpose_ros.robust.options import RobustOptions
 
 
 def _summary(errs) -> str:
@@ -37,9 +35,10 @@ def _summary(errs) -> str:
     return f"median {np.median(e):.3f} deg, p90 {np.percentile(e, 90):.3f}, max {e.max():.3f}"
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--data", default=str(DATA))
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="relpose_bench tum-raw", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True, help="TUM sequence folder (rgb.txt, groundtruth.txt, rgb/)")
     p.add_argument("--step", type=int, default=5)
     p.add_argument("--detector", choices=DETECTORS, default="sift")
     p.add_argument("--ratio", type=float, default=0.8)
@@ -50,7 +49,8 @@ def main():
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--cv-threshold", type=float, default=1.5e-3)
     p.add_argument("--gt-offsets", type=float, nargs="*", default=[])
-    a = p.parse_args()
+    a = p.parse_args(argv)
+    warnings.simplefilter("ignore")
     t0 = time.perf_counter()
     seq = tum.load_sequence(a.data)
     pairs = tum.frame_pairs(len(seq.stamps), a.step)
@@ -64,8 +64,8 @@ def main():
         for seed in a.seeds:
             errs, times, Rs = [], [], []
             for f in fr:
-                res = solve_robust(f.f1, f.f2, "ransac", method=a.method, weights=f.weights,
-                                   options=RobustOptions(threshold=th, seed=seed))
+                res = solve_relative_pose(f.f1, f.f2, a.method, f.weights, robust="ransac",
+                                          robust_options=RobustOptions(threshold=th, seed=seed))
                 errs.append(rotation_angle_deg(res.R, f.R))
                 times.append(res.solve_time_s)
                 Rs.append(res.R)
@@ -89,8 +89,8 @@ def main():
                      for R, (i, j) in zip(Rs, pairs)]
                 row.append(f"{name} {np.median(e):.3f}")
             print(f"offset {1e3 * off:+.0f} ms: median rot err " + " | ".join(row))
+    return 0
 
 
 if __name__ == "__main__":
-    warnings.simplefilter("ignore")
-    main()
+    raise SystemExit(main())
