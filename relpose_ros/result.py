@@ -24,6 +24,8 @@ class RelPoseResult:
     gap = cost - lower_bound; certified only from that bound and only for a non-degenerate status;
     optimum_certified: the bound certified the solver's optimum before any degeneracy relabelling.
     candidates: the 4 symmetric solutions (seed eq. 21), the returned one chosen by cheirality.
+    alternatives: for status "ambiguous", the other physically valid poses (R, t) that fit the data
+    as well within noise (e.g. the twisted pair of a planar scene): the pose is not determined.
     inliers: bool mask of the pairs the solution and certificate refer to (all True without robust
     mode). info: diagnostics of the stages (free-form, for people and logs).
     """
@@ -38,6 +40,7 @@ class RelPoseResult:
     certified: bool = False
     optimum_certified: bool = False
     candidates: tuple = ()
+    alternatives: tuple = ()
     num_pairs: int = 0
     inliers: np.ndarray | None = None
     solve_time_s: float = 0.0

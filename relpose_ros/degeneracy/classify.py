@@ -31,6 +31,7 @@ class Degeneracy:
     R: np.ndarray | None = None  # rotation to report instead (pure rotation)
     t: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    alternatives: tuple = ()  # other physically valid (R, t) within noise (ambiguous)
 
 
 def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int | None = None,
@@ -54,10 +55,11 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     info.update({k: v for k, v in pl.items() if k != "H"})
     if pl["planar"]:
         sm = second_minimum(problem, R, t, pl["H"], alpha)
+        alternative = sm.pop("alternative", None)
         info.update(sm)
         if sm["ambiguous"]:
-            info["degeneracy"] = "planar scene: second physically valid global minimum"
-            return Degeneracy("ambiguous", info=info)
+            info["degeneracy"] = "planar scene: a second physically valid minimum within noise"
+            return Degeneracy("ambiguous", info=info, alternatives=(alternative,))
     return Degeneracy(None, info=info)
 
 
@@ -66,7 +68,7 @@ def relabel(problem: Problem, res: RelPoseResult) -> RelPoseResult:
 
     pure_rotation: R is replaced by the Kabsch rotation, t (unobservable) by the least-squares unit
     vector for it; the certificate is kept (it still bounds the epipolar cost) but certified=False.
-    ambiguous: (R, t) kept, certified=False.
+    ambiguous: (R, t) kept, the other candidate poses in res.alternatives, certified=False.
     """
     if res.R is None or res.status in ("insufficient_data", "invalid_input", "solver_failure"):
         return res
@@ -76,7 +78,8 @@ def relabel(problem: Problem, res: RelPoseResult) -> RelPoseResult:
     if d.status is None:
         return dataclasses.replace(res, info=info)
     if d.status == "ambiguous":
-        return dataclasses.replace(res, certified=False, status="ambiguous", info=info)
+        return dataclasses.replace(res, certified=False, status="ambiguous", alternatives=d.alternatives,
+                                   info=info)
     f = epipolar_cost(problem, d.R, d.t)
     gap = None if res.lower_bound is None else f - res.lower_bound
     return dataclasses.replace(res, R=d.R, t=d.t, cost=f, gap=gap, certified=False,

@@ -1,0 +1,59 @@
+"""Honesty of the labels on adversarial inputs: planar scenes, random bearings, heavy outliers.
+
+    relpose_bench reliability [--seeds 40] [--random-trials 20]
+
+Prints, per setting, the counts by status and how many results a SLAM stack would fuse (status
+certified, diagnostics level OK) while wrong: planar scenes (N 100, sigma 0.5 px; OK with > 1 deg
+rotation error must be 0, >= 90% ambiguous), random bearings (N 100 / 500 / 2000: no_consensus),
+80 / 85 / 90% outliers at N 200 (certified with > 5 deg must be 0). All with robust="ransac".
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+
+import numpy as np
+
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.data.synthetic import make_instance, random_unit
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.progress import progress
+
+
+def _run(cases, label: str, wrong_deg: float):
+    """cases: (f1, f2, R_true or None); returns (status counts, fused-while-wrong count)."""
+    counts, wrong = collections.Counter(), 0
+    for f1, f2, R in progress(cases, label=label):
+        res = solve_relative_pose(f1, f2, robust="ransac")
+        counts[res.status] += 1
+        fused = res.status == "certified"
+        wrong += fused and (R is None or rotation_angle_deg(res.R, R) > wrong_deg)
+    return counts, wrong
+
+
+def _line(label, counts, wrong, wrong_deg, total):
+    parts = " ".join(f"{k}={v}" for k, v in sorted(counts.items()))
+    return f"{label:<34} {parts:<60} fused while wrong (> {wrong_deg:g} deg or no truth): {wrong}/{total}"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="relpose_bench reliability", description=__doc__.split("\n")[0])
+    p.add_argument("--seeds", type=int, default=40, help="seeded instances per synthetic setting")
+    p.add_argument("--random-trials", type=int, default=20, help="random-bearing inputs per size")
+    a = p.parse_args(argv)
+    if a.seeds < 1 or a.random_trials < 1:
+        raise ValueError("--seeds and --random-trials must be >= 1")
+    planar = [make_instance(s, 100, 0.5, planar=True) for s in range(a.seeds)]
+    counts, wrong = _run([(i.f1, i.f2, i.R) for i in planar], "planar", 1.0)
+    print(_line("planar N 100 sigma 0.5 px", counts, wrong, 1.0, a.seeds)
+          + f"; ambiguous {100 * counts['ambiguous'] / a.seeds:.0f}%")
+    rng = np.random.default_rng(0)
+    for n in (100, 500, 2000):
+        cases = [(random_unit(rng, n), random_unit(rng, n), None) for _ in range(a.random_trials)]
+        counts, wrong = _run(cases, f"random N {n}", 5.0)
+        print(_line(f"random bearings N {n}", counts, wrong, 5.0, a.random_trials))
+    for frac in (0.8, 0.85, 0.9):
+        insts = [make_instance(s, 200, 0.5, outlier_ratio=frac) for s in range(a.seeds)]
+        counts, wrong = _run([(i.f1, i.f2, i.R) for i in insts], f"outliers {frac:.0%}", 5.0)
+        print(_line(f"{frac:.0%} outliers N 200", counts, wrong, 5.0, a.seeds))
+    return 0
