@@ -2,7 +2,7 @@
 
     relpose_bench [sweep] --out DIR ...    # the seed's experiments (the default subcommand)
     relpose_bench fast --instances 200     # fast certifiable path: timing, certified fraction, soundness
-    relpose_bench robust | node | sdp | table | tum-raw | pure-rotation ...
+    relpose_bench robust | node | sdp | table | tum-raw | pure-rotation | reliability ...
 
 Every subcommand runs with single-threaded BLAS (threadpoolctl; `sdp` sets its own --blas-threads)
 and reports bad input, missing files and Ctrl-C as one line `relpose_bench CMD: message` on stderr
@@ -23,6 +23,8 @@ SUBCOMMANDS = {
     "table": ("relpose_ros.bench.table", "per-setting table of docs/bench.md from two sweep CSVs"),
     "tum-raw": ("relpose_ros.bench.tum_raw", "TUM raw matches: ours (ransac) against OpenCV, in-process"),
     "pure-rotation": ("relpose_ros.bench.pure_rotation_flag", "pure-rotation flag rates at small N"),
+    "reliability": ("relpose_ros.bench.reliability",
+                    "adversarial labels: planar scenes, random bearings, heavy outliers (nothing wrong fused)"),
 }
 DEFAULT = "sweep"
 
