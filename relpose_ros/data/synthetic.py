@@ -32,7 +32,7 @@ def _in_fov(p: np.ndarray, half_angle: float) -> np.ndarray:
     return (p[:, 2] > 0) & (np.arccos(np.clip(p[:, 2] / np.linalg.norm(p, axis=1), -1, 1)) < half_angle)
 
 
-def _random_cone(rng, n, half_angle):
+def random_cone(rng, n, half_angle):
     """Unit directions uniformly inside a cone of half-angle around +z."""
     cos_min = np.cos(half_angle)
     z = rng.uniform(cos_min, 1.0, n)
@@ -87,7 +87,7 @@ def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fo
         Rc = _look_at(centre - c + rng.normal(scale=0.3, size=3), rng)
         pts = []
         while sum(len(p) for p in pts) < num_points:
-            d = _random_cone(rng, 4 * num_points + 20, half)
+            d = random_cone(rng, 4 * num_points + 20, half)
             depth = rng.uniform(min_depth, max_depth, (d.shape[0], 1))
             p = d * depth
             if planar:
@@ -108,7 +108,7 @@ def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fo
     n_out = int(round(outlier_ratio * num_points))
     if n_out:
         idx = rng.choice(num_points, n_out, replace=False)
-        f2[idx] = _random_cone(rng, n_out, half)
+        f2[idx] = random_cone(rng, n_out, half)
         out[idx] = True
     nc = float(np.linalg.norm(c))
     t = c / nc if nc > 0 else np.zeros(3)

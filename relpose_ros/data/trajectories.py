@@ -11,7 +11,7 @@ import numpy as np
 
 from relpose_ros.data.frames import MatchFrame
 from relpose_ros.geometry.so3 import exp_so3
-from relpose_ros.data.synthetic import FOCAL_PX, add_pixel_noise
+from relpose_ros.data.synthetic import FOCAL_PX, add_pixel_noise, random_cone
 
 
 def trajectory(num_frames: int, rate_hz: float = 5.0, speed: float = 1.0):
@@ -22,19 +22,12 @@ def trajectory(num_frames: int, rate_hz: float = 5.0, speed: float = 1.0):
     return np.stack([exp_so3(a) for a in ang]), c
 
 
-def _cone(rng, n, half):
-    z = rng.uniform(np.cos(half), 1.0, n)
-    phi = rng.uniform(0, 2 * np.pi, n)
-    r = np.sqrt(1 - z**2)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
 def pair_points(rng, R, t, n, fov_deg=100.0, min_depth=1.0, max_depth=8.0):
     """n points in camera 1 visible from camera 2 at X1 = R X2 + t; returns (P1, P2)."""
     half = np.radians(fov_deg) / 2
     got1, got2 = [], []
     while sum(len(p) for p in got1) < n:
-        P1 = _cone(rng, 4 * n, half) * rng.uniform(min_depth, max_depth, (4 * n, 1))
+        P1 = random_cone(rng, 4 * n, half) * rng.uniform(min_depth, max_depth, (4 * n, 1))
         P2 = (P1 - t) @ R  # R^T (P1 - t)
         ok = (P2[:, 2] > 0) & (P2[:, 2] / np.linalg.norm(P2, axis=1) > np.cos(half))
         got1.append(P1[ok])
