@@ -4,7 +4,7 @@ Camera 1 sits at the origin with identity orientation. Points are drawn inside c
 view at depths in [min_depth, max_depth] (>= 1 m); camera 2 gets a random position with |c| <= max_t
 and an orientation looking at the point cloud (random roll and jitter), and only points inside both
 fields of view are kept. Bearings get tangent-plane pixel noise for a focal length of 800 px
-(as in Kneip and Lynen). Optional outliers replace a fraction of camera-2 bearings by random ones.
+(as in Kneip and Lynen; focal_px changes it). Optional outliers replace a fraction of camera-2 bearings by random ones.
 """
 from __future__ import annotations
 
@@ -73,11 +73,12 @@ def random_unit(rng, n: int) -> np.ndarray:
 def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fov_deg: float = 100.0,
                   max_t: float = 2.0, min_depth: float = 1.0, max_depth: float = 8.0,
                   outlier_ratio: float = 0.0, translation: float | None = None,
-                  planar: bool = False) -> SyntheticInstance:
+                  planar: bool = False, focal_px: float = FOCAL_PX) -> SyntheticInstance:
     """One seeded instance of the seed's §6.1 experiment (defaults: the seed's reference setting).
 
     translation: fixes |c| (metres) instead of drawing it uniformly in [0, max_t].
     planar: put all points on one plane (a degenerate configuration for tests).
+    focal_px: focal length that converts sigma_px to an angle (noise sigma_px / focal_px rad).
     """
     rng = np.random.default_rng(seed)
     half = np.radians(fov_deg) / 2.0
@@ -102,8 +103,8 @@ def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fo
     else:  # pragma: no cover - only for absurd settings
         raise ValueError("could not place points in both fields of view")
     P2 = (P - c) @ Rc
-    f1 = add_pixel_noise(P / np.linalg.norm(P, axis=1, keepdims=True), sigma_px, rng)
-    f2 = add_pixel_noise(P2 / np.linalg.norm(P2, axis=1, keepdims=True), sigma_px, rng)
+    f1 = add_pixel_noise(P / np.linalg.norm(P, axis=1, keepdims=True), sigma_px, rng, focal_px)
+    f2 = add_pixel_noise(P2 / np.linalg.norm(P2, axis=1, keepdims=True), sigma_px, rng, focal_px)
     out = np.zeros(num_points, dtype=bool)
     n_out = int(round(outlier_ratio * num_points))
     if n_out:

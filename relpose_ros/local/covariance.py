@@ -12,12 +12,15 @@ the magnitude of the translation (scale) is unobservable from two views, so the 
 huge. Directions without information (singular Hessian) also get UNOBSERVABLE_VARIANCE.
 Pure rotation: t is meaningless, the whole position block is UNOBSERVABLE_VARIANCE · I, and the
 rotation block comes from the alignment residuals e_i = f1_i × R f2_i (3-vectors, 2N − 3 dof).
+sampson_covariance: the same Gauss-Newton construction on the geometric cost of local/sampson.py
+(the published, refined pose), residuals the Sampson errors, σ² from them.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from relpose_ros.geometry.so3 import skew, tangent_basis
+from relpose_ros.local.sampson import influence_slope, loss, residuals_and_jacobian
 
 UNOBSERVABLE_VARIANCE = 1.0e4  # m² in units of |t| = 1: "unknown", yet keeps the matrix well conditioned
 _EIG_RTOL = 1e-12
@@ -54,17 +57,62 @@ def relative_pose_covariance(f1, f2, R, t, weights=None, big: float = UNOBSERVAB
     f1, f2, w = _prepare(f1, f2, weights)
     t = np.asarray(t, float) / np.linalg.norm(t)
     r, J = epipolar_jacobian(f1, f2, np.asarray(R, float), t)
+    return gauss_newton_covariance(r, J, w, t, big)
+
+
+def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, kind: str = "cauchy",
+                       metric: str = "angular", big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
+    """6x6 covariance from the geometric cost of local/sampson.py at its optimum (R, t).
+
+    Residuals: the Sampson errors e_i (radians for metric "angular"), Jacobian over the same
+    (dθ, dτ) as epipolar_jacobian. Without a robust loss (scale None): σ² (Jᵀ W J)⁻¹ with
+    σ² = Σ w e² / (N − 5). With one, the M-estimator's sandwich A⁻¹ B A⁻¹ · n/(n − 5) with
+    A = Σ w psi' J Jᵀ, B = Σ (w psi)² J Jᵀ, psi(e) = rho'(e²) e the influence function
+    (Huber 1964), n = the number of pairs with w psi' > 0: down-weighted pairs leave both the
+    Hessian and the residual spread, and the loss' lower efficiency is accounted for."""
+    f1, f2, w = _prepare(f1, f2, weights)
+    t = np.asarray(t, float) / np.linalg.norm(t)
+    e, J = residuals_and_jacobian(f1, f2, np.asarray(R, float), t, metric)
+    if scale is None:
+        return gauss_newton_covariance(e, J, w, t, big)
+    s = e * e
+    slope = w * influence_slope(s, scale, kind)
+    n_eff = float(np.count_nonzero(slope > 0))
+    if n_eff <= 5:
+        return big * np.eye(6)
+    A_inv = safe_covariance(J.T @ (slope[:, None] * J), 1.0, big)
+    psi = w * loss(s, scale, kind)[1] * e
+    S5 = A_inv @ (J.T @ ((psi * psi)[:, None] * J)) @ A_inv * (n_eff / (n_eff - 5))
+    return _embed(S5, t, big)
+
+
+def gauss_newton_covariance(r: np.ndarray, J: np.ndarray, w: np.ndarray, t: np.ndarray,
+                            big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
+    """6x6 (position, rotation) covariance from residuals r (N,), Jacobian J (N, 5) over
+    (dθ, dτ) and weights w: σ² (Jᵀ W J)⁻¹ with σ² = Σ w r² / (N − 5)."""
     dof = len(r) - 5
     if dof <= 0:
         return big * np.eye(6)
     sigma2 = float(w @ r**2) / dof
-    S5 = safe_covariance(J.T @ (w[:, None] * J), sigma2, big)
+    return _embed(safe_covariance(J.T @ (w[:, None] * J), sigma2, big), t, big)
+
+
+def _embed(S5: np.ndarray, t: np.ndarray, big: float) -> np.ndarray:
+    """(dθ, dτ) covariance -> 6x6 (position, rotation): position block B Σττ Bᵀ + big t tᵀ."""
     M = np.zeros((6, 5))
     M[:3, 3:] = tangent_basis(t)
     M[3:, :3] = np.eye(3)
     cov = M @ S5 @ M.T
     cov[:3, :3] += big * np.outer(t, t)
     return 0.5 * (cov + cov.T)
+
+
+def direction_sigma_deg(cov: np.ndarray, t: np.ndarray) -> float:
+    """1σ angle (degrees) of the translation direction: the larger principal standard deviation
+    of the position block in the plane orthogonal to the unit t (the covariance of a unit vector)."""
+    B = tangent_basis(np.asarray(t, float) / np.linalg.norm(t))
+    lam = np.linalg.eigvalsh(B.T @ cov[:3, :3] @ B)
+    return float(np.degrees(np.sqrt(max(float(lam[-1]), 0.0))))
 
 
 def rotation_only_covariance(f1, f2, R, weights=None, big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:

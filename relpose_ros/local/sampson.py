@@ -1,0 +1,222 @@
+"""Geometric refinement after the certificate: a robust Sampson cost over SO(3) x S^2.
+
+The certificate proves the global optimum of the algebraic cost sum w (t . (f1 x R f2))^2 (seed
+eq. 3); this module moves that pose to the minimum of a geometric cost, the first-order distance
+of each bearing pair to the epipolar constraint f1^T E f2 = 0, E = [t]x R (GUIDE §1):
+
+    e_i = r_i / sqrt(D_i),  r_i = f1_i^T E f2_i,  D_i = g1^T A1 g1 + g2^T A2 g2,
+    g1 = E f2_i (gradient in camera 1), g2 = E^T f1_i (gradient in camera 2).
+
+metric "angular": A_k = I - f_k f_k^T (tangent plane of the unit bearing; e in radians, valid for
+any field of view, including bearings behind the image plane). metric "pinhole": A_k = z_k^2
+diag(1, 1, 0) with z_k = f_k[2], the classic image-plane Sampson error of x = f / z (normalized
+units; needs z > 0). Both equal pixels / focal near the optical axis.
+
+The cost is sum_i w_i rho(e_i^2) with a robust loss rho at scale c (the inlier threshold in
+the same units). Levenberg-Marquardt on Gauss-Newton normal equations with IRLS weights
+rho'(e^2), left rotation perturbation R <- exp([w]x) R (camera-1 axes, as local/covariance.py)
+and t <- normalize(t + B d), B = tangent_basis(t).
+
+The four symmetric solutions (seed eq. 20-21) share E up to sign ([t]x P_t = -[t]x), hence the
+same geometric cost: one refinement per distinct E, then cheirality picks among the four.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from relpose_ros.geometry.so3 import (cheirality_counts, cross_rows, reflect_about, skew,
+                                      symmetric_candidates, tangent_basis)
+from relpose_ros.local.lm import _damped_step, _rodrigues
+
+METRICS = ("angular", "pinhole")
+LOSSES = ("cauchy", "huber", "truncated", "squared")
+MIN_PAIRS = 6  # 5 dof: fewer pairs leave no residual to estimate anything from
+
+
+@dataclass(frozen=True)
+class SampsonFit:
+    """A refined pose, its robust geometric cost and the residuals e (all input pairs)."""
+
+    R: np.ndarray
+    t: np.ndarray
+    cost: float
+    residuals: np.ndarray
+    iterations: int
+    start: int  # index of the start that produced it
+    cheirality: int  # pairs in front of both cameras
+
+
+# ------------------------------------------------------------------------------------ residuals
+def _metric_times(f: np.ndarray, g: np.ndarray, r: np.ndarray, metric: str) -> np.ndarray:
+    """A_k g for camera k (module docstring); f the bearings of that camera, g the gradient."""
+    if metric == "angular":
+        return g - r[:, None] * f
+    z2 = (f[:, 2] ** 2)[:, None]
+    out = g * z2
+    out[:, 2] = 0.0
+    return out
+
+
+def residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray,
+              metric: str = "angular") -> np.ndarray:
+    """Signed Sampson errors e (N,) of unit bearings for (R, t) (module docstring)."""
+    return _parts(f1, f2, R, t, metric)[0]
+
+
+def _parts(f1, f2, R, t, metric):
+    E = skew(t) @ R
+    g1 = f2 @ E.T  # E f2
+    g2 = f1 @ E  # E^T f1
+    r = np.einsum("ij,ij->i", f1, g1)
+    a1 = _metric_times(f1, g1, r, metric)
+    a2 = _metric_times(f2, g2, r, metric)
+    D = np.maximum(np.einsum("ij,ij->i", g1, a1) + np.einsum("ij,ij->i", g2, a2), 1e-300)
+    return r / np.sqrt(D), r, D, a1, a2
+
+
+def residuals_and_jacobian(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray,
+                           metric: str = "angular") -> tuple[np.ndarray, np.ndarray]:
+    """(e (N,), J (N, 5)) with J over (w: R <- exp([w]x) R, d: t <- normalize(t + B d)).
+
+    de = [x1^T dE f2 + x2^T dE a2] / sqrt(D) with x1 = f1 - (r/D) a1, x2 = -(r/D) f1; for
+    dE = [t]x [e_k]x R, x^T dE y = e_k . (R y x (x x t)); for dE = [b_j]x R, b_j . (R y x x)."""
+    e, r, D, a1, a2 = _parts(f1, f2, R, t, metric)
+    s = (r / D)[:, None]
+    x1 = f1 - s * a1
+    x2 = -s * f1
+    y1 = f2 @ R.T
+    y2 = a2 @ R.T
+    tt = np.broadcast_to(t, f1.shape)
+    j_rot = cross_rows(y1, cross_rows(x1, tt)) + cross_rows(y2, cross_rows(x2, tt))
+    j_t = (cross_rows(y1, x1) + cross_rows(y2, x2)) @ tangent_basis(t)
+    inv = (1.0 / np.sqrt(D))[:, None]
+    return e, np.hstack([j_rot, j_t]) * inv
+
+
+# ------------------------------------------------------------------------------------ robust loss
+def loss(s: np.ndarray, c: float, kind: str = "cauchy") -> tuple[np.ndarray, np.ndarray]:
+    """(rho(s), rho'(s)) for squared residuals s at scale c (rho(s) ~ s for s << c^2)."""
+    c2 = c * c
+    if kind == "squared":
+        return s, np.ones_like(s)
+    if kind == "cauchy":
+        return c2 * np.log1p(s / c2), 1.0 / (1.0 + s / c2)
+    if kind == "huber":
+        big = s > c2
+        rs = np.sqrt(np.maximum(s, 1e-300))
+        return np.where(big, 2.0 * c * rs - c2, s), np.where(big, c / rs, 1.0)
+    if kind == "truncated":
+        inl = s <= c2
+        return np.where(inl, s, c2), inl.astype(float)
+    raise ValueError(f"unknown loss {kind!r}; expected one of {LOSSES}")
+
+
+def influence_slope(s: np.ndarray, c: float, kind: str = "cauchy") -> np.ndarray:
+    """d psi / d e at e^2 = s, psi(e) = rho'(e^2) e the influence function: rho' + 2 s rho''
+    (negative beyond c for redescending losses). The M-estimator's expected Hessian weight."""
+    if kind == "squared":
+        return np.ones_like(s)
+    if kind == "cauchy":
+        u = s / (c * c)
+        return (1.0 - u) / (1.0 + u) ** 2
+    if kind in ("huber", "truncated"):
+        return (s <= c * c).astype(float)
+    raise ValueError(f"unknown loss {kind!r}; expected one of {LOSSES}")
+
+
+def geometric_cost(f1, f2, R, t, scale: float, weights=None, kind: str = "cauchy",
+                   metric: str = "angular") -> float:
+    """sum_i w_i rho(e_i^2) (module docstring)."""
+    e = residuals(f1, f2, R, t, metric)
+    w = np.ones(len(e)) if weights is None else weights
+    return float(w @ loss(e * e, scale, kind)[0])
+
+
+# ------------------------------------------------------------------------------------ LM
+def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float, weights=None,
+           kind: str = "cauchy", metric: str = "angular", max_iter: int = 30, tol: float = 1e-10):
+    """Levenberg-Marquardt from (R, t) on sum w rho(e^2). Returns (R, t, cost, e, iterations).
+
+    Gauss-Newton with IRLS weights w rho'(e^2) (PoseLib-style), damping mu diag(H); a step is
+    taken only if the robust cost decreases. Stops on a relative decrease below tol."""
+    w = np.ones(len(f1)) if weights is None else np.asarray(weights, float)
+    t = t / np.linalg.norm(t)
+    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+    rho, drho = loss(e * e, scale, kind)
+    f = float(w @ rho)
+    mu, it = 1e-4, 0
+    for it in range(1, max_iter + 1):
+        wi = w * drho
+        H = J.T @ (wi[:, None] * J)
+        g = J.T @ (wi * e)
+        if not np.all(np.isfinite(H)):
+            break
+        improved = False
+        while mu < 1e10:
+            step, ok = _damped_step(H, g, mu)
+            if not ok:
+                mu *= 10.0
+                continue
+            R2 = _rodrigues(step[:3]) @ R
+            t2 = t + tangent_basis(t) @ step[3:]
+            t2 /= math.sqrt(t2 @ t2)
+            e2 = residuals(f1, f2, R2, t2, metric)
+            rho2, _ = loss(e2 * e2, scale, kind)
+            f2c = float(w @ rho2)
+            if f2c < f:
+                improved = True
+                break
+            mu *= 10.0
+        if not improved:
+            break
+        rel = (f - f2c) / max(f, 1e-300)
+        R, t, f = R2, t2, f2c
+        mu = max(mu * 0.1, 1e-12)
+        e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+        drho = loss(e * e, scale, kind)[1]
+        if rel < tol:
+            break
+    return R, t, f, e, it
+
+
+def _distinct(starts, tol_deg: float = 1e-3):
+    """Starts whose essential matrix (up to sign) differs from every earlier one."""
+    out, Es = [], []
+    tol = 2.0 * math.sin(math.radians(tol_deg) / 2.0)
+    for i, (R, t) in enumerate(starts):
+        t = np.asarray(t, float) / np.linalg.norm(t)
+        E = skew(t) @ np.asarray(R, float) / math.sqrt(2.0)
+        if any(min(np.linalg.norm(E - F), np.linalg.norm(E + F)) < tol for F in Es):
+            continue
+        Es.append(E)
+        out.append((i, np.asarray(R, float), t))
+    return out
+
+
+def refine_best(f1: np.ndarray, f2: np.ndarray, starts, scale: float, weights=None,
+                kind: str = "cauchy", metric: str = "angular", max_iter: int = 30) -> SampsonFit | None:
+    """Refine every distinct start (E up to sign), keep the lowest robust geometric cost, then
+    pick among its four symmetric solutions the one with most points in front of both cameras.
+    None when there are fewer than MIN_PAIRS pairs or no start."""
+    if len(f1) < MIN_PAIRS or not starts:
+        return None
+    best = None
+    for i, R, t in _distinct(starts):
+        R2, t2, f, e, it = refine(f1, f2, R, t, scale, weights, kind, metric, max_iter)
+        if best is None or f < best[2]:
+            best = (R2, t2, f, e, it, i)
+    R, t, f, e, it, i = best
+    R, t, front = pick_cheirality(f1, f2, R, t)
+    return SampsonFit(R, t, f, residuals(f1, f2, R, t, metric), it, i, front)
+
+
+def pick_cheirality(f1, f2, R, t):
+    """(R, t, count) of the symmetric solution (seed eq. 21) with most points in front of both cameras."""
+    PR = reflect_about(t) @ R
+    counts = [*cheirality_counts(f1, f2, R, t), *cheirality_counts(f1, f2, PR, t)]
+    k = int(np.argmax(counts))
+    Rk, tk = symmetric_candidates(R, t)[k]
+    return Rk, tk, counts[k]
