@@ -130,3 +130,44 @@ def test_cli_rejects_unknown_names(tmp_path, capsys):
     assert cli.main(["--out", str(tmp_path), "--methods", "nope", "--quick"]) == 2
     assert cli.main(["--out", str(tmp_path), "--sweeps", "nope", "--quick"]) == 2
     assert "unknown" in capsys.readouterr().err
+
+
+def test_pose_auc_protocol():
+    assert metrics.pose_auc([0.0, 0.0]) == [1.0, 1.0, 1.0]
+    assert metrics.pose_auc([float("inf")] * 2 + [0.0] * 2) == [0.5, 0.5, 0.5]  # failures are misses
+    assert metrics.pose_auc([10.0]) == [0.0, 0.0, 0.75]
+    assert np.isnan(metrics.pose_auc([float("nan")])[0])  # no ground truth: nothing to score
+    a5 = metrics.pose_auc([1.0, 2.0, 3.0, 30.0])[0]
+    assert 0.0 < a5 < 0.75
+
+
+def test_poselib_adapter_noise_free():
+    assert M.poselib_available(), "poselib missing: scripts/setup.sh installs requirements-bench.txt"
+    m = M.build(["poselib"])[0]
+    for seed in range(3):
+        inst = make_instance(seed, num_points=40, sigma_px=0.0, fov_deg=60, translation=0.5, max_depth=4)
+        out = m.run(inst.f1, inst.f2, None, {"focal_px": 800.0, "threshold_px": 1.0})
+        assert out.info["threshold"] == 1.0 / 800.0
+        assert metrics.rotation_error_deg(out.R, inst.R) < 1e-3
+        assert metrics.direction_error_deg(out.t, inst.t) < 1e-2  # sign included
+        assert out.n_used == 40
+
+
+def test_accuracy_grid_end_to_end(tmp_path, monkeypatch):
+    from relpose_ros.bench import sweeps
+
+    monkeypatch.setitem(sweeps.ACCURACY_GRIDS, "baseline", [{"translation": 0.5, "outlier_ratio": 0.3}])
+    monkeypatch.setitem(sweeps.ACCURACY_GRIDS, "narrow_fov", [{"fov_deg": 30.0, "focal_px": 1500.0}])
+    names = [CERTIFIED + "+ransac", "poselib"]
+    assert cli.main(["--out", str(tmp_path), "--accuracy", "--instances", "2", "--methods", ",".join(names),
+                     "--no-progress"]) == 0
+    rows = _read(tmp_path / "accuracy.csv")
+    assert len(rows) == 2 * 2 * len(names)
+    assert {r["grid"] for r in rows} == {"baseline", "narrow_fov"}
+    assert all(float(r["pose_err_deg"]) == max(float(r["rot_err_gt_deg"]), float(r["trans_err_gt_deg"]))
+               for r in rows)
+    assert {r["focal_px"] for r in rows if r["grid"] == "narrow_fov"} == {"1500.0"}
+    for png in ("accuracy_baseline", "accuracy_narrow_fov"):
+        assert (tmp_path / f"{png}.png").stat().st_size > 1000
+    md = (tmp_path / "summary.md").read_text()
+    assert "## Accuracy: baseline" in md and "AUC@5" in md and "| T=0.5 m, 30% out | poselib |" in md

@@ -47,6 +47,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "at f=517); synthetic runs set it per setting so that all points are kept")
     p.add_argument("--from-csv", nargs="+", default=None, metavar="CSV",
                    help="no run: redraw figures and summary from synthetic.csv / real.csv of an earlier run")
+    p.add_argument("--accuracy", nargs="*", default=None, metavar="GRID",
+                   help="ground-truth accuracy grids (baseline, narrow_fov; none given: both): medians and "
+                        "pose AUC, DIR/accuracy.csv and DIR/accuracy_<grid>.png")
+    p.add_argument("--threshold-px", type=float, default=1.0,
+                   help="inlier threshold in pixels given to every method in the accuracy grids (default 1)")
+    p.add_argument("--focal-px", type=float, default=None,
+                   help="focal length of the bags' camera (pixels): methods get threshold-px / focal-px")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dpi", type=int, default=72, help="PNG resolution (default 72: small files)")
     return p
@@ -110,16 +117,25 @@ def main(argv=None) -> int:
     notes.append(_provenance())
     outputs = []
 
-    synth_rows, real_rows = [], []
+    synth_rows, real_rows, acc_rows = [], [], []
     if args.from_csv:
         for path in args.from_csv:
             rows = report.read_csv(path)
-            (real_rows if rows and "bag" in rows[0] else synth_rows).extend(rows)
-        present = {r["method"] for r in synth_rows + real_rows}
+            (acc_rows if rows and "grid" in rows[0] else real_rows if rows and "bag" in rows[0]
+             else synth_rows).extend(rows)
+        present = {r["method"] for r in synth_rows + real_rows + acc_rows}
         names = [n for n in names if n in present] + sorted(present - set(names))
         if synth_rows:
             grid = {p: v for p, v in grid.items() if any(sweeps.in_sweep(r, p) for r in synth_rows)}
         notes.append("redrawn from " + ", ".join(args.from_csv))
+    elif args.accuracy is not None:
+        try:
+            cells = sweeps.accuracy_cells(args.accuracy)
+        except ValueError as exc:
+            print(f"relpose_bench: {exc}", file=sys.stderr)
+            return 2
+        acc_rows = sweeps.run_accuracy(methods, cells, k, args.seed, args.threshold_px, progress)
+        outputs.append(report.write_csv(acc_rows, os.path.join(args.out, "accuracy.csv"), report.ACCURACY_FIELDS))
     elif not args.no_synthetic:
         n_set = len(sweeps.settings_for(grid))
         print(f"relpose_bench: {n_set} settings x {k} instances x {len(methods)} methods "
@@ -135,9 +151,13 @@ def main(argv=None) -> int:
             outputs.append(plots.timing_figure(synth_rows, names, os.path.join(args.out, "timing_vs_N.png"),
                                                dpi=args.dpi))
 
+    for grid in dict.fromkeys(r["grid"] for r in acc_rows):
+        outputs.append(plots.accuracy_figure(acc_rows, grid, names, os.path.join(args.out, f"accuracy_{grid}.png"),
+                                             dpi=args.dpi))
     if args.bags and not args.from_csv:
         try:
-            real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames)
+            ctx = {"focal_px": args.focal_px, "threshold_px": args.threshold_px} if args.focal_px else None
+            real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames, ctx)
         except ImportError as exc:
             note(f"note: cannot read bags ({exc}); skipping --bags")
         except ValueError as exc:  # bag_io.BagError: missing / corrupt / unsuitable bag
@@ -153,7 +173,8 @@ def main(argv=None) -> int:
                  f"{len(real_rows) // max(len(names), 1)} real frames, {time.perf_counter() - t0:.0f} s wall time; "
                  f"load average {load0} at start, {_load()} at end on {os.cpu_count()} cores "
                  "(timings scale with the load)")
-    md = report.summary_markdown(synth_rows, names, grid if synth_rows else None, real_rows, cmd, notes)
+    md = report.summary_markdown(synth_rows, names, grid if synth_rows else None, real_rows, cmd, notes,
+                                 acc_rows)
     path = os.path.join(args.out, "summary.md")
     with open(path, "w") as fh:
         fh.write(md)

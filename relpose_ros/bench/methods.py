@@ -14,6 +14,11 @@ camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention t
   and the cheirality X0 = R01 X1 + s t01: the same convention as ours with f0 = our f1.
   Their ``is_optimal`` is a rank test on the SDP solution, not a recomputable bound: it is kept as
   ``self_optimal`` and never counted as a certificate.
+- "poselib" (pip, optional; BSD-3): poselib.estimate_relative_pose (LO-RANSAC, MSAC on the Sampson
+  error with a cheirality check, truncated-loss local optimization, final Cauchy-loss Sampson
+  refinement on the inliers) on normalized image points f / f_z with a PINHOLE camera of focal 1;
+  max_epipolar_error = threshold_px / focal_px (context) or the default normalized threshold.
+  PoseLib returns x2 = Rp x1 + tp, converted like OpenCV's.
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ from relpose_ros import core
 from relpose_ros.data.synthetic import FOCAL_PX
 
 OPENCV = "opencv"
+POSELIB = "poselib"
 NONMIN_MODELS = ("C2P", "C2PFast", "EssentialZhao", "EssentialGSalguero")
 MIN_OPENCV_PAIRS = 5
 
@@ -71,7 +77,8 @@ def _ours(name: str) -> Method:
 
     def run(f1, f2, weights=None, context=None):
         t0 = time.perf_counter()
-        res = core.solve_relative_pose(f1, f2, method=method, weights=weights, robust=robust)
+        res = core.solve_relative_pose(f1, f2, method=method, weights=weights, robust=robust,
+                                       **pixel_kwargs(context))
         dt = time.perf_counter() - t0
         used = int(res.num_pairs if res.inliers is None else np.count_nonzero(res.inliers))
         return MethodOutput(res.R, res.t, res.status, certified=bool(res.certified),
@@ -79,6 +86,16 @@ def _ours(name: str) -> Method:
                             on_subset=robust is not None, info={"cost": res.cost})
 
     return Method(name, "ours", method not in ("8pt", "8pt+eig"), run)
+
+
+def pixel_kwargs(context: dict | None) -> dict:
+    """focal_px / threshold_px for solve_relative_pose from a run context (synthetic settings,
+    --focal-px), when core takes them."""
+    import inspect
+
+    ctx = context or {}
+    params = inspect.signature(core.solve_relative_pose).parameters
+    return {k: ctx[k] for k in ("focal_px", "threshold_px") if k in ctx and k in params}
 
 
 def _is_ours(name: str) -> bool:
@@ -155,6 +172,53 @@ def make_opencv(name: str = OPENCV, default_threshold: float = 1.5e-3, prob: flo
     return Method(name, "opencv", False, run)
 
 
+# ---------------------------------------------------------------------------------------- PoseLib
+def poselib_available() -> bool:
+    try:
+        import poselib  # noqa: F401
+    except Exception:
+        return False
+    return True
+
+
+def normalized_threshold(context: dict | None, default: float) -> float:
+    """threshold_px / focal_px from the context (normalized units), else default."""
+    ctx = context or {}
+    if ctx.get("focal_px"):
+        return float(ctx.get("threshold_px", 1.0)) / float(ctx["focal_px"])
+    return default
+
+
+def make_poselib(default_threshold: float = 1.5e-3) -> Method | None:
+    """poselib.estimate_relative_pose with its default options but the threshold; None if absent."""
+    try:
+        import poselib
+    except Exception:
+        return None
+    cam = {"model": "PINHOLE", "width": 2, "height": 2, "params": [1.0, 1.0, 0.0, 0.0]}
+
+    def run(f1, f2, weights=None, context=None):
+        t0 = time.perf_counter()
+        f1 = np.asarray(f1, float)
+        f2 = np.asarray(f2, float)
+        front = (f1[:, 2] > 1e-6) & (f2[:, 2] > 1e-6)
+        if front.sum() < MIN_OPENCV_PAIRS:
+            return MethodOutput(None, None, "insufficient_data", time_s=time.perf_counter() - t0,
+                                n_used=int(front.sum()))
+        p1 = np.ascontiguousarray(f1[front, :2] / f1[front, 2:])
+        p2 = np.ascontiguousarray(f2[front, :2] / f2[front, 2:])
+        thr = normalized_threshold(context, default_threshold)
+        pose, info = poselib.estimate_relative_pose(p1, p2, cam, cam, {"max_epipolar_error": thr}, {})
+        dt = time.perf_counter() - t0
+        if info.get("num_inliers", 0) < 5:
+            return MethodOutput(None, None, "no_consensus", time_s=dt, n_used=int(info.get("num_inliers", 0)))
+        R, t = opencv_to_ours(np.asarray(pose.R), np.asarray(pose.t))
+        return MethodOutput(R, t, "uncertified", time_s=dt, n_used=int(info["num_inliers"]),
+                            path="LO-RANSAC", info={"threshold": thr})
+
+    return Method(POSELIB, "poselib", False, run)
+
+
 # ----------------------------------------------------------------------------------- nonmin-pose
 @contextlib.contextmanager
 def _c_stdout_to_devnull():
@@ -216,7 +280,7 @@ def make_nonmin(model: str) -> Method | None:
 # ----------------------------------------------------------------------------------- registry
 def known_names() -> list[str]:
     """Every method name the bench knows, in display order (ours from core.METHODS at run time)."""
-    return list(core.METHODS) + list(OPENCV_VARIANTS) + list(NONMIN_MODELS)
+    return list(core.METHODS) + list(OPENCV_VARIANTS) + [POSELIB] + list(NONMIN_MODELS)
 
 
 def default_names() -> list[str]:
@@ -253,6 +317,12 @@ def build(names: list[str], opencv_threshold: float = 1.5e-3,
     for n in names:
         if _is_ours(n):
             methods.append(_ours(n))
+        elif n == POSELIB:
+            m = make_poselib(opencv_threshold)
+            if m is None:
+                note("note: poselib is not installed (pip install -r requirements-bench.txt); skipping poselib")
+            else:
+                methods.append(m)
         elif n in OPENCV_VARIANTS:
             m = make_opencv(n, opencv_threshold)
             if m is None:

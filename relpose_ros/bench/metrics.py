@@ -14,6 +14,9 @@ On one instance with outputs {method: MethodOutput}:
   gap_bound = f - d* is the seed's Delta = f_hat - d*.
 - rot_err_opt / trans_err_opt: angle to (R*, t*); rot_err_gt / trans_err_gt: angle to ground truth
   (translation direction only, with sign; NaN when ground truth has no translation).
+- pose_err_deg = max(rot_err_gt, trans_err_gt) (inf when the method returned no pose), and
+  pose_auc(): its AUC at 5/10/20 deg (SuperGlue / LoFTR protocol: area under the recall curve up to
+  the threshold, divided by it).
 """
 from __future__ import annotations
 
@@ -28,7 +31,8 @@ BOUND_ABS_TOL = 1e-9  # core's defaults (the seed's 1e-9; relative 1e-6)
 BOUND_REL_TOL = 1e-6
 FIELDS = ("method", "family", "status", "path", "certified", "self_optimal", "cost", "lower_bound",
           "f_star", "f_star_source", "d_star", "gap", "gap_bound", "rot_err_opt_deg", "trans_err_opt_deg",
-          "rot_err_gt_deg", "trans_err_gt_deg", "time_ms", "n_used")
+          "rot_err_gt_deg", "trans_err_gt_deg", "pose_err_deg", "time_ms", "n_used")
+AUC_THRESHOLDS = (5.0, 10.0, 20.0)
 
 NAN = float("nan")
 
@@ -76,6 +80,30 @@ def _angle_t(a, b):
     return direction_error_deg(a, b)
 
 
+def pose_error_deg(rot_err: float, trans_err: float, failed: bool) -> float:
+    """max(rotation, t-direction) error; inf for a failed method, NaN without ground truth."""
+    if failed:
+        return float("inf")
+    return max(rot_err, trans_err) if math.isfinite(rot_err) and math.isfinite(trans_err) else NAN
+
+
+def pose_auc(errors, thresholds=AUC_THRESHOLDS) -> list[float]:
+    """AUC of the recall-vs-error curve up to each threshold / threshold (SuperGlue's pose AUC).
+    NaN errors (no ground truth) are left out; inf (failures) count as misses."""
+    e = np.sort(np.asarray([x for x in errors if not math.isnan(x)], float))
+    if e.size == 0:
+        return [NAN for _ in thresholds]
+    recall = np.arange(1, e.size + 1) / e.size
+    e, recall = np.r_[0.0, e], np.r_[0.0, recall]
+    out = []
+    for th in thresholds:
+        last = int(np.searchsorted(e, th))
+        x = np.r_[e[:last], th]
+        y = np.r_[recall[:last], recall[last - 1]]
+        out.append(float(np.sum(np.diff(x) * (y[:-1] + y[1:]) / 2.0) / th))
+    return out
+
+
 def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=None, t_gt=None,
                   weights=None) -> list[dict]:
     """One row per method. outputs: name -> (family, MethodOutput)."""
@@ -111,6 +139,8 @@ def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=Non
             "f_star": f_star, "f_star_source": source, "d_star": d_star, "gap": f - f_star, "gap_bound": f - d_star,
             "rot_err_opt_deg": _angle_R(out.R, R_star), "trans_err_opt_deg": _angle_t(out.t, t_star),
             "rot_err_gt_deg": _angle_R(out.R, R_gt), "trans_err_gt_deg": _angle_t(out.t, t_gt),
+            "pose_err_deg": pose_error_deg(_angle_R(out.R, R_gt), _angle_t(out.t, t_gt),
+                                           out.R is None and R_gt is not None),
             "time_ms": 1e3 * out.time_s, "n_used": out.n_used,
         })
     return rows

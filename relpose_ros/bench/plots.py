@@ -173,3 +173,46 @@ def real_figure(rows, methods, path, dpi=72):
                bbox_to_anchor=(0.5, 1.0), frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     return _save(fig, path, dpi)
+
+
+def accuracy_figure(rows, grid, methods, path, dpi=72):
+    """One accuracy grid: rotation and t-direction error vs ground truth (boxes per cell and method)
+    and the pose AUC@5/10/20 (bars)."""
+    from relpose_ros.bench.metrics import AUC_THRESHOLDS, pose_auc
+    from relpose_ros.bench.sweeps import cell_label
+
+    plt = _plt()
+    rows = [r for r in rows if r["grid"] == grid]
+    cells = list(dict.fromkeys(cell_label(r) for r in rows))
+    methods = [m for m in methods if any(r["method"] == m for r in rows)]
+    colors = _colors(methods)
+    width = min(16.0, max(8.0, 0.35 * len(cells) * max(1, len(methods)) + 3))
+    fig, axes = plt.subplots(3, 1, figsize=(width, 9.5), sharex=True)
+    for ax, (key, floor, ylabel) in zip(axes[:2], [("rot_err_gt_deg", 1e-3, "rot. err. vs GT [deg]"),
+                                                    ("trans_err_gt_deg", 1e-2, "t-dir. err. vs GT [deg]")]):
+        values = {}
+        for r in rows:
+            values.setdefault((cell_label(r), r["method"]), []).append(r[key])
+        _grouped_boxes(ax, cells, methods, values, floor, colors, ylabel)
+    ax = axes[2]
+    w = 0.8 / max(len(methods), 1)
+    for j, m in enumerate(methods):
+        for gi, c in enumerate(cells):
+            auc = pose_auc([float(r["pose_err_deg"]) for r in rows if r["method"] == m and cell_label(r) == c])
+            x = gi + (j - (len(methods) - 1) / 2) * w
+            for k, a in enumerate(auc):  # AUC@5 solid, @10 / @20 lighter on top
+                ax.bar(x, 100 * a, w * 0.9, color=(*colors[m][:3], 1.0 - 0.3 * k), zorder=3 - k,
+                       edgecolor="none")
+    ax.set_ylabel(f"pose AUC@{'/'.join(f'{t:g}' for t in AUC_THRESHOLDS)} [%] (dark = @5)")
+    ax.set_ylim(0, 100)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.set_xticks(range(len(cells)))
+    ax.set_xticklabels(cells, fontsize=8)
+    n_inst = len({r["instance"] for r in rows})
+    axes[0].set_title(f"accuracy grid '{grid}': {n_inst} instances per cell, same inputs and threshold "
+                      "for every method", fontsize=9)
+    handles = [plt.Line2D([], [], color=colors[m], marker="s", ls="", label=m) for m in methods]
+    fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
+               bbox_to_anchor=(0.5, 1.0), frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    return _save(fig, path, dpi)

@@ -11,6 +11,9 @@ from relpose_ros.bench.metrics import FIELDS
 CERT_TOL = 1e-9  # the seed's tolerance: |gap| below this counts as "at the certified optimum"
 SYNTH_FIELDS = ("sigma_px", "num_points", "fov_deg", "max_t", "instance", "seed", "baseline_m") + FIELDS
 REAL_FIELDS = ("bag", "frame", "stamp_ns", "frame_id", "num_pairs", "gt_baseline_m") + FIELDS
+ACCURACY_FIELDS = ("grid",) + tuple(k for k in ("sigma_px", "num_points", "fov_deg", "min_depth", "max_depth",
+                                             "focal_px", "translation", "outlier_ratio")) + (
+    "threshold_px", "instance", "seed", "baseline_m") + FIELDS
 
 
 def write_csv(rows, path, fields):
@@ -24,7 +27,7 @@ def write_csv(rows, path, fields):
 
 def read_csv(path) -> list[dict]:
     """Rows written by write_csv, with numbers, booleans and NaN restored (for --from-csv)."""
-    text_cols = {"method", "family", "status", "path", "f_star_source", "bag", "frame_id"}
+    text_cols = {"method", "family", "status", "path", "f_star_source", "bag", "frame_id", "grid"}
     out = []
     with open(path, newline="") as fh:
         for r in csv.DictReader(fh):
@@ -138,7 +141,62 @@ best valid lower bound: CSV column `f_star_source`); *gap* = f − f\\* (cost un
 more than 1e-9); it should never appear."""
 
 
-def summary_markdown(synth_rows, methods, sweeps=None, real_rows=None, command="", notes=()) -> str:
+ACC_HEADER = ("| {key} | method | n | rot vs GT med [deg] | t-dir vs GT med [deg] | AUC@5 | AUC@10 | AUC@20 "
+              "| pure_rotation % | certified % | time med [ms] |")
+
+
+def accuracy_stats(rows) -> dict:
+    from relpose_ros.bench.metrics import pose_auc
+
+    n = len(rows)
+    auc = pose_auc([float(r["pose_err_deg"]) for r in rows])
+    return {"n": n, "rot_gt_med": _pct(_vals(rows, "rot_err_gt_deg"), 50),
+            "t_gt_med": _pct(_vals(rows, "trans_err_gt_deg"), 50), "auc": auc,
+            "pure_pct": 100.0 * sum(r["status"] == "pure_rotation" for r in rows) / n if n else float("nan"),
+            "certified_pct": 100.0 * sum(bool(r["certified"]) for r in rows) / n if n else float("nan"),
+            "time_med": _pct(_vals(rows, "time_ms"), 50)}
+
+
+def accuracy_table(rows, methods, key, keyname, values) -> list[str]:
+    """Medians vs ground truth and pose AUC@5/10/20 per (group, method)."""
+    lines = [ACC_HEADER.format(key=keyname), "|" + "---|" * 11]
+    for v in values:
+        for m in methods:
+            sel = [r for r in rows if r["method"] == m and key(r) == v]
+            if sel:
+                s = accuracy_stats(sel)
+                a5, a10, a20 = (f"{100 * a:.1f}" for a in s["auc"])
+                lines.append(f"| {v} | {m} | {s['n']} | {_g(s['rot_gt_med'])} | {_g(s['t_gt_med'])} | {a5} | {a10} "
+                             f"| {a20} | {s['pure_pct']:.0f} | {s['certified_pct']:.0f} | {_g(s['time_med'])} |")
+    return lines
+
+
+def accuracy_markdown(rows, methods) -> list[str]:
+    """One table per accuracy grid (sweeps.ACCURACY_GRIDS), cells in grid order."""
+    from relpose_ros.bench.sweeps import ACCURACY_BASE, CELL_KEYS, cell_label
+
+    out = []
+    for grid in dict.fromkeys(r["grid"] for r in rows):
+        sel = [r for r in rows if r["grid"] == grid]
+        present = [m for m in methods if any(r["method"] == m for r in sel)]
+        fixed = ", ".join(f"{k} = {v:g}" for k, v in ACCURACY_BASE.items() if k not in CELL_KEYS[grid]
+                          and not (grid == "narrow_fov" and k == "focal_px"))
+        if grid == "narrow_fov":
+            fixed += f", focal_px = {float(sel[0]['focal_px']):g}"
+        out += [f"## Accuracy: {grid} ({fixed}; threshold {float(sel[0]['threshold_px']):g} px for every method)",
+                ""]
+        out += accuracy_table(sel, present, cell_label, "cell", list(dict.fromkeys(cell_label(r) for r in sel)))
+        out.append("")
+    return out
+
+
+ACC_LEGEND = """Accuracy columns: medians of the rotation and translation-direction errors against ground truth;
+AUC@k = area under the recall curve of max(rotation error, t-direction error) up to k degrees, divided by k
+(SuperGlue / LoFTR protocol; a failed estimate counts as a miss), in percent."""
+
+
+def summary_markdown(synth_rows, methods, sweeps=None, real_rows=None, command="", notes=(),
+                     accuracy_rows=None) -> str:
     from relpose_ros.bench.plots import _fmt_value
     from relpose_ros.bench.sweeps import DEFAULTS, PARAM_LABELS, in_sweep
 
@@ -170,5 +228,10 @@ def summary_markdown(synth_rows, methods, sweeps=None, real_rows=None, command="
         out += ["## Real data (bags)", ""]
         bags = sorted({r["bag"] for r in real_rows})
         out += _table(real_rows, present, lambda r: r["bag"], "bag", bags)
+        out += ["", "Real data, accuracy against ground truth:", ""]
+        out += accuracy_table(real_rows, present, lambda r: r["bag"], "bag", bags)
         out.append("")
+    if accuracy_rows:
+        out += [ACC_LEGEND, ""]
+        out += accuracy_markdown(accuracy_rows, methods)
     return "\n".join(out) + "\n"

@@ -174,8 +174,10 @@ def frame_tuple(frame):
             _frame_field(frame, ("t_gt", "gt_t", "t"), 6))
 
 
-def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None) -> list[dict]:
-    """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.data.bags)."""
+def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None,
+             context: dict | None = None) -> list[dict]:
+    """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.data.bags);
+    context (focal_px, threshold_px) is passed to every method."""
     import os
 
     import numpy as np
@@ -195,11 +197,63 @@ def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: in
         w = None if w is None else np.asarray(w, float)
         R_gt = None if R_gt is None else np.asarray(R_gt, float)
         t_gt = None if t_gt is None else np.asarray(t_gt, float).reshape(3)
-        outputs = {m.name: (m.family, m.run(f1, f2, w, None)) for m in methods}
+        outputs = {m.name: (m.family, m.run(f1, f2, w, context)) for m in methods}
         for r in instance_rows(f1, f2, outputs, R_gt, t_gt, w):
             r.update({"bag": bag, "frame": i, "stamp_ns": int(stamp), "frame_id": frame_id,
                       "num_pairs": len(f1),
                       "gt_baseline_m": float(np.linalg.norm(t_gt)) if t_gt is not None else float("nan")})
             rows.append(r)
         bar.update(1, f"{bag} frame {i}")
+    return rows
+
+
+# ------------------------------------------------------------------------------ accuracy grids
+ACCURACY_BASE = {"sigma_px": 1.0, "num_points": 100, "fov_deg": 60.0, "min_depth": 1.0, "max_depth": 4.0,
+                 "focal_px": 800.0, "translation": 0.2, "outlier_ratio": 0.0}
+ACCURACY_GRIDS = {  # against ground truth: small baselines, and narrow fields of view at a long focal
+    "baseline": [{"translation": T, "outlier_ratio": o} for o in (0.0, 0.3) for T in (0.015, 0.05, 0.2, 1.0)],
+    "narrow_fov": [{"fov_deg": F, "focal_px": 1500.0, "outlier_ratio": o}
+                   for o in (0.0, 0.3) for F in (20.0, 30.0, 40.0)],
+}
+ACCURACY_KEYS = tuple(ACCURACY_BASE)
+CELL_KEYS = {"baseline": ("translation", "outlier_ratio"), "narrow_fov": ("fov_deg", "outlier_ratio")}
+
+
+def accuracy_cells(names) -> list[tuple[str, dict]]:
+    """(grid, full setting) for every cell of the named grids (all when names is empty)."""
+    names = list(ACCURACY_GRIDS) if not names else [n for item in names for n in item.split(",") if n]
+    unknown = [n for n in names if n not in ACCURACY_GRIDS]
+    if unknown:
+        raise ValueError(f"unknown accuracy grid(s) {unknown}; known: {list(ACCURACY_GRIDS)}")
+    return [(g, dict(ACCURACY_BASE, **cell)) for g in names for cell in ACCURACY_GRIDS[g]]
+
+
+def cell_label(row: dict) -> str:
+    """'T=0.05 m, 30% out' / 'FOV=20, 0% out' for a row of run_accuracy."""
+    if row["grid"] == "baseline":
+        head = f"T={float(row['translation']):g} m"
+    else:
+        head = f"FOV={float(row['fov_deg']):g}"
+    return f"{head}, {100 * float(row['outlier_ratio']):.0f}% out"
+
+
+def run_accuracy(methods: list[Method], cells, instances: int, base_seed: int = 0, threshold_px: float = 1.0,
+                 progress: bool = True) -> list[dict]:
+    """Ground-truth metrics (pose_err_deg for the AUC) on every cell; instance k uses seed base+k in
+    every cell, every method gets the same focal_px and threshold_px in its context."""
+    warm_up(methods)
+    bar = Progress(len(cells) * instances, "accuracy", enabled=progress)
+    rows = []
+    for grid, cfg in cells:
+        gen = {k: v for k, v in cfg.items() if k != "focal_px"}
+        ctx = {"focal_px": cfg["focal_px"], "threshold_px": threshold_px}
+        for k in range(instances):
+            inst = make_instance(base_seed + k, focal_px=cfg["focal_px"], **gen)
+            outputs = {m.name: (m.family, m.run(inst.f1, inst.f2, None, ctx)) for m in methods}
+            for r in instance_rows(inst.f1, inst.f2, outputs, inst.R, inst.t):
+                r.update(cfg)
+                r.update({"grid": grid, "instance": k, "seed": base_seed + k, "baseline_m": inst.baseline,
+                          "threshold_px": threshold_px})
+                rows.append(r)
+            bar.update(1, f"{grid} {cell_label(dict(cfg, grid=grid))}")
     return rows
