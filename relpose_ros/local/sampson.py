@@ -89,8 +89,9 @@ def residuals_and_jacobian(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.
     x2 = -s * f1
     y1 = f2 @ R.T
     y2 = a2 @ R.T
-    tt = np.broadcast_to(t, f1.shape)
-    j_rot = cross_rows(y1, cross_rows(x1, tt)) + cross_rows(y2, cross_rows(x2, tt))
+    # y x (x x t) = x (y . t) - t (y . x)
+    j_rot = x1 * (y1 @ t)[:, None] + x2 * (y2 @ t)[:, None] - np.outer(
+        np.einsum("ij,ij->i", y1, x1) + np.einsum("ij,ij->i", y2, x2), t)
     j_t = (cross_rows(y1, x1) + cross_rows(y2, x2)) @ tangent_basis(t)
     inv = (1.0 / np.sqrt(D))[:, None]
     return e, np.hstack([j_rot, j_t]) * inv
