@@ -116,3 +116,20 @@ def test_covariance_coverage(kind):
         cover = [np.mean(np.asarray(m) <= scipy.stats.chi2.ppf(p, dof)) for p in (0.6827, 0.9545)]
         assert abs(cover[0] - 0.6827) < 0.12 and cover[1] > 0.85, (kind, dof, cover)
     assert 0 < direction_sigma_deg(cov, fit.t) < 5.0
+
+
+def test_refinement_stage_is_more_accurate_than_the_certified_optimum():
+    from relpose_ros.local.refinement import refine_certified
+    from relpose_ros.robust.ransac import RobustOptions, solve_robust
+
+    gain, outl = [], []
+    for s in range(8):
+        inst = make_instance(s, num_points=100, sigma_px=1.0, fov_deg=30, translation=0.2, max_depth=4,
+                             outlier_ratio=0.3, focal_px=1500.0)
+        th = 1.0 / 1500.0
+        res = solve_robust(inst.f1, inst.f2, "ransac", "auto", options=RobustOptions(threshold=th))
+        ref = refine_certified(inst.f1, inst.f2, res.R, res.t, th)
+        gain.append(rotation_error_deg(res.R, inst.R) - rotation_error_deg(ref.R, inst.R))
+        outl.append(np.mean(ref.inliers[inst.outliers]))
+        assert ref.support.sum() >= ref.inliers.sum() and abs(ref.rotation_change_deg) < 5
+    assert np.median(gain) > 0 and max(outl) < 0.1
