@@ -20,7 +20,8 @@ from relpose_ros.bench.sweeps import Progress, accuracy_cells, cell_label
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.local.refinement import refine_certified
 from relpose_ros.local.sampson import refine_best
-from relpose_ros.robust.ransac import RobustOptions, solve_robust
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.robust.options import RobustOptions
 
 
 def _errs(R, t, inst):
@@ -38,14 +39,16 @@ def run_grid(instances: int, kind: str, threshold_px: float = 1.0):
         for s in range(instances):
             inst = make_instance(s, focal_px=cfg["focal_px"], **gen)
             t0 = time.perf_counter()
-            res = solve_robust(inst.f1, inst.f2, "ransac", "auto", options=RobustOptions(threshold=th))
+            res = solve_relative_pose(inst.f1, inst.f2, "auto", robust="ransac",
+                                      robust_options=RobustOptions(threshold=th))
             R_c, t_c = (res.R, res.t) if res.status != "pure_rotation" else res.candidates[0]
             ref = refine_certified(inst.f1, inst.f2, R_c, t_c, th, kind=kind)
             dt = time.perf_counter() - t0
             out = pl.run(inst.f1, inst.f2, None, {"focal_px": cfg["focal_px"], "threshold_px": threshold_px})
             label = cell_label(dict(cfg, grid=grid))
             for name, R, t, ms in (("certified (auto+ransac)", res.R, res.t, dt * 1e3),
-                                   ("refined", ref.R, ref.t, dt * 1e3), ("poselib", out.R, out.t, out.time_s * 1e3)):
+                                   ("refined", ref.R, ref.t, dt * 1e3),
+                                   ("poselib", out.R, out.t, out.time_s * 1e3)):
                 er, et = _errs(R, t, inst)
                 rows.append({"cell": label, "method": name, "rot": er, "tdir": et, "ms": ms,
                              "pure": res.status == "pure_rotation" and name != "poselib"})
@@ -60,7 +63,8 @@ def table(rows):
         for m in dict.fromkeys(r["method"] for r in rows):
             sel = [r for r in rows if r["cell"] == cell and r["method"] == m]
             auc = pose_auc([max(r["rot"], r["tdir"]) for r in sel])
-            print(f"| {cell} | {m} | {np.median([r['rot'] for r in sel]):.3f} | {np.median([r['tdir'] for r in sel]):.2f} "
+            rot, tdir = np.median([r["rot"] for r in sel]), np.median([r["tdir"] for r in sel])
+            print(f"| {cell} | {m} | {rot:.3f} | {tdir:.2f} "
                   f"| {' / '.join(f'{100 * a:.1f}' for a in auc)} | {100 * np.mean([r['pure'] for r in sel]):.0f} "
                   f"| {np.median([r['ms'] for r in sel]):.1f} |")
 

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from relpose_ros.geometry.so3 import cross_rows, direction_angle_deg, rotation_angle_deg
+from relpose_ros.geometry.residuals import cross_rows
+from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 from relpose_ros.local.sampson import MIN_PAIRS, refine_best, residuals
 
 SUPPORT_FACTOR = 3.0  # pairs within 3 thresholds of the model enter the refinement (Huber beyond 1)

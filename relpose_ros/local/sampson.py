@@ -27,9 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from relpose_ros.geometry.so3 import (cheirality_counts, cross_rows, reflect_about, skew,
-                                      symmetric_candidates, tangent_basis)
-from relpose_ros.local.lm import _damped_step, _rodrigues
+from relpose_ros.geometry.cheirality import cheirality_counts
+from relpose_ros.geometry.essential import reflect_about, symmetric_candidates
+from relpose_ros.geometry.residuals import cross_rows
+from relpose_ros.geometry.so3 import exp_so3, skew, tangent_basis
+from relpose_ros.local.lm import _damped_step
 
 METRICS = ("angular", "pinhole")
 LOSSES = ("cauchy", "huber", "truncated", "squared")
@@ -149,7 +151,8 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
     rho, drho = loss(e * e, scale, kind)
     f = float(w @ rho)
     mu, it = 1e-4, 0
-    for it in range(1, max_iter + 1):
+    while it < max_iter:
+        it += 1
         wi = w * drho
         H = J.T @ (wi[:, None] * J)
         g = J.T @ (wi * e)
@@ -161,7 +164,7 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
             if not ok:
                 mu *= 10.0
                 continue
-            R2 = _rodrigues(step[:3]) @ R
+            R2 = exp_so3(step[:3]) @ R
             t2 = t + tangent_basis(t) @ step[3:]
             t2 /= math.sqrt(t2 @ t2)
             e2 = residuals(f1, f2, R2, t2, metric)

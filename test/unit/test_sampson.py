@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.stats
 
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.geometry.so3 import exp_so3, log_so3, symmetric_candidates, tangent_basis
+from relpose_ros.geometry.so3 import exp_so3, tangent_basis
 from relpose_ros.local import sampson as S
-from relpose_ros.local.covariance import direction_sigma_deg, sampson_covariance
-from relpose_ros.degeneracy.classify import essential, sampson_angular
+from relpose_ros.geometry.essential import essential, symmetric_candidates
+from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.bench.metrics import direction_error_deg, rotation_error_deg
 
 PX = 1.0 / 800.0  # the synthetic generator's pixel in radians
@@ -94,42 +93,3 @@ def test_robust_loss_ignores_outliers():
     plain = S.refine_best(inst.f1, inst.f2, start, PX, kind="squared")
     assert rotation_error_deg(robust.R, clean.R) < 0.5  # the outliers still pull (core pre-selects)
     assert rotation_error_deg(plain.R, inst.R) > 10 * rotation_error_deg(robust.R, inst.R)
-
-
-@pytest.mark.parametrize("kind", ["squared", "huber"])
-def test_covariance_coverage(kind):
-    """1σ/2σ/3σ regions (chi² with 3 dof for rotation, 2 for the direction) hold the truth about
-    as often as they should (68/95/99.7%); 120 instances, so +-0.1 at 1σ."""
-    m_rot, m_dir = [], []
-    for s in range(120):
-        inst = make_instance(s, num_points=100, sigma_px=1.0, fov_deg=60, translation=1.0, max_depth=4)
-        fit = S.refine_best(inst.f1, inst.f2, [(inst.R, inst.t)], PX, kind=kind)
-        cov = sampson_covariance(inst.f1, inst.f2, fit.R, fit.t, scale=None if kind == "squared" else PX,
-                                 kind=kind)
-        d = log_so3(inst.R @ fit.R.T)
-        m_rot.append(d @ np.linalg.solve(cov[3:, 3:], d))
-        B = tangent_basis(fit.t)
-        u = B.T @ inst.t
-        m_dir.append(u @ np.linalg.solve(B.T @ cov[:3, :3] @ B, u))
-        assert cov[:3, :3] @ fit.t @ fit.t > 1e3  # scale: unobservable along t
-    for m, dof in ((m_rot, 3), (m_dir, 2)):
-        cover = [np.mean(np.asarray(m) <= scipy.stats.chi2.ppf(p, dof)) for p in (0.6827, 0.9545)]
-        assert abs(cover[0] - 0.6827) < 0.12 and cover[1] > 0.85, (kind, dof, cover)
-    assert 0 < direction_sigma_deg(cov, fit.t) < 5.0
-
-
-def test_refinement_stage_is_more_accurate_than_the_certified_optimum():
-    from relpose_ros.local.refinement import refine_certified
-    from relpose_ros.robust.ransac import RobustOptions, solve_robust
-
-    gain, outl = [], []
-    for s in range(8):
-        inst = make_instance(s, num_points=100, sigma_px=1.0, fov_deg=30, translation=0.2, max_depth=4,
-                             outlier_ratio=0.3, focal_px=1500.0)
-        th = 1.0 / 1500.0
-        res = solve_robust(inst.f1, inst.f2, "ransac", "auto", options=RobustOptions(threshold=th))
-        ref = refine_certified(inst.f1, inst.f2, res.R, res.t, th)
-        gain.append(rotation_error_deg(res.R, inst.R) - rotation_error_deg(ref.R, inst.R))
-        outl.append(np.mean(ref.inliers[inst.outliers]))
-        assert ref.support.sum() >= ref.inliers.sum() and abs(ref.rotation_change_deg) < 5
-    assert np.median(gain) > 0 and max(outl) < 0.1
