@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The refinement stage (local/refinement.py) before it is wired into core: our LO-MSAC consensus
-+ certified solve (solve_relative_pose with robust_options, threshold in radians) + refine_certified, against PoseLib's
-estimate_relative_pose on the same inputs with the same 1 px threshold, on relpose_bench's accuracy
++ certified solve (solve_relative_pose with robust_options, threshold in radians) + refine_certified,
+against PoseLib's estimate_relative_pose on the same inputs with the same 1 px threshold, on relpose_bench's accuracy
 grids; and the choice of the Sampson metric (angular vs image plane) under image-plane pixel noise.
 
     .venv/bin/python scripts/bench_refinement.py --instances 40 --plot docs/accuracy_prototype.png
