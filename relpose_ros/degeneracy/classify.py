@@ -54,11 +54,11 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     pl = planar_test(problem, par["epipolar_sampson_cost"], alpha)
     info.update({k: v for k, v in pl.items() if k != "H"})
     if pl["planar"]:
-        sm = second_minimum(problem, R, t, pl["H"], alpha)
+        sm = second_minimum(problem, R, t, pl["H"])
         alternative = sm.pop("alternative", None)
         info.update(sm)
         if sm["ambiguous"]:
-            info["degeneracy"] = "planar scene: a second physically valid minimum within noise"
+            info["degeneracy"] = "planar scene: a second physically valid pose (the twisted pair)"
             return Degeneracy("ambiguous", info=info, alternatives=(alternative,))
     return Degeneracy(None, info=info)
 

@@ -11,8 +11,8 @@ import numpy as np
 from relpose_ros import linalg
 from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
 from relpose_ros.geometry.cheirality import cheirality_count
-from relpose_ros.geometry.essential import essential, symmetric_candidates
-from relpose_ros.geometry.residuals import homography_sq, sampson_angular
+from relpose_ros.geometry.essential import symmetric_candidates
+from relpose_ros.geometry.residuals import homography_sq
 from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.local.lm import refine_lm_essential
 from relpose_ros.problem import Problem
@@ -47,26 +47,16 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
     return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
 
 
-def sampson_cost(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:
-    """sum_i w_i e_i^2 of the angular Sampson errors: the noise-level statistic of a pose (unlike the
-    algebraic cost, whose per-pair scale depends on the pose, it compares two different poses)."""
-    f1, f2, w = positive_pairs(problem)
-    return float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
-
-
-def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray,
-                   alpha: float = ALPHA) -> dict:
-    """Refine the homography's decompositions (the twisted pair of a plane) to local minima of the
+def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray) -> dict:
+    """The twisted pair of a plane: refine the homography's decompositions to local minima of the
     cost; a distinct one (>= 1 deg from every symmetric copy of (R, t)) that is physically valid
-    (at least 90% as many pairs in front of both cameras) and whose Sampson cost is statistically
-    no worse (ratio to the better of the two below the F(n-5, n-5) quantile) makes the pose
-    ambiguous. Returns the test's figures and the alternative pose (cheirality-chosen)."""
+    (at least 90% as many pairs in front of both cameras) makes the pose ambiguous. No cost test
+    decides between the two: once a homography explains the data, their costs differ by more than
+    the pose's own noise in either direction (docs/robust.md, "Planar scenes"). Returns the test's
+    figures and the alternative pose (cheirality-chosen)."""
     import cv2
 
-    n = problem.num_effective
-    s0 = sampson_cost(problem, R, t)
     front0 = cheirality_count(problem.f1, problem.f2, R, t)
-    q = f_quantile(1 - alpha, n - 5, n - 5)
     _, Rs, ts, _ = cv2.decomposeHomographyMat(H / np.cbrt(np.linalg.det(H) or 1.0), np.eye(3))
     best = None
     for Rh, th in zip(Rs, ts):
@@ -74,18 +64,15 @@ def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray
         if np.linalg.norm(th) < 1e-12:
             continue
         R2, t2, _ = refine_lm_essential(problem.essential_data, Rh, th)  # X1 = Rh X2 + th d
-        if min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t)) < 1.0:
+        sep = min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t))
+        if sep < 1.0:
             continue  # the same minimum (or one of its symmetric copies)
         front, (R2, t2) = max((cheirality_count(problem.f1, problem.f2, Rk, tk), (Rk, tk))
                               for Rk, tk in symmetric_candidates(R2, t2))
-        s2 = sampson_cost(problem, R2, t2)
-        ratio = max(s2, s0) / max(min(s2, s0), 1e-300)
-        if (s2 <= s0 or ratio <= q) and front >= 0.9 * front0 and (best is None or s2 < best[0]):
-            best = (s2, R2, t2, ratio, front)
+        if front >= 0.9 * front0 and (best is None or front > best[0]):
+            best = (front, R2, t2, sep)
     if best is None:
-        return {"ambiguous": False, "sampson_cost": s0}
-    s2, R2, t2, ratio, front = best
-    return {"ambiguous": True, "sampson_cost": s0, "second_minimum_sampson_cost": s2,
-            "second_minimum_ratio": ratio, "second_minimum_ratio_threshold": q,
-            "second_minimum_cheirality": front, "cheirality": front0,
-            "second_minimum_rotation_deg": rotation_angle_deg(R, R2), "alternative": (R2, t2)}
+        return {"ambiguous": False}
+    front, R2, t2, sep = best
+    return {"ambiguous": True, "cheirality": front0, "second_minimum_cheirality": front,
+            "second_minimum_rotation_deg": sep, "alternative": (R2, t2)}

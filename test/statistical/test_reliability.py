@@ -1,0 +1,52 @@
+"""Labels a SLAM stack can trust: planar twisted pairs are ambiguous, random bearings have no
+consensus, heavy outliers never certify a wrong pose. Seeded."""
+import numpy as np
+import pytest
+
+from relpose_ros.core import solve_relative_pose, verify_certificate
+from relpose_ros.data.synthetic import make_instance, random_unit
+from relpose_ros.geometry.cheirality import cheirality_count
+from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.robust.support import log10_nfa
+
+
+def test_planar_scenes_are_ambiguous_not_certified_wrong():
+    statuses = []
+    for seed in range(12):
+        inst = make_instance(seed, 100, 0.5, planar=True)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac")
+        statuses.append(res.status)
+        if res.status == "certified":
+            assert rotation_angle_deg(res.R, inst.R) < 1.0
+        if res.status == "ambiguous":
+            assert not res.certified and len(res.alternatives) == 1
+            R2, t2 = res.alternatives[0]
+            assert rotation_angle_deg(R2, res.R) >= 1.0
+            f1, f2 = inst.f1[res.inliers], inst.f2[res.inliers]
+            assert cheirality_count(f1, f2, R2, t2) >= 0.9 * cheirality_count(f1, f2, res.R, res.t)
+            assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, abs=1e-12)
+    assert statuses.count("ambiguous") >= 9, statuses
+
+
+@pytest.mark.parametrize("n", [100, 600])
+def test_random_bearings_have_no_consensus(n):
+    rng = np.random.default_rng(n)
+    for _ in range(4):
+        res = solve_relative_pose(random_unit(rng, n), random_unit(rng, n), robust="ransac")
+        assert res.status == "no_consensus" and not res.certified
+        assert res.info["support_log10_nfa"] > -3
+
+
+def test_heavy_outliers_never_certify_a_wrong_pose():
+    for seed in range(8):
+        inst = make_instance(seed, 200, 0.5, outlier_ratio=0.9)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac")
+        if res.certified:
+            assert rotation_angle_deg(res.R, inst.R) < 5.0
+
+
+def test_nfa_grows_with_chance_and_tests():
+    assert log10_nfa(40, 200, 0.01, 1e4) < -20  # 40 inliers where 2 are expected: meaningful
+    assert log10_nfa(12, 200, 0.05, 1e4) > 0  # about what chance gives
+    assert log10_nfa(20, 200, 0.02, 1e6) > log10_nfa(20, 200, 0.02, 1e3)
+    assert log10_nfa(20, 200, 0.04, 1e4) > log10_nfa(20, 200, 0.02, 1e4)
