@@ -13,7 +13,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "clarabel"],
+    install_requires=["setuptools", "numpy", "scipy", "clarabel", "pyarrow", "PyYAML"],
+    extras_require={"ray": ["ray"], "colmap": ["pycolmap"]},
     zip_safe=True,
     maintainer="relpose_ros maintainers",
     maintainer_email="relpose@example.com",
@@ -28,6 +29,7 @@ setup(
             "relpose_record_tum = relpose_ros.cli.record_tum:main",
             "relpose_synth_bag = relpose_ros.cli.synth_bag:main",
             "relpose_replay = relpose_ros.cli.replay:main",
+            "relpose_batch = relpose_ros.cli.batch:main",
         ],
     },
 )
