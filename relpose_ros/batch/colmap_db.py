@@ -258,8 +258,8 @@ def write_results(path, rows, inlier_masks, slice_size: int = 10_000) -> int:
     """Fill `two_view_geometries` of the database at path from result rows (dicts with pair_id,
     status, R, t) and their boolean inlier masks over the pair's `matches` rows, in one transaction;
     existing rows of those pairs are replaced. Returns the number of rows written."""
-    with ColmapDatabase(path) as db:
-        Ks = {i: db.camera_of(i).K for i in db.images}
+    with ColmapDatabase(path) as db:  # only posed pairs need K, and their cameras are supported
+        cams = {i: db.camera_of(i) for i in db.images}
     order = sorted(range(len(rows)), key=lambda k: rows[k]["pair_id"])
     conn = sqlite3.connect(str(path))
     try:
@@ -271,17 +271,17 @@ def write_results(path, rows, inlier_masks, slice_size: int = 10_000) -> int:
                 lo, hi = rows[part[0]]["pair_id"], rows[part[-1]]["pair_id"]
                 matches = dict(iter_matches(conn, lo, hi))
                 for k in part:
-                    _write_result(conn, rows[k], inlier_masks[k], matches.get(rows[k]["pair_id"]), Ks, cols)
+                    _write_result(conn, rows[k], inlier_masks[k], matches.get(rows[k]["pair_id"]), cams, cols)
     finally:
         conn.close()
     return len(rows)
 
 
-def _write_result(conn, row, mask, m, Ks, cols) -> None:
+def _write_result(conn, row, mask, m, cams, cols) -> None:
     pid = row["pair_id"]
     i1, i2 = image_ids(pid)
     pose = row["R"] is not None and row["t"] is not None and m is not None
-    geo = two_view_from_pose(row["R"], row["t"], Ks[i1], Ks[i2]) if pose else {}
+    geo = two_view_from_pose(row["R"], row["t"], cams[i1].K, cams[i2].K) if pose else {}
     config = config_for_status(row["status"]) if pose else CONFIGS["DEGENERATE"]
     inl = m[np.asarray(mask, bool)] if pose else np.zeros((0, 2))
     write_two_view_geometry(conn, pid, inl, config, columns=cols, **geo)

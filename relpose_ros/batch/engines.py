@@ -6,8 +6,11 @@ Both run the same function, tasks.solve_chunk, so their rows agree up to order a
 """
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
+import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from relpose_ros.batch.tasks import solve_chunk
@@ -25,10 +28,35 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _init_worker() -> None:
-    """Pool workers: Ctrl-C is the parent's to handle; small matrices, one BLAS thread."""
+def _init_worker(parent: int) -> None:
+    """Pool workers: Ctrl-C is the parent's to handle; exit when the parent is gone (kill -9)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.update(SINGLE_THREAD_ENV)
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+
+
+def _exit_with_parent(parent: int, every_s: float = 0.5) -> None:
+    while _alive(parent):
+        time.sleep(every_s)
+    os._exit(0)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - exists, owned by someone else
+        return True
+    return True
+
+
+def _pool_context():
+    """forkserver: workers do not inherit the driver's open files (the store's lock) or threads;
+    the solver modules are imported once in the server, not per worker."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["relpose_ros.batch.tasks"])
+    return ctx
 
 
 class LocalEngine:
@@ -45,7 +73,8 @@ class LocalEngine:
         return self.workers
 
     def run(self, chunks, params):
-        with ProcessPoolExecutor(max_workers=self.workers, initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(max_workers=self.workers, mp_context=_pool_context(),
+                                 initializer=_init_worker, initargs=(os.getpid(),)) as pool:
             pending = set()
             it = iter(chunks)
             try:

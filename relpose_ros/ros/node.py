@@ -31,6 +31,7 @@ from msg_adapters.ros_messages import (ERROR, OK, WARN, diagnostic_array, diagno
                                        diagnostic_from_result, level_for_status, matches_from_cloud,
                                        pose_from_result)
 
+from relpose_ros.batch.config import subsample_indices
 from relpose_ros.core import METHODS, solve_relative_pose
 from relpose_ros.problem import validate_bearings
 from relpose_ros.ros.worker import BoundedWorker
@@ -111,13 +112,6 @@ class NodeStats:
 
 def _reliable(depth: int) -> QoSProfile:
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=depth)
-
-
-def subsample_indices(n: int, max_pairs: int) -> np.ndarray | None:
-    """Deterministic subsampling: max_pairs evenly spaced indices (first and last kept), None if n fits."""
-    if max_pairs <= 0 or n <= max_pairs:
-        return None
-    return np.unique(np.round(np.linspace(0, n - 1, max_pairs)).astype(int))
 
 
 class RelPoseNode(Node):
