@@ -53,6 +53,8 @@ def summarize(table, new_pairs: int, wall_s: float, workers: int, resumed_chunks
             "certified_fraction": float(np.mean(table.column("certified").fill_null(False).to_pylist())) if n else 0.0,
             "median_time_per_pair_s": float(np.median(task_t)) if n else None,
             "mean_time_per_pair_s": float(np.mean(task_t)) if n else None,
+            "mean_cpu_per_pair_s": float(np.mean(table.column("task_cpu_s").to_numpy(zero_copy_only=False)))
+            if n else None,
             "this_run_pairs": new_pairs, "this_run_wall_s": wall_s, "resumed_chunks": resumed_chunks,
             "workers": workers, "pairs_per_s": rate, "pairs_per_s_per_core": rate / max(1, workers)}
 

@@ -30,7 +30,7 @@ SCHEMA = pa.schema([
     ("cost", _f64), ("lower_bound", _f64), ("gap", _f64), ("relative_gap", _f64),
     ("geometric_cost", _f64), ("R", pa.list_(_f64, 9)), ("t", pa.list_(_f64, 3)),
     ("inliers", pa.binary()),  # np.packbits of the inlier mask over the pair's input matches
-    ("focal_px", _f64), ("solve_time_s", _f64), ("task_time_s", _f64), ("worker", _str),
+    ("focal_px", _f64), ("solve_time_s", _f64), ("task_time_s", _f64), ("task_cpu_s", _f64), ("worker", _str),
     ("package_version", _str), ("params", _str),
 ])
 # manifest keys that must agree for a run to resume into an existing output folder

@@ -51,7 +51,7 @@ def task_bearings(task: PairTask):
 
 def solve_pair(task: PairTask, params: SolveParams) -> dict:
     """The node's solve of one pair as a result row (see store.SCHEMA for the columns)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = {"pair_id": int(task.pair_id), "id1": int(task.id1), "id2": int(task.id2),
            "name1": str(task.name1), "name2": str(task.name2), "num_matches": int(len(task.a))}
     try:
@@ -67,7 +67,7 @@ def solve_pair(task: PairTask, params: SolveParams) -> dict:
         row.update(status="invalid_input", error=_line(exc))
     except Exception as exc:  # noqa: BLE001 - a solver failure is a row, never an abort
         row.update(status="solver_failure", error=f"{type(exc).__name__}: {_line(exc)}")
-    row.update(task_time_s=time.perf_counter() - t0, worker=f"{socket.gethostname()}:{os.getpid()}",
+    row.update(task_time_s=time.perf_counter() - t0, task_cpu_s=time.process_time() - c0, worker=f"{socket.gethostname()}:{os.getpid()}",
                package_version=__version__, params=params.to_json())
     return row
 

@@ -26,6 +26,8 @@ def add_arguments(p) -> None:
     p.add_argument("--num-points", type=int, default=100, help="matches per pair (default %(default)s)")
     p.add_argument("--outlier-ratio", type=float, default=0.2, help="outlier fraction (default %(default)s)")
     p.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE)
+    p.add_argument("--repeats", type=int, default=1,
+                   help="rounds over --workers-list, interleaved (1 2 1 2 ...); medians reported")
     p.add_argument("--params-file", default=None, help="node parameter YAML (default: config/relpose.yaml)")
     p.add_argument("--ray", action="store_true", help="also measure Ray's per-task overhead and a Ray run")
     p.add_argument("--ray-tasks", type=int, default=400, help="empty tasks for the overhead (default %(default)s)")
@@ -36,8 +38,8 @@ def add_arguments(p) -> None:
 
 
 def main(a) -> int:
-    if a.pairs < 1 or min(a.workers_list) < 1 or a.chunk_size < 1:
-        raise ValueError("--pairs, --workers-list and --chunk-size must be >= 1")
+    if a.pairs < 1 or min(a.workers_list) < 1 or a.chunk_size < 1 or a.repeats < 1:
+        raise ValueError("--pairs, --workers-list, --chunk-size and --repeats must be >= 1")
     params = load_params(a.params_file)
     t0 = time.perf_counter()
     source = ListSource(bearing_tasks(instances(a.pairs, num_points=a.num_points, outlier_ratio=a.outlier_ratio)),
@@ -47,15 +49,24 @@ def main(a) -> int:
     out = {"pairs": a.pairs, "num_points": a.num_points, "outlier_ratio": a.outlier_ratio,
            "chunk_size": a.chunk_size, "params": json.loads(params.to_json()), "local": {}}
     with tempfile.TemporaryDirectory(prefix="relpose_batch_bench_") as tmp:
-        for w in a.workers_list:
-            s = _timed_run(source, Path(tmp) / f"local{w}", LocalEngine(w), params, a)
-            out["local"][w] = s
-            print(f"local, {w} worker(s): {s['pairs_per_s']:.1f} pairs/s ({s['pairs_per_s_per_core']:.1f} per core), "
-                  f"worker time per pair mean {1e3 * s['mean_time_per_pair_s']:.2f} ms; by status {s['by_status']}")
+        runs = {w: [] for w in a.workers_list}
+        for r in range(a.repeats):
+            for w in a.workers_list:
+                s = _timed_run(source, Path(tmp) / f"local{w}", LocalEngine(w), params, a)
+                runs[w].append(s)
+                print(f"round {r + 1}, local, {w} worker(s): {s['pairs_per_s']:.1f} pairs/s "
+                      f"({s['pairs_per_s_per_core']:.1f} per core), worker time per pair mean "
+                      f"{1e3 * s['mean_time_per_pair_s']:.2f} ms (CPU {1e3 * s['mean_cpu_per_pair_s']:.2f} ms); by status {s['by_status']}", flush=True)
+        for w, ss in runs.items():
+            med = sorted(ss, key=lambda s: s["pairs_per_s"])[len(ss) // 2]
+            out["local"][w] = {**med, "pairs_per_s_all": [s["pairs_per_s"] for s in ss]}
         base = out["local"][a.workers_list[0]]["pairs_per_s"]
         for w in a.workers_list[1:]:
+            ratios = [x["pairs_per_s"] / y["pairs_per_s"] for x, y in zip(runs[w], runs[a.workers_list[0]])]
             out[f"speedup_{w}_vs_{a.workers_list[0]}"] = out["local"][w]["pairs_per_s"] / base
-            print(f"speedup {a.workers_list[0]} -> {w} workers: {out['local'][w]['pairs_per_s'] / base:.2f}x")
+            out[f"speedup_{w}_vs_{a.workers_list[0]}_per_round"] = ratios
+            print(f"speedup {a.workers_list[0]} -> {w} workers (medians): {out['local'][w]['pairs_per_s'] / base:.2f}x; "
+                  f"per round {', '.join(f'{x:.2f}x' for x in ratios)}")
         if a.ray:
             out["ray"] = _ray_figures(source, Path(tmp) / "ray", params, a)
     out["projection"] = project(out, a)
