@@ -55,7 +55,8 @@ def main(argv=None) -> int:
     shutil.copy(db, ours_db)
     t0 = time.perf_counter()
     cmd = [sys.executable, "-m", "relpose_ros.cli.batch", "colmap", str(ours_db), "--out", str(out / "batch"),
-           "--write-two-view-geometries", "--no-progress", "--json"] + (["--workers", str(a.workers)] if a.workers else [])
+           "--write-two-view-geometries", "--no-progress", "--json"]
+    cmd += ["--workers", str(a.workers)] if a.workers else []
     run = subprocess.run(cmd, capture_output=True, text=True, check=True)
     timings["relpose_batch_wall_s"] = time.perf_counter() - t0
     summary = json.loads(run.stdout)
@@ -248,14 +249,14 @@ def markdown(rep: dict) -> str:
                 f"{100 * st['auc5']:.1f} | {100 * st['auc10']:.1f} | {extra} |")
 
     ours_pp = np.median([e["task_time_s"] for e in c["per_pair"]])
+    colmap_pp = t["colmap_verify_s"] / max(1, rep["verified_pairs_timed"])
     lines = [f"{rep['images']} images, {n} matched pairs; ground truth: TUM (translation direction only where "
              f"the baseline is >= {100 * MIN_BASELINE_M:.0f} cm).", "",
              "| on the pairs both posed | pairs | rot. err. median (deg) | p90 | t-dir. err. median (deg) | "
              "AUC@5 (%) | AUC@10 (%) | time per pair |", "|---|---|---|---|---|---|---|---|",
              row("relpose_batch (node defaults)", c["ours"], f"{1e3 * ours_pp:.1f} ms median in a worker; "
                  f"{t['relpose_batch_wall_s'] / n * 1e3:.0f} ms wall incl. start-up"),
-             row("COLMAP verification", c["colmap"], f"{t['colmap_verify_s'] / max(1, rep['verified_pairs_timed']) * 1e3:.1f} "
-                 "ms wall (verify_matches, 2 threads)"),
+             row("COLMAP verification", c["colmap"], f"{colmap_pp * 1e3:.1f} ms wall (verify_matches, 2 threads)"),
              "", f"Posed by relpose_batch: {c['ours_all'].get('n', 0)}/{n} (certified {c['certified']}/{n} = "
              f"{100 * c['certified'] / max(1, n):.0f}%); COLMAP poses {c['colmap_all'].get('n', 0)}/{n}. "
              f"Our status counts: {', '.join(f'{k} {v}' for k, v in s['by_status'].items())}.", "",
@@ -286,13 +287,15 @@ def plot(cmp: dict, path) -> None:
         ax[0].scatter([e["colmap_rot"] for e in sel], [e["ours_rot"] for e in sel], marker=mk, label=lab, s=18)
     lim = max([1e-2] + [max(e["colmap_rot"], e["ours_rot"]) for e in pp]) * 1.2
     ax[0].plot([1e-3, lim], [1e-3, lim], "k:", lw=1)
-    ax[0].set(xscale="log", yscale="log", xlabel="COLMAP rotation error (deg)", ylabel="relpose_batch rotation error (deg)",
+    ax[0].set(xscale="log", yscale="log", xlabel="COLMAP rotation error (deg)",
+              ylabel="relpose_batch rotation error (deg)",
               title="rotation error vs TUM ground truth, per pair")
     ax[0].legend()
     base = [e["baseline_m"] for e in pp]
     ax[1].scatter(base, [e["colmap_rot"] for e in pp], s=14, label="COLMAP")
     ax[1].scatter(base, [e["ours_rot"] for e in pp], s=14, marker="x", label="relpose_batch")
-    ax[1].set(yscale="log", xlabel="ground-truth baseline (m)", ylabel="rotation error (deg)", title="error vs baseline")
+    ax[1].set(yscale="log", xlabel="ground-truth baseline (m)", ylabel="rotation error (deg)",
+              title="error vs baseline")
     ax[1].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)

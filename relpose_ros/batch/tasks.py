@@ -67,7 +67,8 @@ def solve_pair(task: PairTask, params: SolveParams) -> dict:
         row.update(status="invalid_input", error=_line(exc))
     except Exception as exc:  # noqa: BLE001 - a solver failure is a row, never an abort
         row.update(status="solver_failure", error=f"{type(exc).__name__}: {_line(exc)}")
-    row.update(task_time_s=time.perf_counter() - t0, task_cpu_s=time.process_time() - c0, worker=f"{socket.gethostname()}:{os.getpid()}",
+    row.update(task_time_s=time.perf_counter() - t0, task_cpu_s=time.process_time() - c0,
+               worker=f"{socket.gethostname()}:{os.getpid()}",
                package_version=__version__, params=params.to_json())
     return row
 

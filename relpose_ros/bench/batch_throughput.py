@@ -56,7 +56,8 @@ def main(a) -> int:
                 runs[w].append(s)
                 print(f"round {r + 1}, local, {w} worker(s): {s['pairs_per_s']:.1f} pairs/s "
                       f"({s['pairs_per_s_per_core']:.1f} per core), worker time per pair mean "
-                      f"{1e3 * s['mean_time_per_pair_s']:.2f} ms (CPU {1e3 * s['mean_cpu_per_pair_s']:.2f} ms); by status {s['by_status']}", flush=True)
+                      f"{1e3 * s['mean_time_per_pair_s']:.2f} ms (CPU {1e3 * s['mean_cpu_per_pair_s']:.2f} ms); "
+                      f"by status {s['by_status']}", flush=True)
         for w, ss in runs.items():
             med = sorted(ss, key=lambda s: s["pairs_per_s"])[len(ss) // 2]
             out["local"][w] = {**med, "pairs_per_s_all": [s["pairs_per_s"] for s in ss]}
@@ -65,7 +66,8 @@ def main(a) -> int:
             ratios = [x["pairs_per_s"] / y["pairs_per_s"] for x, y in zip(runs[w], runs[a.workers_list[0]])]
             out[f"speedup_{w}_vs_{a.workers_list[0]}"] = out["local"][w]["pairs_per_s"] / base
             out[f"speedup_{w}_vs_{a.workers_list[0]}_per_round"] = ratios
-            print(f"speedup {a.workers_list[0]} -> {w} workers (medians): {out['local'][w]['pairs_per_s'] / base:.2f}x; "
+            print(f"speedup {a.workers_list[0]} -> {w} workers (medians): "
+                  f"{out['local'][w]['pairs_per_s'] / base:.2f}x; "
                   f"per round {', '.join(f'{x:.2f}x' for x in ratios)}")
         if a.ray:
             out["ray"] = _ray_figures(source, Path(tmp) / "ray", params, a)

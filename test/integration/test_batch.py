@@ -26,7 +26,6 @@ from relpose_ros.batch.sources import ColmapSource
 from relpose_ros.batch.store import ResultStore, StoreError, read_results
 from relpose_ros.batch.synthetic_db import instances, write_database
 from relpose_ros.data.bags import write_matches_bag
-from relpose_ros.data.frames import MatchFrame
 from relpose_ros.data.trajectories import synth_frames
 
 REPO = Path(__file__).resolve().parents[2]

@@ -129,4 +129,4 @@ def test_unsupported_camera_model_is_a_clear_error():
     with pytest.raises(ValueError, match="unsupported COLMAP camera model"):
         ColmapCamera(1, 7, 640, 480, (1.0, 2.0, 3.0, 4.0, 5.0)).bearings(np.zeros((1, 2)))
     with pytest.raises(ValueError, match="needs 4 params"):
-        ColmapCamera(1, 1, 640, 480, (1.0, 2.0)).K
+        _ = ColmapCamera(1, 1, 640, 480, (1.0, 2.0)).K
