@@ -14,7 +14,8 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "clarabel", "opencv-python-headless", "threadpoolctl",
-                      "rosbags", "matplotlib"],
+                      "rosbags", "matplotlib", "pyarrow", "PyYAML"],
+    extras_require={"ray": ["ray"], "colmap": ["pycolmap"]},
     zip_safe=True,
     maintainer="relpose_ros maintainers",
     maintainer_email="relpose@example.com",
@@ -29,6 +30,7 @@ setup(
             "relpose_record_tum = relpose_ros.cli.record_tum:main",
             "relpose_synth_bag = relpose_ros.cli.synth_bag:main",
             "relpose_replay = relpose_ros.cli.replay:main",
+            "relpose_batch = relpose_ros.cli.batch:main",
         ],
     },
 )
