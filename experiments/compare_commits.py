@@ -7,7 +7,8 @@ through the public API only (relpose_ros.core.solve_relative_pose), each in its 
 with PYTHONPATH pointing at its tree, alternating in rounds so machine load hits both alike.
 Printed per tree: median `fast` time at N = 100 (seeded instances of the seed's default setting),
 fractions certified by `fast` and `auto` at the seed default and at sigma 2 px / N 8 / FOV 60, and
-the soundness count: `fast` certificates whose cost exceeds the certified `sdp` optimum (must be 0).
+the soundness count: `fast` certificates whose cost exceeds the certified `sdp` optimum (must be 0);
+with --robust also certified fractions of `auto` at N = 100 and at 30% outliers with ransac.
 """
 from __future__ import annotations
 
@@ -42,6 +43,11 @@ elif task == "fractions":
         for m in ("fast", "auto"):
             out[f"{name}_{m}"] = sum(solve_relative_pose(*(lambda i: (i.f1, i.f2))(make_instance(seed=s, **kw)),
                                                          method=m).certified for s in range(a, b))
+elif task == "robust":
+    for name, kw, rob in (("n100", dict(num_points=100), None), ("out30", dict(num_points=200, outlier_ratio=0.3), "ransac"),
+                          ("n100_ransac", dict(num_points=100), "ransac")):
+        out[name] = sum(solve_relative_pose(*(lambda i: (i.f1, i.f2))(make_instance(seed=s, **kw)), method="auto",
+                                            robust=rob).certified for s in range(a, b))
 elif task == "soundness":
     compared = false = 0
     for s in range(a, b):
@@ -72,6 +78,8 @@ def main(argv=None) -> int:
     p.add_argument("--instances", type=int, default=300, help="instances for timing and fractions")
     p.add_argument("--soundness", type=int, default=200, help="instances of the soundness check")
     p.add_argument("--rounds", type=int, default=5, help="timing rounds, alternating the trees")
+    p.add_argument("--robust", action="store_true",
+                   help="also certified fractions at N = 100 (plain and ransac) and at 30%% outliers (ransac)")
     args = p.parse_args(argv)
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     with tempfile.TemporaryDirectory() as tmp:
@@ -90,10 +98,13 @@ def main(argv=None) -> int:
             for k, tree in trees.items():
                 fr = run(tree, "fractions", 0, args.instances)
                 sd = run(tree, "soundness", 0, args.soundness)
+                rb = run(tree, "robust", 0, args.instances) if args.robust else None
                 print(f"{k:>22}: fast N=100 median {1e3 * float(np.median(times[k])):.3f} ms | certified "
                       f"default fast {fr['default_fast']}/{args.instances} auto {fr['default_auto']}/{args.instances}"
                       f" | hard fast {fr['hard_fast']}/{args.instances} auto {fr['hard_auto']}/{args.instances}"
-                      f" | soundness {sd['false']} false of {sd['compared']} compared")
+                      f" | soundness {sd['false']} false of {sd['compared']} compared"
+                      + (f" | certified N=100 {rb['n100']}, N=100 ransac {rb['n100_ransac']}, 30% outliers ransac "
+                         f"{rb['out30']} (of {args.instances})" if rb else ""))
             ratio = float(np.median(times["this checkout"]) / np.median(times["base " + args.base]))
             print(f"time ratio this/base: {ratio:.3f}")
         finally:
