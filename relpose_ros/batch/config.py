@@ -80,7 +80,8 @@ def params_from_dict(values: dict) -> SolveParams:
 
 
 def _check(p: SolveParams) -> None:
-    from relpose_ros.core import MAX_ABS_TOL, METHODS
+    from relpose_ros.certificate.bound import MAX_ABS_TOL
+    from relpose_ros.core import METHODS
 
     if p.method not in METHODS:
         raise ValueError(f"method {p.method!r} not one of {', '.join(METHODS)}")
