@@ -36,18 +36,21 @@ if task == "time":
     insts = [make_instance(seed=s, num_points=100) for s in range(a, b)]
     ts = []
     for inst in insts:
-        t0 = time.perf_counter(); solve_relative_pose(inst.f1, inst.f2, method="fast"); ts.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        solve_relative_pose(inst.f1, inst.f2, method="fast")
+        ts.append(time.perf_counter() - t0)
     out["times"] = ts
 elif task == "fractions":
     for name, kw in (("default", {}), ("hard", dict(sigma_px=2.0, num_points=8, fov_deg=60))):
         for m in ("fast", "auto"):
-            out[f"{name}_{m}"] = sum(solve_relative_pose(*(lambda i: (i.f1, i.f2))(make_instance(seed=s, **kw)),
-                                                         method=m).certified for s in range(a, b))
+            insts = [make_instance(seed=s, **kw) for s in range(a, b)]
+            out[f"{name}_{m}"] = sum(solve_relative_pose(i.f1, i.f2, method=m).certified for i in insts)
 elif task == "robust":
-    for name, kw, rob in (("n100", dict(num_points=100), None), ("out30", dict(num_points=200, outlier_ratio=0.3), "ransac"),
-                          ("n100_ransac", dict(num_points=100), "ransac")):
-        out[name] = sum(solve_relative_pose(*(lambda i: (i.f1, i.f2))(make_instance(seed=s, **kw)), method="auto",
-                                            robust=rob).certified for s in range(a, b))
+    settings = (("n100", dict(num_points=100), None), ("n100_ransac", dict(num_points=100), "ransac"),
+                ("out30", dict(num_points=200, outlier_ratio=0.3), "ransac"))
+    for name, kw, rob in settings:
+        insts = [make_instance(seed=s, **kw) for s in range(a, b)]
+        out[name] = sum(solve_relative_pose(i.f1, i.f2, method="auto", robust=rob).certified for i in insts)
 elif task == "soundness":
     compared = false = 0
     for s in range(a, b):

@@ -47,7 +47,7 @@ class Problem:
         """C_E (9x9), built once per problem (O(N))."""
         return essential_data_matrix(self.f1, self.f2, self.weights)
 
-    def subset(self, mask: np.ndarray, weights: np.ndarray | None = None) -> "Problem":
+    def subset(self, mask: np.ndarray, weights: np.ndarray | None = None) -> Problem:
         """The pairs selected by mask (with other weights if given); already validated."""
         w = self.weights[mask] if weights is None else np.asarray(weights, float)[mask]
         return Problem(self.f1[mask], self.f2[mask], w)

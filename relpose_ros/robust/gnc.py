@@ -58,11 +58,12 @@ def initial_mu(e: np.ndarray, c: float, quantile: float) -> float:
     return c * c / (2 * q2 - c * c) if q2 > c * c else 1.0
 
 
-def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOptions(),
+def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions | None = None,
             start: str = "consensus", mu0_quantile: float = 0.5):
     """GNC-TLS on the angular error; each inner solve uses the user's method with weights
     base_i w_tls,i / d_i (d_i from the previous estimate: IRLS); final solve on w > 0.5 and e <= c
     with the user's weights. start: "consensus" (default, see module doc) or "allpairs"."""
+    opt = opt or RobustOptions()
     if start not in ("consensus", "allpairs"):
         raise ValueError(f"unknown gnc start {start!r}; expected 'consensus' or 'allpairs'")
     t0 = time.perf_counter()

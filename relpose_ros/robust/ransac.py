@@ -95,8 +95,9 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
     return best[1], best[2], it
 
 
-def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = RobustOptions()):
+def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions | None = None):
     """LO-MSAC + rotation-only competitor + the user's solver on the consensus set."""
+    opt = opt or RobustOptions()
     t0 = time.perf_counter()
     rng = np.random.default_rng(opt.seed)
     n = problem.num_pairs

@@ -199,7 +199,8 @@ def test_lm_converges_to_a_stationary_point_of_the_essential_cost():
             assert abs(d) < 1e-9
         for b in np.linalg.svd(t[None, :])[2][1:]:  # tangent directions of S^2 at t
             tp, tm = t + h * b, t - h * b
-            d = (essential_cost(CE, R, tp / np.linalg.norm(tp)) - essential_cost(CE, R, tm / np.linalg.norm(tm))) / (2 * h)
+            fp, fm = essential_cost(CE, R, tp / np.linalg.norm(tp)), essential_cost(CE, R, tm / np.linalg.norm(tm))
+            d = (fp - fm) / (2 * h)
             assert abs(d) < 1e-9
 
 

@@ -33,7 +33,7 @@ class _Form:
     def __init__(self):
         self.M = np.zeros((N_E, N_E))
 
-    def add(self, i: int, j: int, coef: float) -> "_Form":
+    def add(self, i: int, j: int, coef: float) -> _Form:
         self.M[i, j] += 0.5 * coef
         self.M[j, i] += 0.5 * coef
         return self

@@ -38,8 +38,9 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
     certified one. The bound is valid whatever happens; certification is decided by the caller."""
     s = linalg.trace_scale(CE)
     CEs = CE * s
-    best = None
-    for k, (R0, t0) in enumerate(starts or default_starts(CE)):
+    best, tried = None, 0
+    for R0, t0 in starts or default_starts(CE):
+        tried += 1
         R, t, iters = refine_lm_essential(CEs, R0, t0)
         f_s = essential_cost(CEs, R, t)
         fc = certify_local(CEs, R, t, target=-STRICT_MARGIN)
@@ -51,5 +52,5 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
     _, R, t, f_s, fc, iters = best
     cert = Certificate(Formulation.ESSENTIAL16, fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights,
                        null_dim=fc.null_dim)
-    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations, "local_starts": k + 1}
+    info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations, "local_starts": tried}
     return Certified(R, t, f_s / s, fc.lower_bound / s, cert, info)
