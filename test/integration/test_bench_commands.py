@@ -20,8 +20,8 @@ def test_help_lists_every_subcommand_with_one_line():
     out = bench("--help")
     assert out.returncode == 0
     listed = dict(re.findall(r"^  (\S+) +(\S.*)$", out.stdout, flags=re.M))
-    assert set(listed) == set(commands.SUBCOMMANDS) == {"sweep", "fast", "robust", "node", "sdp", "table",
-                                                          "tum-raw", "pure-rotation"}
+    assert set(listed) == set(commands.SUBCOMMANDS)
+    assert {"sweep", "fast", "robust", "node", "sdp", "table", "tum-raw", "pure-rotation", "reliability"} <= set(listed)
     for name in ("fast", "table", "pure-rotation"):  # each subcommand's own parser names itself
         sub = bench(name, "--help")
         assert sub.returncode == 0 and sub.stdout.startswith(f"usage: relpose_bench {name} ")
