@@ -4,7 +4,8 @@ A sequence folder as the benchmark ships it: `rgb.txt` (`stamp filename`), `grou
 (`stamp tx ty tz qx qy qz qw`, camera-to-world of the colour camera's optical centre) and `rgb/*.png`.
 Relative ground truth of pair (i, j): T_12 = inv(T_w1) @ T_w2 (camera j in camera i, GUIDE §1),
 with the metric translation (its direction is the solver's t).
-Feature matching and bearings live in relpose_ros.data.features.
+Matching is the camera front-end's (relpose_ros.frontend.pipeline.match_pairs); this module only
+reads the sequence.
 """
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+
+from relpose_ros.data.ground_truth import interpolate_poses, near_ground_truth, relative_pose
 
 MAX_GT_GAP_S = 0.05  # an image stamp farther than this from any ground-truth row is rejected
 
@@ -37,6 +39,12 @@ class Camera:
     def K(self) -> np.ndarray:
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 
+    def model(self):
+        """The front-end's CameraModel (plumb_bob; image size not checked)."""
+        from relpose_ros.frontend.camera import CameraModel
+
+        return CameraModel(self.K, self.dist, "plumb_bob")
+
 
 CAMERAS = {
     "freiburg1": Camera("freiburg1", 517.306408, 516.469215, 318.643040, 255.313989,
@@ -58,7 +66,7 @@ class TumSequence:
 
     def relative_pose(self, i: int, j: int) -> np.ndarray:
         """T_ij = inv(T_wi) @ T_wj: camera j in camera i (4x4, metric)."""
-        return np.linalg.inv(self.T_wc[i]) @ self.T_wc[j]
+        return relative_pose(self.T_wc[i], self.T_wc[j])
 
 
 def camera_for(folder, name: str | None = None, intrinsics=None, distortion=None) -> Camera:
@@ -95,7 +103,7 @@ def load_sequence(folder, max_gap_s: float = MAX_GT_GAP_S) -> TumSequence:
     stamps = np.array([float(r[0]) for r in rgb])
     images = tuple(folder / r[1] for r in rgb)
     gt_arr = np.array(gt, dtype=float)
-    keep = _near_ground_truth(stamps, gt_arr[:, 0], max_gap_s)
+    keep = near_ground_truth(stamps, gt_arr[:, 0], max_gap_s)
     if keep.sum() < 2:
         raise TumError(f"{folder}: fewer than 2 frames have ground truth within {max_gap_s} s")
     stamps, images = stamps[keep], tuple(p for p, k in zip(images, keep) if k)
@@ -124,26 +132,6 @@ def _read_table(path: Path, ncols: int) -> list[list[str]]:
     return rows
 
 
-def _near_ground_truth(stamps, gt_stamps, max_gap_s):
-    """Stamps inside the ground-truth span and within max_gap_s of a ground-truth row."""
-    order = np.sort(gt_stamps)
-    idx = np.clip(np.searchsorted(order, stamps), 1, len(order) - 1)
-    gap = np.minimum(np.abs(stamps - order[idx - 1]), np.abs(order[idx] - stamps))
-    return (stamps >= order[0]) & (stamps <= order[-1]) & (gap <= max_gap_s)
-
-
-def interpolate_poses(gt: np.ndarray, stamps: np.ndarray) -> np.ndarray:
-    """Camera-to-world 4x4 at stamps from rows (t, tx, ty, tz, qx, qy, qz, qw): SLERP + linear."""
-    gt = gt[np.argsort(gt[:, 0])]
-    _, uniq = np.unique(gt[:, 0], return_index=True)
-    gt = gt[uniq]
-    rot = Slerp(gt[:, 0], Rotation.from_quat(gt[:, 4:8]))(stamps)
-    T = np.tile(np.eye(4), (len(stamps), 1, 1))
-    T[:, :3, :3] = rot.as_matrix()
-    T[:, :3, 3] = np.stack([np.interp(stamps, gt[:, 0], gt[:, c]) for c in (1, 2, 3)], axis=1)
-    return T
-
-
 def frame_pairs(num_frames: int, step: int = 5, stride: int = 1, max_pairs: int | None = None):
     """Pairs (i, i + step) for i = 0, stride, 2 stride ... (at most max_pairs)."""
     if step < 1 or stride < 1:
@@ -164,37 +152,35 @@ def match_pairs(seq: TumSequence, camera: Camera, pairs, detector: str = "sift",
     """MatchFrame per pair (i, j): bearings of matched keypoints, ground truth T_ij, stamp of j.
 
     gt_filter_deg: drop matches whose epipolar_error_deg w.r.t. ground truth exceeds it.
-    weights: "none" (MatchFrame.weights None) or "scale" (features.scale_weights of the two
-    keypoint sizes: inverse variances of the keypoint positions).
+    weights: "none" (MatchFrame.weights None) or "scale" (matching.scale_weights of the two
+    keypoint sizes over the kept matches: inverse variances of the keypoint positions).
     """
-    from relpose_ros.data import features as ft
-    from relpose_ros.data.frames import MatchFrame
-    from relpose_ros.progress import progress
+    from relpose_ros.data.features import gt_filtered
+    from relpose_ros.frontend.matching import FeatureError
+    from relpose_ros.frontend.pipeline import FrontendConfig
 
-    if weights not in ft.WEIGHTINGS:
-        raise TumError(f"unknown weighting {weights!r}; expected one of {', '.join(ft.WEIGHTINGS)}")
-    det = ft.make_detector(detector, max_features)
-    cache: dict = {}
+    try:
+        config = FrontendConfig(detector, max_features, ratio, weights=weights)
+    except FeatureError as exc:
+        raise TumError(str(exc)) from None
     out = []
-    for i, j in progress(pairs, label="matching", enabled=show_progress):
-        a, b = (_features(seq, k, det, camera, cache) for k in (i, j))
-        idx = ft.unique_locations(a[0], b[0], ft.match(a[0], b[0], ratio))
-        f1, f2 = a[1][idx[:, 0]], b[1][idx[:, 1]]
+    for (i, j), m in zip(pairs, camera_matches(seq, camera, pairs, config, show_progress)):
         T = seq.relative_pose(i, j)
-        keep = np.ones(len(f1), bool)
-        if gt_filter_deg is not None and len(f1):
-            keep = ft.epipolar_error_deg(f1, f2, T[:3, :3], T[:3, 3]) <= gt_filter_deg
-        f1, f2, idx = f1[keep], f2[keep], idx[keep]
-        w = ft.scale_weights(a[0].sizes[idx[:, 0]], b[0].sizes[idx[:, 1]]) if weights == "scale" else None
-        out.append(MatchFrame(stamp_ns(seq.stamps[j]), frame_id, f1, f2, w, T[:3, :3], T[:3, 3]))
+        if gt_filter_deg is not None:
+            m = gt_filtered(m, T, gt_filter_deg)
+        out.append(m.to_match_frame(frame_id, T[:3, :3], T[:3, 3]))
     return out
 
 
-def _features(seq, k, det, camera, cache):
-    """(Features, bearings) of frame k, detected once per frame."""
-    from relpose_ros.data import features as ft
+def camera_matches(seq: TumSequence, camera: Camera, pairs, config, show_progress: bool = False):
+    """frontend CameraMatches of each pair, stamps from the sequence (stamp_ns)."""
+    from relpose_ros.data.features import load_gray
+    from relpose_ros.frontend.pipeline import ImageFrame, match_pairs as match_frames
 
-    if k not in cache:
-        feats = ft.detect(ft.load_gray(seq.images[k]), det)
-        cache[k] = (feats, ft.bearings(feats.points, camera.K, camera.dist))
-    return cache[k]
+    model = camera.model()
+
+    def frame_at(k):
+        return ImageFrame(stamp_ns(seq.stamps[k]), load_gray(seq.images[k]), model)
+
+    return match_frames(frame_at, pairs, config, show_progress)
+

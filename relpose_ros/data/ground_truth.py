@@ -1,0 +1,38 @@
+"""Ground-truth poses at image stamps (no ROS): interpolation of a pose table, relative poses.
+
+Rows (t, tx, ty, tz, qx, qy, qz, qw): pose of the tracked body in the world at time t (seconds).
+interpolate_poses() gives 4x4 body-to-world at given stamps (SLERP + linear), near_ground_truth()
+the stamps it is meaningful for, relative_pose() T_ij = inv(T_wi) @ T_wj (camera j in camera i).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+
+def near_ground_truth(stamps, gt_stamps, max_gap_s: float) -> np.ndarray:
+    """Mask of stamps inside the ground-truth span and within max_gap_s of a ground-truth row."""
+    stamps = np.asarray(stamps, float)
+    order = np.sort(np.asarray(gt_stamps, float))
+    if len(order) < 2:
+        return np.zeros(len(stamps), bool)
+    idx = np.clip(np.searchsorted(order, stamps), 1, len(order) - 1)
+    gap = np.minimum(np.abs(stamps - order[idx - 1]), np.abs(order[idx] - stamps))
+    return (stamps >= order[0]) & (stamps <= order[-1]) & (gap <= max_gap_s)
+
+
+def interpolate_poses(gt: np.ndarray, stamps: np.ndarray) -> np.ndarray:
+    """Body-to-world 4x4 at stamps from rows (t, tx, ty, tz, qx, qy, qz, qw): SLERP + linear."""
+    gt = gt[np.argsort(gt[:, 0])]
+    _, uniq = np.unique(gt[:, 0], return_index=True)
+    gt = gt[uniq]
+    rot = Slerp(gt[:, 0], Rotation.from_quat(gt[:, 4:8]))(stamps)
+    T = np.tile(np.eye(4), (len(stamps), 1, 1))
+    T[:, :3, :3] = rot.as_matrix()
+    T[:, :3, 3] = np.stack([np.interp(stamps, gt[:, 0], gt[:, c]) for c in (1, 2, 3)], axis=1)
+    return T
+
+
+def relative_pose(T_wi: np.ndarray, T_wj: np.ndarray) -> np.ndarray:
+    """T_ij = inv(T_wi) @ T_wj: frame j in frame i (4x4, metric)."""
+    return np.linalg.inv(T_wi) @ T_wj
