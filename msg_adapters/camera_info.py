@@ -57,8 +57,11 @@ def intrinsics_from_parts(width, height, distortion_model: str, d, k) -> Intrins
 
 
 def intrinsics_from_msg(msg) -> Intrinsics:
-    """A sensor_msgs/CameraInfo (rclpy or rosbags) -> Intrinsics, see intrinsics_from_parts."""
-    return intrinsics_from_parts(msg.width, msg.height, msg.distortion_model, msg.d, msg.k)
+    """A sensor_msgs/CameraInfo (rclpy, rosbags; ROS 1's upper-case D, K too) -> Intrinsics, see
+    intrinsics_from_parts."""
+    d = msg.d if hasattr(msg, "d") else msg.D
+    k = msg.k if hasattr(msg, "k") else msg.K
+    return intrinsics_from_parts(msg.width, msg.height, msg.distortion_model, d, k)
 
 
 def camera_info_parts(K, D, model: str, width: int, height: int) -> dict:
