@@ -25,6 +25,8 @@ setup(
             "relpose_demo = relpose_ros.cli.demo:main",
             "relpose_bench = relpose_ros.bench.cli:main",
             "relpose_node = relpose_ros.ros.node:main",
+            "relpose_frontend = relpose_ros.ros.frontend_node:main",
+            "relpose_record_bag = relpose_ros.cli.record_bag:main",
             "relpose_record_tum = relpose_ros.cli.record_tum:main",
             "relpose_synth_bag = relpose_ros.cli.synth_bag:main",
             "relpose_replay = relpose_ros.cli.replay:main",

@@ -1,7 +1,8 @@
 """PointCloud2 byte layout of the `matches` topic, as pure numpy (no message classes).
 
 One point per correspondence, fields b1x b1y b1z (bearing in camera 1) b2x b2y b2z (camera 2),
-FLOAT64 or FLOAT32, optional `weight`. Works for rclpy and rosbags messages alike: callers pass
+FLOAT64 or FLOAT32, optional `weight`, optional `focal_px` (the same value at every point: pixels
+per unit normalized coordinate of the camera that made the matches, for pixel thresholds). Works for rclpy and rosbags messages alike: callers pass
 the message's fields as (name, offset, datatype, count) tuples.
 """
 from __future__ import annotations
@@ -14,17 +15,22 @@ _NUMPY = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT3
           FLOAT32: "f4", FLOAT64: "f8"}
 BEARING_FIELDS = ("b1x", "b1y", "b1z", "b2x", "b2y", "b2z")
 WEIGHT_FIELD = "weight"
+FOCAL_FIELD = "focal_px"
 
 
-def pack_matches(f1, f2, weights=None, datatype: int = FLOAT64) -> dict:
-    """Arrays -> dict(fields, point_step, row_step, width, height, is_bigendian, data: bytes)."""
+def pack_matches(f1, f2, weights=None, datatype: int = FLOAT64, focal_px: float | None = None) -> dict:
+    """Arrays -> dict(fields, point_step, row_step, width, height, is_bigendian, data: bytes).
+
+    Fields: BEARING_FIELDS, then WEIGHT_FIELD if weights, then FOCAL_FIELD if focal_px.
+    """
     f1 = np.asarray(f1, dtype=float).reshape(-1, 3)
     f2 = np.asarray(f2, dtype=float).reshape(-1, 3)
     if f1.shape != f2.shape:
         raise ValueError(f"f1 and f2 shapes differ: {f1.shape} vs {f2.shape}")
     if datatype not in (FLOAT32, FLOAT64):
         raise ValueError("datatype must be FLOAT32 or FLOAT64")
-    names = list(BEARING_FIELDS) + ([WEIGHT_FIELD] if weights is not None else [])
+    names = (list(BEARING_FIELDS) + ([WEIGHT_FIELD] if weights is not None else [])
+             + ([FOCAL_FIELD] if focal_px is not None else []))
     size = 4 if datatype == FLOAT32 else 8
     dt = np.dtype({"names": names, "formats": ["<" + _NUMPY[datatype]] * len(names),
                    "offsets": [i * size for i in range(len(names))], "itemsize": size * len(names)})
@@ -33,6 +39,8 @@ def pack_matches(f1, f2, weights=None, datatype: int = FLOAT64) -> dict:
         arr[name] = (f1 if i < 3 else f2)[:, i % 3]
     if weights is not None:
         arr[WEIGHT_FIELD] = np.asarray(weights, dtype=float).reshape(-1)
+    if focal_px is not None:
+        arr[FOCAL_FIELD] = float(focal_px)
     return {"fields": [(n, i * size, datatype, 1) for i, n in enumerate(names)],
             "point_step": dt.itemsize, "row_step": dt.itemsize * f1.shape[0], "width": f1.shape[0],
             "height": 1, "is_bigendian": False, "data": arr.tobytes()}
@@ -76,3 +84,17 @@ def unpack_matches(fields, point_step: int, row_step: int, width: int, height: i
     f2 = np.stack([arr[n].astype(float) for n in BEARING_FIELDS[3:]], axis=1)
     w = arr[WEIGHT_FIELD].astype(float) if WEIGHT_FIELD in fmap else None
     return f1, f2, w
+
+
+def unpack_focal_px(fields, point_step: int, width: int, data, is_bigendian: bool = False) -> float | None:
+    """The FOCAL_FIELD value of the first point, None without that field or points; ValueError if malformed."""
+    fmap = {name: (off, dtype) for name, off, dtype, _ in fields}
+    if FOCAL_FIELD not in fmap or width < 1:
+        return None
+    off, dtype = fmap[FOCAL_FIELD]
+    if dtype not in (FLOAT32, FLOAT64):
+        raise ValueError(f"field {FOCAL_FIELD} has datatype {dtype}, expected FLOAT32 or FLOAT64")
+    dt = np.dtype(_NUMPY[dtype]).newbyteorder(">" if is_bigendian else "<")
+    if off < 0 or off + dt.itemsize > min(point_step, len(bytes(data))):
+        raise ValueError(f"field {FOCAL_FIELD} at offset {off} does not fit the data")
+    return float(np.frombuffer(bytes(data), dtype=dt, count=1, offset=off)[0])

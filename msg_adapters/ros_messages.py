@@ -1,6 +1,6 @@
 """rclpy message <-> numpy / RelPoseResult conversions (pure functions, no node).
 
-- cloud_from_matches / matches_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
+- cloud_from_matches / matches_from_cloud / focal_px_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
   msg_adapters.pointcloud (point_step, offsets, datatypes, endianness and row_step honoured).
 - pose_from_result: RelPoseResult -> PoseWithCovarianceStamped (covariance: relpose_ros.local.covariance).
 - diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus.
@@ -19,7 +19,8 @@ from std_msgs.msg import Header
 
 from relpose_ros.local.covariance import relative_pose_covariance, rotation_only_covariance
 
-from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_matches
+from .pointcloud import (BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_focal_px,
+                         unpack_matches)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
 DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
@@ -30,9 +31,10 @@ _LEVELS = {"certified": OK, "uncertified": WARN, "pure_rotation": WARN, "ambiguo
 
 # ------------------------------------------------------------------------------------ PointCloud2
 def cloud_from_matches(f1, f2, weights=None, *, stamp: Time | None = None, frame_id: str = "",
-                       datatype: int = FLOAT64) -> PointCloud2:
-    """Bearing pairs (N, 3) x 2 (+ optional weights) -> `matches` PointCloud2 (height 1, width N)."""
-    p = pack_matches(f1, f2, weights, datatype)
+                       datatype: int = FLOAT64, focal_px: float | None = None) -> PointCloud2:
+    """Bearing pairs (N, 3) x 2 (+ optional weights, focal_px field) -> `matches` PointCloud2
+    (height 1, width N)."""
+    p = pack_matches(f1, f2, weights, datatype, focal_px)
     msg = PointCloud2()
     msg.header = Header(stamp=stamp or Time(), frame_id=frame_id)
     msg.height, msg.width = p["height"], p["width"]
@@ -58,6 +60,12 @@ def matches_from_cloud(msg: PointCloud2):
                          f"{msg.row_step * msg.height}")
     return unpack_matches(fields, msg.point_step, msg.row_step, msg.width, msg.height, msg.data,
                           msg.is_bigendian)
+
+
+def focal_px_from_cloud(msg: PointCloud2) -> float | None:
+    """The optional `focal_px` field of a `matches` cloud (None when absent)."""
+    return unpack_focal_px([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step,
+                           msg.width, msg.data, msg.is_bigendian)
 
 
 # ------------------------------------------------------------------------------------------ pose

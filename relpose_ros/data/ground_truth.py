@@ -3,6 +3,8 @@
 Rows (t, tx, ty, tz, qx, qy, qz, qw): pose of the tracked body in the world at time t (seconds).
 interpolate_poses() gives 4x4 body-to-world at given stamps (SLERP + linear), near_ground_truth()
 the stamps it is meaningful for, relative_pose() T_ij = inv(T_wi) @ T_wj (camera j in camera i).
+PoseTrack does both on integer nanosecond stamps, in seconds from its first pose (absolute epoch
+seconds as floats resolve only ~0.2 us), so every reader of the same poses gets the same numbers.
 """
 from __future__ import annotations
 
@@ -36,3 +38,24 @@ def interpolate_poses(gt: np.ndarray, stamps: np.ndarray) -> np.ndarray:
 def relative_pose(T_wi: np.ndarray, T_wj: np.ndarray) -> np.ndarray:
     """T_ij = inv(T_wi) @ T_wj: frame j in frame i (4x4, metric)."""
     return np.linalg.inv(T_wi) @ T_wj
+
+
+class PoseTrack:
+    """Poses (M, 7) = tx ty tz qx qy qz qw at integer stamps_ns (M,): interpolation and coverage."""
+
+    def __init__(self, stamps_ns, poses, max_gap_s: float):
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        self.t0 = int(stamps_ns.min())
+        self.rows = np.column_stack([self._sec(stamps_ns), np.asarray(poses, float)])
+        self.max_gap = float(max_gap_s)
+
+    def _sec(self, stamps_ns) -> np.ndarray:
+        return (np.asarray(stamps_ns, dtype=np.int64) - self.t0) / 1e9
+
+    def covers(self, stamps_ns) -> np.ndarray:
+        """Mask of stamps within max_gap_s of a pose, inside the track's span."""
+        return near_ground_truth(self._sec(np.atleast_1d(stamps_ns)), self.rows[:, 0], self.max_gap)
+
+    def at(self, stamps_ns) -> np.ndarray:
+        """(K, 4, 4) body-to-world at the stamps."""
+        return interpolate_poses(self.rows, self._sec(np.atleast_1d(stamps_ns)))

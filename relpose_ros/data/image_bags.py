@@ -156,6 +156,11 @@ class ImageBag:
             raise BagError(f"{self.path}: {topic} has type {topics[topic]}, expected {' or '.join(types)}")
         return topics[topic]
 
+    @property
+    def num_images(self) -> int:
+        """Messages on the image topic."""
+        return sum(c.msgcount for c in self._reader.connections if c.topic == self.image_topic)
+
     def _messages(self, topic: str):
         conns = [c for c in self._reader.connections if c.topic == topic]
         for conn, _, raw in self._reader.messages(connections=conns):

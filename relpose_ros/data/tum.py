@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from relpose_ros.data.ground_truth import interpolate_poses, near_ground_truth, relative_pose
+from relpose_ros.data.ground_truth import PoseTrack, interpolate_poses, relative_pose  # noqa: F401
 
 MAX_GT_GAP_S = 0.05  # an image stamp farther than this from any ground-truth row is rejected
 
@@ -103,11 +103,13 @@ def load_sequence(folder, max_gap_s: float = MAX_GT_GAP_S) -> TumSequence:
     stamps = np.array([float(r[0]) for r in rgb])
     images = tuple(folder / r[1] for r in rgb)
     gt_arr = np.array(gt, dtype=float)
-    keep = near_ground_truth(stamps, gt_arr[:, 0], max_gap_s)
+    track = PoseTrack([stamp_ns(t) for t in gt_arr[:, 0]], gt_arr[:, 1:8], max_gap_s)
+    stamps_ns = np.array([stamp_ns(t) for t in stamps], dtype=np.int64)
+    keep = track.covers(stamps_ns)
     if keep.sum() < 2:
         raise TumError(f"{folder}: fewer than 2 frames have ground truth within {max_gap_s} s")
     stamps, images = stamps[keep], tuple(p for p, k in zip(images, keep) if k)
-    return TumSequence(folder, stamps, images, interpolate_poses(gt_arr, stamps))
+    return TumSequence(folder, stamps, images, track.at(stamps_ns[keep]))
 
 
 def _read_table(path: Path, ncols: int) -> list[list[str]]:
