@@ -160,9 +160,10 @@ def record(a) -> tuple[list, dict]:
 def _main(argv) -> int:
     a = parser().parse_args(argv)
     out = Path(a.out_bag)
-    _check_output(out, a.force)
     if a.gt_filter is not None and (a.gt_filter <= 0 or not a.gt_topic):
         raise CliError("--gt-filter needs --gt-topic and a value > 0 (degrees)")
+    _config(a)  # option errors before anything is touched
+    _check_output(out, a.force)
     frames, counts = record(a)
     if not frames:
         raise CliError(f"no pairs from {counts['images']} paired images ({counts['unpaired']} without "

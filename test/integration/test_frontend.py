@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -234,17 +235,22 @@ def test_bad_input_error_diagnostic_nothing_published(graph_factory, small, case
 
 
 # --------------------------------------------------------------------------------- console script
-def test_console_script_starts_and_stops_cleanly(small):
+def test_console_script_starts_and_stops_cleanly():
     env = {**os.environ, "ROS_DOMAIN_ID": "87", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     p = subprocess.Popen([str(FRONTEND_EXE), "--ros-args", "-p", "detector:=orb"], env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stdout), daemon=True)
+    reader.start()
     try:
-        time.sleep(3.0)
-        assert p.poll() is None, p.stdout.read()
+        end = time.monotonic() + 90
+        while not any("ready: detector=orb" in ln for ln in lines) and time.monotonic() < end and p.poll() is None:
+            time.sleep(0.1)
+        assert p.poll() is None and any("ready: detector=orb" in ln for ln in lines), "".join(lines)
         p.send_signal(signal.SIGINT)
         assert p.wait(timeout=30) == 0
-        text = p.stdout.read()
-        assert "ready: detector=orb" in text and "Traceback" not in text
+        reader.join(10)
+        assert "Traceback" not in "".join(lines)
     finally:
         if p.poll() is None:
             p.kill()
