@@ -2,8 +2,9 @@
 
 One point per correspondence, fields b1x b1y b1z (bearing in camera 1) b2x b2y b2z (camera 2),
 FLOAT64 or FLOAT32, optional `weight`, optional `focal_px` (the same value at every point: pixels
-per unit normalized coordinate of the camera that made the matches, for pixel thresholds). Works for rclpy and rosbags messages alike: callers pass
-the message's fields as (name, offset, datatype, count) tuples.
+per unit normalized coordinate of the camera that made the matches, for pixel thresholds). Works
+for rclpy and rosbags messages alike: callers pass the message's fields as (name, offset, datatype,
+count) tuples.
 """
 from __future__ import annotations
 

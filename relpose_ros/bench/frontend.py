@@ -1,12 +1,20 @@
-"""Front-end throughput: frames/s of decode (sensor_msgs/Image fields -> gray) + FrontEnd.push
-(detect, undistort, match against the previous frame) at the images' own size.
+"""relpose_bench frontend: camera front-end throughput at 640x480 (frames/s, SIFT and ORB side by side)
+and, with --accuracy, rotation error against the exact ground truth of rendered images.
 
-Detectors are interleaved frame by frame so that both see the same machine load; figures are
-medians over frames of per-frame wall time.
+    flock /tmp/bench.lock .venv/bin/relpose_bench frontend [--frames 20] [--rounds 2] [--tum SEQ]
+    .venv/bin/relpose_bench frontend --accuracy
+
+Per frame: decode the sensor_msgs/Image fields (rgb8), gray, FrontEnd.push (detect 2000 features,
+undistort, match against the previous frame). Detectors are interleaved frame by frame so that both
+see the same machine load; figures are medians over frames of per-frame wall time. Input: the
+rendered synthetic sequence (relpose_ros.data.render) and, with --tum, a TUM sequence's images.
 """
 from __future__ import annotations
 
+import argparse
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -75,3 +83,37 @@ def rendered_accuracy(detector: str, model: str, num_frames: int = 21, robust: s
         n.append(len(m))
     return {"median_deg": float(np.median(errs)), "max_deg": float(np.max(errs)),
             "certified": certified, "pairs": len(errs), "matches_median": float(np.median(n))}
+
+
+def main(argv=None) -> int:
+    import cv2
+
+    from relpose_ros.data import render, tum
+
+    p = argparse.ArgumentParser(prog="relpose_bench frontend", description=__doc__.split("\n")[0])
+    p.add_argument("--frames", type=int, default=20)
+    p.add_argument("--rounds", type=int, default=2, help="passes over the frames (each pass's first frame excluded)")
+    p.add_argument("--tum", type=Path, default=None, help="also time a TUM sequence folder's images")
+    p.add_argument("--accuracy", action="store_true",
+                   help="rotation error vs exact ground truth on the rendered sequence, per detector and camera model")
+    a = p.parse_args(argv)
+    print(f"cv2 {cv2.__version__}, cv2 threads {cv2.getNumThreads()}, cpus {os.cpu_count()}, "
+          f"load average {os.getloadavg()[0]:.1f}")
+    cam = render.default_camera()
+    images = [render.encode_gray(f.image, "rgb8") for f in render.render_sequence(a.frames, cam)]
+    print(format_table(time_frontends(images, cam, rounds=a.rounds), "synthetic 640x480 (rgb8, plumb_bob)"))
+    if a.tum is not None:
+        seq = tum.load_sequence(a.tum)
+        imgs = [cv2.cvtColor(cv2.imread(str(f)), cv2.COLOR_BGR2RGB) for f in seq.images[:a.frames]]
+        print(format_table(time_frontends(imgs, tum.camera_for(a.tum).model(), rounds=a.rounds),
+                           f"TUM {seq.folder.name} 640x480 (rgb8)"))
+    if a.accuracy:
+        print("rendered sequence, 20 consecutive pairs, solve_relative_pose(robust='ransac', weights=scale)")
+        print("| detector | camera model | median / max rotation error (deg) | certified | matches (median) |")
+        print("|---|---|---|---|---|")
+        for det in ("sift", "orb"):
+            for model in ("plumb_bob", "rational_polynomial", "equidistant"):
+                r = rendered_accuracy(det, model)
+                print(f"| {det} | {model} | {r['median_deg']:.4f} / {r['max_deg']:.4f} | "
+                      f"{r['certified']}/{r['pairs']} | {r['matches_median']:.0f} |")
+    return 0

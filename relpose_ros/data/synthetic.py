@@ -4,7 +4,7 @@ Camera 1 sits at the origin with identity orientation. Points are drawn inside c
 view at depths in [min_depth, max_depth] (>= 1 m); camera 2 gets a random position with |c| <= max_t
 and an orientation looking at the point cloud (random roll and jitter), and only points inside both
 fields of view are kept. Bearings get tangent-plane pixel noise for a focal length of 800 px
-(as in Kneip and Lynen). Optional outliers replace a fraction of camera-2 bearings by random ones.
+(as in Kneip and Lynen; focal_px changes it). Optional outliers replace a fraction of camera-2 bearings by random ones.
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def _in_fov(p: np.ndarray, half_angle: float) -> np.ndarray:
     return (p[:, 2] > 0) & (np.arccos(np.clip(p[:, 2] / np.linalg.norm(p, axis=1), -1, 1)) < half_angle)
 
 
-def _random_cone(rng, n, half_angle):
+def random_cone(rng, n, half_angle):
     """Unit directions uniformly inside a cone of half-angle around +z."""
     cos_min = np.cos(half_angle)
     z = rng.uniform(cos_min, 1.0, n)
@@ -73,11 +73,12 @@ def random_unit(rng, n: int) -> np.ndarray:
 def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fov_deg: float = 100.0,
                   max_t: float = 2.0, min_depth: float = 1.0, max_depth: float = 8.0,
                   outlier_ratio: float = 0.0, translation: float | None = None,
-                  planar: bool = False) -> SyntheticInstance:
+                  planar: bool = False, focal_px: float = FOCAL_PX) -> SyntheticInstance:
     """One seeded instance of the seed's §6.1 experiment (defaults: the seed's reference setting).
 
     translation: fixes |c| (metres) instead of drawing it uniformly in [0, max_t].
     planar: put all points on one plane (a degenerate configuration for tests).
+    focal_px: focal length that converts sigma_px to an angle (noise sigma_px / focal_px rad).
     """
     rng = np.random.default_rng(seed)
     half = np.radians(fov_deg) / 2.0
@@ -87,7 +88,7 @@ def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fo
         Rc = _look_at(centre - c + rng.normal(scale=0.3, size=3), rng)
         pts = []
         while sum(len(p) for p in pts) < num_points:
-            d = _random_cone(rng, 4 * num_points + 20, half)
+            d = random_cone(rng, 4 * num_points + 20, half)
             depth = rng.uniform(min_depth, max_depth, (d.shape[0], 1))
             p = d * depth
             if planar:
@@ -102,13 +103,13 @@ def make_instance(seed: int = 0, num_points: int = 10, sigma_px: float = 0.5, fo
     else:  # pragma: no cover - only for absurd settings
         raise ValueError("could not place points in both fields of view")
     P2 = (P - c) @ Rc
-    f1 = add_pixel_noise(P / np.linalg.norm(P, axis=1, keepdims=True), sigma_px, rng)
-    f2 = add_pixel_noise(P2 / np.linalg.norm(P2, axis=1, keepdims=True), sigma_px, rng)
+    f1 = add_pixel_noise(P / np.linalg.norm(P, axis=1, keepdims=True), sigma_px, rng, focal_px)
+    f2 = add_pixel_noise(P2 / np.linalg.norm(P2, axis=1, keepdims=True), sigma_px, rng, focal_px)
     out = np.zeros(num_points, dtype=bool)
     n_out = int(round(outlier_ratio * num_points))
     if n_out:
         idx = rng.choice(num_points, n_out, replace=False)
-        f2[idx] = _random_cone(rng, n_out, half)
+        f2[idx] = random_cone(rng, n_out, half)
         out[idx] = True
     nc = float(np.linalg.norm(c))
     t = c / nc if nc > 0 else np.zeros(3)

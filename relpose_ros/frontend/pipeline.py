@@ -8,7 +8,8 @@ match_pairs(): given (i, j) index pairs of a random-access sequence (TUM recorde
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Callable, NamedTuple
+from typing import NamedTuple
+from collections.abc import Callable
 
 import numpy as np
 
@@ -85,7 +86,7 @@ class CameraMatches:
         """Per-match weights of `weighting` over these matches (None for "none")."""
         return mt.scale_weights(self.sizes1, self.sizes2) if self.weighting == "scale" else None
 
-    def select(self, mask) -> "CameraMatches":
+    def select(self, mask) -> CameraMatches:
         """The subset mask (weights are recomputed over it)."""
         m = np.asarray(mask)
         return replace(self, f1=self.f1[m], f2=self.f2[m], points1=self.points1[m],

@@ -1,6 +1,6 @@
 """ROS 2 node `relpose` (console script relpose_node): matched bearings in, certified pose out.
 
-sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight], GUIDE §2)
+sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight])
 pub  relative_pose    geometry_msgs/PoseWithCovarianceStamped (camera 2 in camera 1, |t| = 1)
 pub  /diagnostics     diagnostic_msgs/DiagnosticArray, status "<node name>: certificate"
 
@@ -31,6 +31,8 @@ from msg_adapters.ros_messages import (ERROR, OK, WARN, diagnostic_array, diagno
                                        diagnostic_from_result, level_for_status, matches_from_cloud,
                                        pose_from_result)
 
+from relpose_ros import single_threaded_blas
+from relpose_ros.batch.config import subsample_indices
 from relpose_ros.core import METHODS, solve_relative_pose
 from relpose_ros.problem import validate_bearings
 from relpose_ros.ros.worker import BoundedWorker
@@ -111,13 +113,6 @@ class NodeStats:
 
 def _reliable(depth: int) -> QoSProfile:
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=depth)
-
-
-def subsample_indices(n: int, max_pairs: int) -> np.ndarray | None:
-    """Deterministic subsampling: max_pairs evenly spaced indices (first and last kept), None if n fits."""
-    if max_pairs <= 0 or n <= max_pairs:
-        return None
-    return np.unique(np.round(np.linspace(0, n - 1, max_pairs)).astype(int))
 
 
 class RelPoseNode(Node):
@@ -271,6 +266,7 @@ def main(args=None) -> int:
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     node, code = None, 0
     try:
+        single_threaded_blas()  # in-process solves (solver_process false)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = RelPoseNode()
         _spin_until_stopped(node, stop)

@@ -154,8 +154,7 @@ def test_camera_to_certified_poses(graph_factory, sequence):
     for k, f in enumerate(frames):
         g.image_pub.publish(_image_msg(f.image, f.stamp_ns, "rgb8" if k % 2 else "bgr8"))
         g.info_pub.publish(_info_msg(cam, f.stamp_ns))
-        end = time.monotonic() + period
-        g.spin_until(lambda: time.monotonic() >= end, timeout=period + 1)
+        g.spin_until(lambda: False, timeout=period)
     n = len(frames)
     relpose = g.nodes[1]
     assert g.spin_until(lambda: g.frontend.stats().images == n and g.frontend.stats().pending == 0

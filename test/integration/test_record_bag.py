@@ -174,7 +174,8 @@ def test_existing_output_refused_up_front_unless_force(synthetic, tmp_path, caps
 
 @pytest.mark.parametrize("args, reason", [
     (["--image-topic", "/nope"], "has no topic /nope"),
-    (["--camera-info-topic", "/camera/image_raw"], "has type sensor_msgs/msg/Image, expected sensor_msgs/msg/CameraInfo"),
+    (["--camera-info-topic", "/camera/image_raw"],
+     "has type sensor_msgs/msg/Image, expected sensor_msgs/msg/CameraInfo"),
     (["--gt-topic", "/camera/camera_info"], "has type sensor_msgs/msg/CameraInfo"),
     (["--gt-filter", "0.5"], "--gt-filter needs --gt-topic"),
 ])

@@ -1,0 +1,118 @@
+"""Pure rotation and ambiguity detection. Seeded; SDP only where certification matters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.certificate.shor40.lifting import data_matrix
+from relpose_ros.degeneracy.classify import classify
+from relpose_ros.degeneracy.pure_rotation import parallax_test
+from relpose_ros.geometry.so3 import exp_so3, kabsch, rotation_angle_deg
+from relpose_ros.local.eigensolver import eigensolver
+from relpose_ros.local.linear import eight_point
+from relpose_ros.problem import validate_bearings
+from relpose_ros.data.synthetic import make_instance
+
+PURE = dict(translation=0.0005, min_depth=3.5, max_depth=4.5)  # 0.5 mm at ~4 m
+
+
+def _local(inst):
+    p = validate_bearings(inst.f1, inst.f2)
+    C = data_matrix(p)
+    R, t = eigensolver(C, eight_point(p)[0])
+    return p, C, R, t
+
+
+def test_kabsch_is_the_global_minimizer():
+    rng = np.random.default_rng(0)
+    inst = make_instance(0, 50, **PURE)
+    w = rng.uniform(0.5, 2, 50)
+    R = kabsch(inst.f1, inst.f2, w)
+    f = lambda Q: float(w @ np.sum((inst.f1 - inst.f2 @ Q.T) ** 2, axis=1))  # noqa: E731
+    assert all(f(R) <= f(R @ exp_so3(rng.normal(scale=s, size=3))) for s in (1e-4, 1e-2, 1) for _ in range(20))
+    assert abs(np.linalg.det(R) - 1) < 1e-12
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_pure_rotation_flagged_not_certified(seed):
+    inst = make_instance(seed, 100, **PURE)
+    res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig")
+    assert res.status == "pure_rotation" and not res.certified
+    assert res.info["translation_observable"] is False
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+def test_pure_rotation_sdp_never_certified_with_translation():
+    inst = make_instance(3, 60, **PURE)
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert res.status == "pure_rotation" and not res.certified
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+def test_pure_rotation_with_outliers_via_ransac():
+    inst = make_instance(4, 200, outlier_ratio=0.3, **PURE)
+    res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig", robust="ransac")
+    assert res.status == "pure_rotation" and not res.certified
+    assert res.info["consensus_model"] == "rotation"
+    assert np.sum(res.inliers & inst.outliers) <= 1
+    assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_generic_motion_not_flagged(seed):
+    inst = make_instance(seed, 100)
+    res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig")
+    assert res.status == "uncertified"
+    assert res.info["parallax_F"] > 10 * res.info["parallax_F_threshold"]
+
+
+def test_generic_sdp_still_certified():
+    inst = make_instance(1, 10)
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert res.status == "certified" and res.certified
+
+
+def test_parallax_statistic_near_one_under_pure_rotation():
+    for s in range(3):
+        p, _, R, t = _local(make_instance(s, 200, **PURE))
+        assert 0.7 < parallax_test(p, R, t)["parallax_F"] < 1.3
+
+
+def test_planar_noise_free_is_ambiguous_not_certified():
+    inst = make_instance(3, 30, sigma_px=0.0, planar=True)  # its two plane solutions both fit exactly
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert res.status == "ambiguous" and not res.certified
+
+
+def test_five_pairs_ambiguous():
+    inst = make_instance(2, 5)
+    res = solve_relative_pose(inst.f1, inst.f2, method="sdp", min_pairs=5)
+    assert res.status == "ambiguous" and not res.certified
+
+
+def test_solution_rank_above_four_is_ambiguous():
+    p, C, R, t = _local(make_instance(1, 30))
+    assert classify(p, R, t, solution_rank=4).status is None
+    assert classify(p, R, t, solution_rank=6).status == "ambiguous"
+
+
+@pytest.mark.parametrize("robust", ["ransac", "gnc"])
+def test_pure_rotation_with_outliers_never_certified_fast(robust):
+    for seed in range(2):
+        inst = make_instance(seed, 200, outlier_ratio=0.2, **PURE)
+        res = solve_relative_pose(inst.f1, inst.f2, method="fast", robust=robust)
+        assert res.status == "pure_rotation" and not res.certified
+        assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+def test_small_n_pure_rotation_rarely_certified_with_a_translation():
+    """N = 10, |t| = 0.5 mm at ~4 m: at most 2 of 40 seeded pure rotations may come back certified
+    (meaningless t; 1 with the F cap of 10, 7 with the earlier cap of 5), while generic seed-default
+    motion is flagged at most twice in 40 (1 measured)."""
+    pure = dict(num_points=10, translation=0.0005, min_depth=3.5, max_depth=4.5)
+    certified = sum(solve_relative_pose(i.f1, i.f2, method="fast").certified
+                    for i in (make_instance(s, **pure) for s in range(40)))
+    flagged = sum(solve_relative_pose(i.f1, i.f2, method="fast").status == "pure_rotation"
+                  for i in (make_instance(s, num_points=10) for s in range(40)))
+    assert certified <= 2 and flagged <= 2
