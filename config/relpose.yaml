@@ -1,4 +1,4 @@
-# Defaults of the relpose node (relpose_ros/node.py PARAMETERS mirrors these; a test checks they agree).
+# Defaults of the relpose node (relpose_ros/ros/params.py PARAMETERS mirrors these; a test checks they agree).
 # Use: ros2 run relpose_ros relpose_node --ros-args --params-file <this file>
 /**:
   ros__parameters:
@@ -13,3 +13,6 @@
     max_pairs: 2000           # above it, evenly spaced pairs are kept (0 = no limit)
     publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)
     solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)
+    solve_timeout: 2.0        # per-solve deadline (s): the solver child is killed and replaced, ERROR solver_timeout
+    max_input_age: 1.0        # s since reception: older inputs dropped at dequeue, older results not published (counted); 0 = off
+    state_period: 1.0         # read-only; s between "<node>: state" diagnostics

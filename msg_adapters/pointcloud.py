@@ -45,6 +45,11 @@ def unpack_matches(fields, point_step: int, row_step: int, width: int, height: i
     fields: iterable of (name, offset, datatype, count). Honours point_step, row_step, offsets,
     datatypes and endianness; rows are read with row_step so padded rows work too.
     """
+    fields = list(fields)
+    names_all = [f[0] for f in fields]
+    dup = sorted({n for n in names_all if names_all.count(n) > 1})
+    if dup:
+        raise ValueError(f"duplicate field names {dup}")
     fmap = {name: (off, dtype, count) for name, off, dtype, count in fields}
     missing = [n for n in BEARING_FIELDS if n not in fmap]
     if missing:
@@ -71,8 +76,30 @@ def unpack_matches(fields, point_step: int, row_step: int, width: int, height: i
         offsets.append(off)
     dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
     rows = [np.frombuffer(buf, dtype=dt, count=width, offset=r * row_step) for r in range(height)]
-    arr = np.concatenate(rows) if rows else np.zeros(0, dtype=dt)
-    f1 = np.stack([arr[n].astype(float) for n in BEARING_FIELDS[:3]], axis=1)
-    f2 = np.stack([arr[n].astype(float) for n in BEARING_FIELDS[3:]], axis=1)
+    arr = np.concatenate(rows)
+    f1, f2 = _bearings(arr)
+    if not _plausible(f1, f2) and _plausible(*_bearings(arr.view(arr.dtype.newbyteorder()))):
+        said, real = ("big", "little") if is_bigendian else ("little", "big")
+        raise ValueError(f"is_bigendian={bool(is_bigendian)} but the bearings decode as {real}-endian "
+                         f"numbers: the data is not {said}-endian (wrong is_bigendian flag)")
     w = arr[WEIGHT_FIELD].astype(float) if WEIGHT_FIELD in fmap else None
     return f1, f2, w
+
+
+def _bearings(arr):
+    with np.errstate(all="ignore"):  # garbage bytes may not fit a float64 cast quietly
+        f1 = np.stack([arr[n].astype(float) for n in BEARING_FIELDS[:3]], axis=1)
+        f2 = np.stack([arr[n].astype(float) for n in BEARING_FIELDS[3:]], axis=1)
+    return f1, f2
+
+
+def _plausible(f1, f2) -> bool:
+    """Most rows finite with norms in [1e-6, 1e6]: what bearings of any sane scaling look like.
+
+    Bytes read with the wrong byte order give exponents from the mantissa bytes: NaN/inf, denormals
+    and norms spread over hundreds of decades."""
+    if len(f1) == 0:
+        return True
+    with np.errstate(all="ignore"):
+        n = np.concatenate([np.linalg.norm(f1, axis=1), np.linalg.norm(f2, axis=1)])
+    return np.mean((n >= 1e-6) & (n <= 1e6)) >= 0.9

@@ -2,8 +2,10 @@
 
 - cloud_from_matches / matches_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
   msg_adapters.pointcloud (point_step, offsets, datatypes, endianness and row_step honoured).
-- pose_from_result: RelPoseResult -> PoseWithCovarianceStamped (covariance: relpose_ros.local.covariance).
-- diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus.
+- pose_from_result: RelPoseResult + a 6x6 covariance (computed by the caller) -> PoseWithCovarianceStamped.
+- diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus;
+  state_diagnostic: any other named status (the node's periodic "<node name>: state").
+Knows message layouts only: no solver code is imported here; levels and covariances come from the caller.
 """
 from __future__ import annotations
 
@@ -17,15 +19,11 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from relpose_ros.local.covariance import relative_pose_covariance, rotation_only_covariance
-
 from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_matches
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
 DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
                    "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp")
-_LEVELS = {"certified": OK, "uncertified": WARN, "pure_rotation": WARN, "ambiguous": WARN,
-           "insufficient_data": ERROR, "invalid_input": ERROR, "solver_failure": ERROR}
 
 
 # ------------------------------------------------------------------------------------ PointCloud2
@@ -61,29 +59,19 @@ def matches_from_cloud(msg: PointCloud2):
 
 
 # ------------------------------------------------------------------------------------------ pose
-def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
-    """6x6 covariance for res from the bearings it was solved on (inlier subset if res.inliers)."""
-    f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
-    w = None if weights is None else np.asarray(weights, float)
-    if res.inliers is not None and len(res.inliers) == len(f1):
-        f1, f2 = f1[res.inliers], f2[res.inliers]
-        w = None if w is None else w[res.inliers]
-    if res.status == "pure_rotation" or res.t is None:
-        return rotation_only_covariance(f1, f2, res.R, w)
-    return relative_pose_covariance(f1, f2, res.R, res.t, w)
-
-
-def pose_from_result(res, f1, f2, weights=None, *, stamp: Time | None = None,
+def pose_from_result(res, covariance, *, stamp: Time | None = None,
                      frame_id: str = "") -> PoseWithCovarianceStamped:
     """RelPoseResult -> PoseWithCovarianceStamped: camera 2 in camera 1 (X1 = R X2 + s t), |t| = 1.
 
     position = t (unit; zero for a pure rotation without t), orientation = R as a quaternion.
-    Covariance: Gauss-Newton estimate for rotation (and translation direction), translation magnitude
-    unobservable (variance UNOBSERVABLE_VARIANCE along t); see relpose_ros.local.covariance.
-    Raises ValueError when res has no rotation.
+    covariance: 6x6 over (x, y, z, rot X, rot Y, rot Z), stored row-major.
+    Raises ValueError when res has no rotation or the covariance is not 6x6.
     """
     if res.R is None:
         raise ValueError(f"result with status {res.status!r} has no pose")
+    covariance = np.asarray(covariance, dtype=float)
+    if covariance.shape != (6, 6):
+        raise ValueError(f"covariance must be 6x6, got {covariance.shape}")
     msg = PoseWithCovarianceStamped()
     msg.header = Header(stamp=stamp or Time(), frame_id=frame_id)
     t = np.zeros(3) if res.t is None else np.asarray(res.t, float)
@@ -91,16 +79,11 @@ def pose_from_result(res, f1, f2, weights=None, *, stamp: Time | None = None,
     p.position.x, p.position.y, p.position.z = (float(v) for v in t)
     q = Rotation.from_matrix(np.asarray(res.R, float)).as_quat()  # x, y, z, w
     p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in q)
-    msg.pose.covariance = [float(v) for v in pose_covariance(res, f1, f2, weights).ravel()]
+    msg.pose.covariance = [float(v) for v in covariance.ravel()]
     return msg
 
 
 # ----------------------------------------------------------------------------------- diagnostics
-def level_for_status(status: str) -> bytes:
-    """OK for certified, WARN for solved-but-uncertified or degenerate, ERROR otherwise."""
-    return _LEVELS.get(status, ERROR)
-
-
 def stamp_str(stamp: Time | None) -> str:
     return "" if stamp is None else f"{stamp.sec}.{stamp.nanosec:09d}"
 
@@ -126,7 +109,7 @@ def _message(res) -> str:
     return f"{res.status}: gap {res.gap:.3g} (cost {res.cost:.3g})"
 
 
-def diagnostic_from_result(res, node_name: str, *, stamp: Time | None = None,
+def diagnostic_from_result(res, node_name: str, level: bytes, *, stamp: Time | None = None,
                            queue_dropped: int = 0) -> DiagnosticStatus:
     """RelPoseResult -> DiagnosticStatus with the KeyValues DIAGNOSTIC_KEYS (values are strings)."""
     values = {"certified": "true" if res.certified else "false", "cost": _num(res.cost),
@@ -135,7 +118,7 @@ def diagnostic_from_result(res, node_name: str, *, stamp: Time | None = None,
               "num_pairs": str(res.num_pairs), "num_inliers": str(_num_inliers(res)),
               "solve_time_ms": _num(res.solve_time_s * 1e3),
               "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp)}
-    return _status(node_name, level_for_status(res.status), _message(res), values)
+    return _status(node_name, level, _message(res), values)
 
 
 def _num_inliers(res) -> int:
@@ -151,6 +134,13 @@ def diagnostic_error(node_name: str, reason: str, *, status: str = "invalid_inpu
     values.update(certified="false", status=status, method=method, num_pairs=str(num_pairs),
                   num_inliers="0", queue_dropped=str(queue_dropped), stamp=stamp_str(stamp))
     return _status(node_name, ERROR, f"{status}: {reason}", values)
+
+
+def state_diagnostic(name: str, hardware_id: str, level: bytes, message: str,
+                     values: dict) -> DiagnosticStatus:
+    """DiagnosticStatus `name` with values {key: str} in their order (diagnostic_updater style)."""
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
 def diagnostic_array(status: DiagnosticStatus, stamp: Time | None = None) -> DiagnosticArray:

@@ -42,6 +42,8 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     Returns status "insufficient_data" below min_pairs (default 8) pairs.
     """
     t0 = time.perf_counter()
+    if isinstance(min_pairs, bool) or not isinstance(min_pairs, (int, np.integer)) or min_pairs < 1:
+        raise ValueError(f"min_pairs must be a positive integer, got {min_pairs!r}")
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
     if robust not in (None, "ransac", "gnc"):

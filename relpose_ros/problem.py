@@ -70,9 +70,11 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
         raise ValueError(f"f1 and f2 have different lengths ({f1.shape[0]} vs {f2.shape[0]})")
     if not (np.all(np.isfinite(f1)) and np.all(np.isfinite(f2))):
         raise ValueError("bearing vectors contain NaN or inf")
+    s1, s2 = _row_scale(f1), _row_scale(f2)
+    f1, f2 = f1 / s1[:, None], f2 / s2[:, None]  # norms of ~1e154 and above would overflow
     n1 = np.linalg.norm(f1, axis=1)
     n2 = np.linalg.norm(f2, axis=1)
-    if np.any(n1 < 1e-12) or np.any(n2 < 1e-12):
+    if np.any(n1 * s1 < 1e-12) or np.any(n2 * s2 < 1e-12):
         raise ValueError("bearing vectors contain zero vectors")
     if weights is None:
         w = np.ones(f1.shape[0])
@@ -87,6 +89,12 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
             raise ValueError(f"positive weights must lie in [{WEIGHT_RANGE[0]:g}, {WEIGHT_RANGE[1]:g}] "
                              f"(got {pos.min():.3g} .. {pos.max():.3g}; rescale them)")
     return Problem(f1 / n1[:, None], f2 / n2[:, None], w)
+
+
+def _row_scale(f: np.ndarray) -> np.ndarray:
+    """Largest |component| of each row (1 for zero rows)."""
+    s = np.max(np.abs(f), axis=1, initial=0.0)
+    return np.where(s > 0, s, 1.0)
 
 
 def residual_rows(f1: np.ndarray, f2: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ import numpy as np
 from relpose_ros.certificate.bound import Certificate
 
 STATUSES = ("certified", "uncertified", "pure_rotation", "ambiguous", "insufficient_data",
-            "invalid_input", "solver_failure")
+            "invalid_input", "solver_failure", "no_consensus", "solver_timeout")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""msg_adapters.ros_messages and relpose_ros.local.covariance: pure conversions, no ROS graph."""
+"""msg_adapters (pure conversions), the node's covariance selection and status levels: no ROS graph."""
 import dataclasses
 import struct
 
@@ -8,10 +8,13 @@ from builtin_interfaces.msg import Time
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import PointCloud2, PointField
 
-from msg_adapters.pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, INT32
+from msg_adapters.pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, INT32, pack_matches, unpack_matches
 from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_from_matches,
                                        diagnostic_error, diagnostic_from_result, diagnostic_values,
-                                       level_for_status, matches_from_cloud, pose_from_result)
+                                       matches_from_cloud, pose_from_result)
+from relpose_ros.result import STATUSES
+from relpose_ros.ros.pose_covariance import pose_covariance
+from relpose_ros.ros.status_levels import level_for_status
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.local.covariance import (UNOBSERVABLE_VARIANCE, epipolar_jacobian, relative_pose_covariance,
                                     rotation_only_covariance, tangent_basis)
@@ -94,19 +97,44 @@ def _broken(inst, what):
     elif what == "row_step":
         msg.row_step = msg.point_step
         msg.data = bytes(msg.data)[: msg.row_step]
+    elif what == "duplicate field":
+        msg.fields = list(msg.fields) + [PointField(name="b1x", offset=8, datatype=FLOAT64, count=1)]
     return msg
 
 
 @pytest.mark.parametrize("what", ["missing field", "int datatype", "count", "offset", "short data",
-                                  "long data", "width", "row_step"])
+                                  "long data", "width", "row_step", "duplicate field"])
 def test_malformed_cloud_raises(inst, what):
     with pytest.raises(ValueError):
         matches_from_cloud(_broken(inst, what))
 
 
+def test_duplicate_field_names_are_refused_not_last_wins(inst):
+    with pytest.raises(ValueError, match="duplicate field names \\['b1x'\\]"):
+        matches_from_cloud(_broken(inst, "duplicate field"))
+
+
+@pytest.mark.parametrize("datatype", [FLOAT64, FLOAT32])
+@pytest.mark.parametrize("stated_big", [True, False])
+def test_lying_is_bigendian_flag_is_named(inst, datatype, stated_big):
+    """Data in one byte order, flag saying the other: the error names the flag, not 'zero vectors'."""
+    msg = _custom_cloud(inst.f1[:30], inst.f2[:30], big_endian=not stated_big, dtype=datatype)
+    msg.is_bigendian = stated_big
+    with pytest.raises(ValueError, match="wrong is_bigendian flag"):
+        matches_from_cloud(msg)
+
+
+def test_huge_but_honest_bearings_are_not_mistaken_for_a_byte_order_lie(inst):
+    p = pack_matches(inst.f1[:30] * 1e154, inst.f2[:30] * 1e200)
+    f1, f2, _ = unpack_matches(p["fields"], p["point_step"], p["row_step"], p["width"], p["height"],
+                               p["data"], False)
+    np.testing.assert_allclose(f1, inst.f1[:30] * 1e154)
+
+
 # ------------------------------------------------------------------------------------------ pose
 def test_pose_from_result(inst, result):
-    msg = pose_from_result(result, inst.f1, inst.f2, stamp=Time(sec=7, nanosec=9), frame_id="cam1")
+    msg = pose_from_result(result, pose_covariance(result, inst.f1, inst.f2), stamp=Time(sec=7, nanosec=9),
+                           frame_id="cam1")
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 9, "cam1")
     p = msg.pose.pose
     np.testing.assert_allclose([p.position.x, p.position.y, p.position.z], result.t)
@@ -122,7 +150,7 @@ def test_pose_from_result(inst, result):
 
 def test_pose_pure_rotation_marks_translation_unobservable(inst, result):
     res = dataclasses.replace(result, status="pure_rotation")
-    C = np.array(pose_from_result(res, inst.f1, inst.f2).pose.covariance).reshape(6, 6)
+    C = np.array(pose_from_result(res, pose_covariance(res, inst.f1, inst.f2)).pose.covariance).reshape(6, 6)
     np.testing.assert_allclose(C[:3, :3], UNOBSERVABLE_VARIANCE * np.eye(3))
     assert np.all(C[:3, 3:] == 0) and 0 < np.diag(C[3:, 3:]).max() < 1e-2
 
@@ -130,7 +158,9 @@ def test_pose_pure_rotation_marks_translation_unobservable(inst, result):
 def test_pose_without_rotation_raises(result):
     with pytest.raises(ValueError):
         pose_from_result(dataclasses.replace(result, R=None, t=None, status="insufficient_data"),
-                         np.eye(3), np.eye(3))
+                         np.eye(6))
+    with pytest.raises(ValueError):
+        pose_from_result(result, np.eye(3))
 
 
 def _gauss_newton(f1, f2, R, t, iters=6):
@@ -168,14 +198,17 @@ def test_level_for_status():
     assert level_for_status("certified") == OK == b"\x00"
     for s in ("uncertified", "pure_rotation", "ambiguous"):
         assert level_for_status(s) == WARN == b"\x01"
-    for s in ("insufficient_data", "invalid_input", "solver_failure", "something_new"):
+    for s in ("insufficient_data", "invalid_input", "solver_failure", "no_consensus", "solver_timeout",
+              "something_new"):
         assert level_for_status(s) == ERROR == b"\x02"
+    assert {"no_consensus", "solver_timeout"} <= set(STATUSES)
 
 
 def test_diagnostic_from_result(result):
     res = dataclasses.replace(result, status="certified", certified=True, lower_bound=result.cost - 1e-12,
                               gap=1e-12)
-    st = diagnostic_from_result(res, "relpose", stamp=Time(sec=1, nanosec=5), queue_dropped=3)
+    st = diagnostic_from_result(res, "relpose", level_for_status(res.status), stamp=Time(sec=1, nanosec=5),
+                                queue_dropped=3)
     assert st.name == "relpose: certificate" and st.level == OK
     assert [kv.key for kv in st.values] == list(DIAGNOSTIC_KEYS)
     v = diagnostic_values(st)
@@ -187,12 +220,12 @@ def test_diagnostic_from_result(result):
     assert float(v["solve_time_ms"]) >= 0
     mask = np.zeros(100, bool)
     mask[:60] = True
-    v = diagnostic_values(diagnostic_from_result(dataclasses.replace(res, inliers=mask), "relpose"))
+    v = diagnostic_values(diagnostic_from_result(dataclasses.replace(res, inliers=mask), "relpose", OK))
     assert v["num_pairs"] == "100" and v["num_inliers"] == "60"
 
 
 def test_diagnostic_uncertified_has_nan_bounds(result):
-    v = diagnostic_values(diagnostic_from_result(result, "relpose"))
+    v = diagnostic_values(diagnostic_from_result(result, "relpose", WARN))
     assert v["certified"] == "false" and v["lower_bound"] == "nan" and v["gap"] == "nan"
 
 
@@ -204,3 +237,14 @@ def test_diagnostic_error():
     v = diagnostic_values(st)
     assert v["status"] == "invalid_input" and v["certified"] == "false" and v["num_pairs"] == "20"
     assert v["num_inliers"] == "0"
+
+
+def test_msg_adapters_import_no_solver_code():
+    import subprocess
+    import sys
+
+    code = ("import sys, msg_adapters.pointcloud, msg_adapters.ros_messages; "
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] == 'relpose_ros'); "
+            "sys.exit(', '.join(bad))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr

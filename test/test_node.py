@@ -2,7 +2,7 @@
 
 In-process tests share one Context (its own ROS_DOMAIN_ID) between the node and a test node on one
 executor, spun by the test with polling deadlines. Cross-process tests run .venv/bin/relpose_node.
-Domain ids 10-29 (other engineers use other ranges); discovery restricted to localhost.
+Domain ids 10-29 and 65-69 (other engineers use other ranges); discovery restricted to localhost.
 """
 import os
 import signal
@@ -32,7 +32,8 @@ from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_f
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.local.covariance import UNOBSERVABLE_VARIANCE
 from relpose_ros.geometry.so3 import rotation_angle_deg
-from relpose_ros.ros.node import PARAMETERS, RelPoseNode, subsample_indices
+from relpose_ros.ros.node import RelPoseNode, subsample_indices
+from relpose_ros.ros.params import PARAMETERS
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.ros.worker import BoundedWorker
 
@@ -93,8 +94,15 @@ class Graph:
         msg.header.stamp, msg.header.frame_id = Time(sec=sec, nanosec=123), frame_id
         self.pub.publish(msg)
 
+    def certificates(self):
+        return [d for d in self.diags if d.name.endswith(": certificate")]
+
+    def states(self):
+        return [d for d in self.diags if d.name.endswith(": state")]
+
     def diag(self, sec):
-        return next((d for d in self.diags if diagnostic_values(d)["stamp"] == f"{sec}.000000123"), None)
+        return next((d for d in self.certificates() if diagnostic_values(d)["stamp"] == f"{sec}.000000123"),
+                    None)
 
     def pose(self, sec):
         return next((p for p in self.poses if p.header.stamp.sec == sec), None)
@@ -295,7 +303,7 @@ def test_responsive_during_slow_solve_newest_kept_older_dropped(graph_factory, i
 
 def test_burst_every_input_accounted(graph_factory, inst):
     """What the bag replay relies on: each input ends in a pose, a counted drop or an ERROR."""
-    g = graph_factory(16, method="8pt", solver_process=False)
+    g = graph_factory(16, method="8pt", solver_process=False, qos_depth=30)  # depth >= burst
     g.wait_connected()
     bad = cloud_from_matches(inst.f1[:3], inst.f2[:3])
     for sec in range(1, 21):
@@ -304,10 +312,31 @@ def test_burst_every_input_accounted(graph_factory, inst):
     assert g.spin_until(lambda: g.pose(21) is not None)  # the newest input is never dropped
     assert g.node.wait_idle(TIMEOUT)
     s = g.node.stats()
-    assert g.spin_until(lambda: len(g.diags) == s.received - s.dropped)  # one diagnostic per input
-    assert s.pending == 0 and s.received == s.accounted  # (DDS keep-last may lose some of the burst)
-    assert sum(d.level == ERROR for d in g.diags) == s.rejected
+    assert g.spin_until(lambda: len(g.certificates()) == s.received - s.dropped)  # one per input
+    assert s.pending == 0 and s.received == s.accounted
+    assert (s.received, s.dds_lost) == (21, 0)  # the history held the whole burst
+    assert len(g.certificates()) + s.queue_dropped == 21
+    assert sum(d.level == ERROR for d in g.certificates()) == s.rejected
     assert len(g.poses) == s.published and s.published + s.dropped + s.rejected == s.received
+
+
+def test_inputs_lost_by_dds_are_counted_from_sequence_gaps(graph_factory, inst):
+    """A burst larger than qos_depth while the executor cannot take: keep-last loses the oldest;
+    the node counts them from the publisher's sequence numbers (dds_lost, in queue_dropped)."""
+    g = graph_factory(67, method="8pt", robust="none", solver_process=False, qos_depth=5,
+                      max_input_age=0.0)
+    g.wait_connected()
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: g.diag(1) is not None)
+    for sec in range(2, 32):  # not spinning: the node's reader history overflows
+        g.send(inst.f1, inst.f2, sec=sec)
+    assert g.spin_until(lambda: g.diag(31) is not None)
+    assert g.node.wait_idle(TIMEOUT)
+    s = g.node.stats()
+    assert s.dds_lost > 0 and s.received + s.dds_lost == 31
+    assert g.spin_until(lambda: len(g.certificates()) == s.answered)
+    assert s.answered + s.queue_dropped == 31
+    assert diagnostic_values(g.diag(31))["queue_dropped"] == str(s.queue_dropped)
 
 
 def test_parameters_reach_the_solver_and_change_at_runtime(graph_factory, inst):
@@ -470,8 +499,206 @@ def test_process_solver_reraises_and_restarts_after_crash(inst):
         assert ps(inst.f1, inst.f2, method="8pt").R is not None
         with pytest.raises(ValueError):
             ps(inst.f1[:3], inst.f2, method="8pt")
-        ps._proc.kill()
-        ps._proc.wait()
-        assert ps(inst.f1, inst.f2, method="8pt").R is not None  # a fresh child
+        old = ps.state()
+        os.kill(old.pid, signal.SIGKILL)
+        assert _poll(lambda: _zombie_or_gone(old.pid))
+        assert ps(inst.f1, inst.f2, method="8pt").R is not None  # the warm spare
+        new = ps.state()
+        assert new.pid == old.spare_pid and (new.respawns, new.crashes, new.timeouts) == (1, 1, 0)
     finally:
         ps.close()
+
+
+def _zombie_or_gone(pid) -> bool:
+    from relpose_ros.ros.solver_process import proc_state
+
+    return proc_state(pid) in ("Z", "?")
+
+
+def _stop_during_solve(ps, box) -> int:
+    """SIGSTOP the child as soon as a call is in progress; returns its pid."""
+    assert _poll(lambda: ps.state().busy_s is not None or box, timeout=TIMEOUT)
+    pid = ps.state().pid
+    try:
+        os.kill(pid, signal.SIGSTOP)
+    except ProcessLookupError:
+        pass
+    return pid
+
+
+def _solve_in_thread(ps, inst, **kw):
+    box = []
+
+    def run():
+        try:
+            box.append(ps.solve(inst.f1, inst.f2, **kw))
+        except Exception as exc:  # noqa: BLE001 - the test inspects it
+            box.append(exc)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th, box
+
+
+def test_process_solver_watchdog_kills_a_stopped_child_and_the_spare_answers(inst):
+    from relpose_ros.ros.solver_process import ProcessSolver, SolverTimeout
+
+    ps = ProcessSolver()
+    try:
+        assert ps.wait_ready()
+        th, box = _solve_in_thread(ps, inst, method="sdp", robust=None, timeout=1.0)
+        pid = _stop_during_solve(ps, box)
+        th.join(TIMEOUT)
+        assert isinstance(box[0], SolverTimeout), box
+        assert _poll(lambda: _zombie_or_gone(pid))  # killed although stopped
+        assert ps.solve(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT).R is not None
+        st = ps.state()
+        assert st.pid != pid and st.timeouts == 1 and st.spare_pid is not None
+    finally:
+        ps.close()
+
+
+def test_process_solver_replaces_a_stopped_idle_child_without_waiting(inst):
+    from relpose_ros.ros.solver_process import ProcessSolver
+
+    ps = ProcessSolver()
+    try:
+        assert ps.wait_ready()
+        pid = ps.state().pid
+        os.kill(pid, signal.SIGSTOP)
+        assert _poll(lambda: ps.state().proc_state == "T")
+        assert ps.solve(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT).R is not None
+        st = ps.state()
+        assert st.pid != pid and (st.timeouts, st.crashes) == (0, 1)
+    finally:
+        ps.close()
+
+
+def test_process_solver_close_does_not_wait_for_a_hung_call(inst):
+    from relpose_ros.ros.solver_process import ProcessSolver, SolverClosed
+
+    ps = ProcessSolver()
+    assert ps.wait_ready()
+    th, box = _solve_in_thread(ps, inst, method="sdp", robust=None, timeout=3600.0)
+    pid = _stop_during_solve(ps, box)
+    ps.close()  # the call holds the call lock and waits on the stopped child; close must not
+    th.join(TIMEOUT)
+    assert not th.is_alive() and isinstance(box[0], SolverClosed), box
+    assert _poll(lambda: _zombie_or_gone(pid))
+
+
+# --------------------------------------------------------------------- watchdog, state, staleness
+def test_node_watchdog_solver_timeout_then_serves(graph_factory, inst):
+    g = graph_factory(66, method="sdp", robust="none", solve_timeout=1.0, state_period=0.2)
+    g.wait_connected()
+    ps = g.node._solver_proc
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: ps.state().busy_s is not None or g.diag(1) is not None)
+    if g.diag(1) is None:
+        os.kill(ps.state().pid, signal.SIGSTOP)
+    assert g.spin_until(lambda: g.diag(1) is not None)
+    d = g.diag(1)
+    assert d.level == ERROR and diagnostic_values(d)["status"] == "solver_timeout", d.message
+    assert g.pose(1) is None
+    assert g.node.set_parameters(_params(method="8pt"))[0].successful
+    g.send(inst.f1, inst.f2, sec=2)
+    assert g.spin_until(lambda: g.pose(2) is not None and g.diag(2) is not None)
+    s = g.node.stats()
+    assert (s.timeouts, s.failed, s.published) == (1, 1, 1)
+    assert g.spin_until(lambda: any(diagnostic_values(st)["timeouts"] == "1" for st in g.states()))
+
+
+def test_state_diagnostic_is_periodic_and_reports_a_stuck_solve(graph_factory, inst):
+    from relpose_ros.ros.node_state import STATE_KEYS
+
+    gate, started = threading.Event(), threading.Event()
+
+    def stuck(f1, f2, **kw):
+        started.set()
+        gate.wait(TIMEOUT)
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    g = graph_factory(68, solve_fn=stuck, state_period=0.1, solve_timeout=0.2)
+    try:
+        assert g.spin_until(lambda: len(g.states()) >= 5)  # no input at all
+        st = g.states()[-1]
+        assert st.name == "relpose: state" and st.level == OK
+        assert [kv.key for kv in st.values] == list(STATE_KEYS)
+        assert diagnostic_values(st)["received"] == "0" and diagnostic_values(st)["solver_pid"] == "in-thread"
+        g.wait_connected()
+        g.send(inst.f1, inst.f2, sec=1)
+        assert g.spin_until(started.is_set)
+        n = len(g.states())
+        assert g.spin_until(lambda: len(g.states()) >= n + 5)  # still reported while the solve hangs
+        late = g.states()[-1]
+        assert late.level == ERROR and "solve running" in late.message
+        assert float(diagnostic_values(late)["busy_s"]) > 0.2
+    finally:
+        gate.set()
+    assert g.spin_until(lambda: g.diag(1) is not None)
+
+
+def test_stale_inputs_are_dropped_and_counted(graph_factory, inst):
+    gate, started = threading.Event(), threading.Event()
+
+    def slow(f1, f2, **kw):
+        started.set()
+        gate.wait(TIMEOUT)
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    g = graph_factory(69, solve_fn=slow, max_input_age=0.3)
+    g.wait_connected()
+    try:
+        g.send(inst.f1, inst.f2, sec=1)
+        assert g.spin_until(started.is_set)
+        g.send(inst.f1, inst.f2, sec=2)  # queued behind the slow solve
+        assert g.spin_until(lambda: g.node.stats().received == 2)
+        g.spin_until(lambda: False, timeout=0.6)
+    finally:
+        gate.set()
+    assert g.node.wait_idle(TIMEOUT)
+    s = g.node.stats()
+    assert (s.stale, s.published, s.accounted) == (2, 0, 2)  # result of 1 too old, 2 too old at dequeue
+    g.send(inst.f1, inst.f2, sec=3)
+    assert g.spin_until(lambda: g.pose(3) is not None and g.diag(3) is not None)
+    assert g.pose(1) is None and g.diag(1) is None and g.diag(2) is None
+    assert diagnostic_values(g.diag(3))["queue_dropped"] == "2"
+
+
+def _children(pid):
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def test_cross_process_sigterm_with_a_stopped_solver_child(graph_factory, inst, tmp_path):
+    proc, out, err = _start_node(65, tmp_path, "-p", "method:=sdp", "-p", "robust:=none")
+    try:
+        g = graph_factory(65, node=False)
+        g.wait_connected()
+        sec = 0
+        while g.diag(sec) is None:  # resend until discovery has settled
+            sec += 1
+            assert sec < 20 and proc.poll() is None, "no answer from relpose_node"
+            g.send(inst.f1, inst.f2, sec=sec)
+            g.spin_until(lambda: g.diag(sec) is not None, timeout=5.0)
+        kids = _children(proc.pid)
+        assert len(kids) == 2  # the solver child and its warm spare
+        g.send(inst.f1, inst.f2, sec=sec + 1)
+        g.spin_until(lambda: False, timeout=0.1)
+        for k in kids:
+            os.kill(k, signal.SIGSTOP)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(TIMEOUT)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    out.seek(0), err.seek(0)
+    logs = out.read() + err.read()
+    assert rc == 0 and "Traceback" not in logs, logs
+    assert elapsed < 10.0  # bounded (the bench prints the figure); it used to hang for good
+    assert _poll(lambda: not _session_pids(proc.pid)), "solver child process left behind"

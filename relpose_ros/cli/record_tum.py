@@ -5,7 +5,7 @@ import argparse
 import sys
 
 from relpose_ros.data import tum
-from relpose_ros.data.bags import STORAGES, write_matches_bag
+from relpose_ros.data.bags import STORAGES, check_output_bag, write_matches_bag
 from relpose_ros.data.features import DETECTORS, WEIGHTINGS
 from relpose_ros.cli.common import CliError, run
 from msg_adapters.pointcloud import FLOAT32, FLOAT64
@@ -14,7 +14,8 @@ from msg_adapters.pointcloud import FLOAT32, FLOAT64
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="relpose_record_tum", description=__doc__)
     p.add_argument("seq_dir", help="TUM sequence folder (rgb.txt, groundtruth.txt, rgb/)")
-    p.add_argument("out_bag", help="output bag folder (must not exist)")
+    p.add_argument("out_bag", help="output bag folder (must not exist unless --force)")
+    p.add_argument("--force", action="store_true", help="replace an existing bag folder")
     p.add_argument("--step", type=int, default=5, help="pair frame i with i+STEP (default 5)")
     p.add_argument("--stride", type=int, default=1, help="first frames i = 0, STRIDE, ... (default 1)")
     p.add_argument("--max-pairs", type=int, default=None, help="record at most this many pairs")
@@ -39,6 +40,7 @@ def parser() -> argparse.ArgumentParser:
 
 def _main(argv) -> int:
     a = parser().parse_args(argv)
+    check_output_bag(a.out_bag, a.force)  # before the (long) matching
     if a.gt_filter is not None and a.gt_filter <= 0:
         raise CliError("--gt-filter must be > 0 (degrees)")
     if not 0 < a.ratio <= 1:
@@ -50,7 +52,7 @@ def _main(argv) -> int:
         raise CliError(f"{len(seq.stamps)} frames give no pair with --step {a.step}")
     frames = tum.match_pairs(seq, camera, pairs, a.detector, a.ratio, a.max_features, a.gt_filter,
                              a.frame_id, show_progress=not a.quiet, weights=a.weights)
-    write_matches_bag(a.out_bag, frames, a.storage, FLOAT32 if a.float32 else FLOAT64)
+    write_matches_bag(a.out_bag, frames, a.storage, FLOAT32 if a.float32 else FLOAT64, overwrite=a.force)
     n = [len(f.f1) for f in frames]
     print(f"wrote {a.out_bag}: {len(frames)} pairs (step {a.step}), camera {camera.name}, "
           f"{min(n)}-{max(n)} matches per pair" + (f", gt-filter {a.gt_filter} deg" if a.gt_filter else "")

@@ -11,9 +11,9 @@ import os
 import sys
 
 from relpose_ros.evaluation import replay_scoring as ev
-from relpose_ros.data.bags import MATCHES_TOPIC, read_matches_bag, read_raw
+from relpose_ros.data.bags import MATCHES_TOPIC, check_integrity, read_matches_bag, read_raw
 from relpose_ros.progress import progress
-from relpose_ros.cli.common import CliError, run
+from relpose_ros.cli.common import CliError, finite_float, int_at_least, refuse_existing, run
 
 
 def parser() -> argparse.ArgumentParser:
@@ -23,25 +23,28 @@ def parser() -> argparse.ArgumentParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--fast", action="store_true",
                    help="publish each input as soon as the previous one is answered (default)")
-    g.add_argument("--rate", type=float, default=None,
+    g.add_argument("--rate", type=finite_float(0.0, strict=True), default=None,
                    help="publish at the recorded stamps, RATE x real time (drops are expected)")
-    p.add_argument("--report", help="write the JSON report here")
-    p.add_argument("--plot", help="write a PNG plot of errors and gaps per pair here")
+    p.add_argument("--report", help="write the JSON report here (must not exist unless --force)")
+    p.add_argument("--plot", help="write a PNG plot of errors and gaps per pair here (idem)")
+    p.add_argument("--force", action="store_true", help="overwrite existing --report / --plot files")
     p.add_argument("--external", action="store_true", help="use a running node instead of starting one")
     p.add_argument("--node-name", default="relpose")
     p.add_argument("--method", default=None, help="node parameter method (sdp, auto, 8pt, 8pt+eig)")
     p.add_argument("--robust", default=None, help="node parameter robust (none, ransac, gnc)")
-    p.add_argument("--queue-size", type=int, default=None,
+    p.add_argument("--queue-size", type=int_at_least(1), default=None,
                    help="node queue_size (in-process only; default: all inputs with --fast)")
-    p.add_argument("--timeout", type=float, default=120.0, help="seconds to wait for answers")
+    p.add_argument("--timeout", type=finite_float(0.0, strict=True), default=120.0,
+                   help="seconds to wait for answers (> 0)")
     p.add_argument("--quiet", action="store_true", help="no table, no progress bar")
     return p
 
 
 def _main(argv) -> int:
     a = parser().parse_args(argv)
-    if a.rate is not None and a.rate <= 0:
-        raise CliError("--rate must be > 0")
+    refuse_existing((a.report, a.plot), a.force)
+    for warning in check_integrity(a.bag) if os.path.isdir(a.bag) else ():
+        print(f"relpose_replay: warning: {warning}", file=sys.stderr)
     frames = read_matches_bag(a.bag)  # validates the bag (BagError is a ValueError)
     if not frames:
         raise CliError(f"{a.bag}: no {MATCHES_TOPIC} messages")
@@ -76,7 +79,9 @@ def _replay(a, msgs):
 
     fast = a.rate is None
     qsize = a.queue_size if a.queue_size is not None else (min(1000, len(msgs)) if fast else None)
-    params = node_parameters(a.method, a.robust, None if a.external else qsize)
+    # --fast answers every input in turn: no staleness limit (a slow solve is not a stale input)
+    params = node_parameters(a.method, a.robust, None if a.external else qsize,
+                             0.0 if fast and not a.external else None)
     bar = None if a.quiet else (lambda xs: progress(xs, len(xs), "replay"))
     try:
         return run_replay(msgs, external=a.external, node_name=a.node_name, params=params, fast=fast,

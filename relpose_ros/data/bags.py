@@ -3,11 +3,16 @@
 Topics (GUIDE §2): /matches (sensor_msgs/msg/PointCloud2, layout of msg_adapters.pointcloud) and
 /ground_truth/relative_pose (geometry_msgs/msg/PoseStamped, T_12 = camera 2 in camera 1, metric
 translation), both with header.stamp = the current view's stamp; the bag timestamp is that stamp.
-Storage: MCAP by default, sqlite3 as an option; rosbag2 format version 9 (Jazzy).
+Storage: MCAP by default, sqlite3 as an option; rosbag2 format version 9 (Jazzy). MCAP files get
+their CRCs filled in after writing and checked before reading (relpose_ros.data.mcap_crc); sqlite3
+files are read after sqlite's own integrity check.
 """
 from __future__ import annotations
 
+import shutil
+import sqlite3
 from pathlib import Path
+from struct import error as struct_error
 
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
@@ -17,6 +22,7 @@ from scipy.spatial.transform import Rotation
 from msg_adapters.pointcloud import FLOAT64, pack_matches, unpack_matches
 
 from relpose_ros.data.frames import MatchFrame
+from relpose_ros.data.mcap_crc import McapCorrupt, add_crcs, verify_crcs
 
 MATCHES_TOPIC = "/matches"
 GT_TOPIC = "/ground_truth/relative_pose"
@@ -77,13 +83,27 @@ def stamp_to_ns(stamp) -> int:
 
 
 # ---------------------------------------------------------------------------------------- write
-def write_matches_bag(path, frames, storage: str = "mcap", datatype: int = FLOAT64) -> Path:
-    """Write frames (MatchFrame; R/t None -> no ground-truth message) to a new bag folder."""
+def check_output_bag(path, force: bool = False) -> Path:
+    """Refuse an existing output (BagError) unless force and it is a bag folder (or empty)."""
     path = Path(path)
+    if path.exists() or path.is_symlink():
+        if not force:
+            raise BagError(f"{path} exists already, not overwriting (use --force)")
+        if not path.is_dir() or (any(path.iterdir()) and not (path / "metadata.yaml").exists()):
+            raise BagError(f"{path} exists and is not a bag folder; not removing it even with --force")
+    return path
+
+
+def write_matches_bag(path, frames, storage: str = "mcap", datatype: int = FLOAT64,
+                      overwrite: bool = False) -> Path:
+    """Write frames (MatchFrame; R/t None -> no ground-truth message) to a new bag folder.
+
+    overwrite: replace an existing bag folder (see check_output_bag); never anything else."""
+    path = check_output_bag(path, overwrite)
     if storage not in STORAGES:
         raise BagError(f"unknown storage {storage!r}; expected one of {', '.join(STORAGES)}")
     if path.exists():
-        raise BagError(f"{path} exists already, not overwriting")
+        shutil.rmtree(path)
     ts = typestore()
     try:
         with Writer(path, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[storage]) as w:
@@ -93,9 +113,33 @@ def write_matches_bag(path, frames, storage: str = "mcap", datatype: int = FLOAT
                 w.write(cm, fr.stamp_ns, ts.serialize_cdr(cloud_message(ts, fr, datatype), CLOUD_TYPE))
                 if fr.R is not None:
                     w.write(cg, fr.stamp_ns, ts.serialize_cdr(pose_message(ts, fr), POSE_TYPE))
+        for mcap in path.glob("*.mcap"):
+            add_crcs(mcap)
     except OSError as exc:
         raise BagError(f"cannot write bag {path}: {exc.strerror or exc}") from None
     return path
+
+
+def check_integrity(path) -> list[str]:
+    """Storage-level checks before reading: BagError when corrupt, else warnings (e.g. no CRCs)."""
+    warnings = []
+    for mcap in sorted(Path(path).glob("*.mcap")):
+        try:
+            report = verify_crcs(mcap)
+        except (McapCorrupt, struct_error) as exc:
+            raise BagError(f"{path}: corrupt MCAP file {mcap.name}: {exc}") from None
+        if not report.data_crc:
+            warnings.append(f"{mcap.name} has no data-section CRC: corruption inside message data "
+                            "can only be found where its chunks carry CRCs")
+    for db in sorted(Path(path).glob("*.db3")):
+        try:
+            with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+                result = con.execute("PRAGMA integrity_check").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise BagError(f"{path}: corrupt sqlite3 file {db.name}: {exc}") from None
+        if result != "ok":
+            raise BagError(f"{path}: corrupt sqlite3 file {db.name}: {result}")
+    return warnings
 
 
 # ----------------------------------------------------------------------------------------- read
@@ -104,6 +148,7 @@ def read_raw(path, topics=(MATCHES_TOPIC, GT_TOPIC)) -> dict:
     path = Path(path)
     if not path.exists():
         raise BagError(f"bag not found: {path}")
+    check_integrity(path)
     try:
         with Reader(path) as reader:
             present = {c.topic: c.msgtype for c in reader.connections}

@@ -1,95 +1,66 @@
 """ROS 2 node `relpose` (console script relpose_node): matched bearings in, certified pose out.
 
-sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight], GUIDE §2)
+sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight])
 pub  relative_pose    geometry_msgs/PoseWithCovarianceStamped (camera 2 in camera 1, |t| = 1)
-pub  /diagnostics     diagnostic_msgs/DiagnosticArray, status "<node name>: certificate"
+pub  /diagnostics     "<node name>: certificate" per input, "<node name>: state" every state_period
 
-The subscription callback only validates, converts and submits to a BoundedWorker (keep newest,
-drops counted); the worker thread solves (by default in a child process, see solver_process) and
-publishes. stats() / wait_idle() let in-process tools account for every input.
+The subscription callback only counts the input and queues its serialized bytes (O(1): the executor
+takes every message as it arrives, so the DDS history does not overflow behind a slow decode). A
+BoundedWorker (keep newest, drops counted) thread drops inputs older than max_input_age, decodes,
+validates, solves (by default in a child process with a deadline, see solver_process) and
+publishes. Every input ends as exactly one of: answered (a certificate diagnostic, with or without
+a pose), dropped and counted (queue_dropped), see NodeStats.
 """
 from __future__ import annotations
 
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import PointCloud2
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 
 from msg_adapters.ros_messages import (ERROR, OK, WARN, diagnostic_array, diagnostic_error,
-                                       diagnostic_from_result, level_for_status, matches_from_cloud,
-                                       pose_from_result)
+                                       diagnostic_from_result, matches_from_cloud, pose_from_result)
 
-from relpose_ros.core import METHODS, solve_relative_pose
+from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem import validate_bearings
+from relpose_ros.ros.node_state import state_status
+from relpose_ros.ros.params import CONFIG_KEYS, PARAMETERS, SolveConfig, choice_error, solve_config
+from relpose_ros.ros.pose_covariance import pose_covariance
+from relpose_ros.ros.solver_process import SolverClosed, SolverTimeout
+from relpose_ros.ros.status_levels import level_for_status
 from relpose_ros.ros.worker import BoundedWorker
 
-ROBUST_MODES = ("none", "ransac", "gnc")
 OUTPUT_DEPTH = 100  # keep-last depth of relative_pose and /diagnostics (at least qos_depth)
-
-
-def _int_range(lo, hi):
-    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
-
-
-def _float_range(lo, hi):
-    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
-
-
-# name: (default, description, extra descriptor fields). Mirrored in config/relpose.yaml.
-PARAMETERS = {
-    "method": ("auto", "solver: " + " | ".join(METHODS), {}),
-    "robust": ("ransac", "outlier handling: none | ransac | gnc", {}),
-    "min_pairs": (8, "inputs with fewer pairs are rejected (ERROR)", _int_range(5, 1_000_000)),
-    "abs_tol": (1e-9, "certificate: certified iff gap <= max(abs_tol x smallest weight, rel_tol * cost)",
-                _float_range(0.0, 1e-6)),
-    "rel_tol": (1e-6, "certificate relative tolerance", _float_range(1e-15, 1e-3)),
-    "queue_size": (1, "inputs waiting for the worker; the oldest is dropped when full",
-                   {**_int_range(1, 1000), "read_only": True}),
-    "qos_depth": (10, "keep-last depth of the reliable matches subscription (outputs: >= 100)",
-                  {**_int_range(1, 1000), "read_only": True}),
-    "reference_frame": ("", "frame_id of relative_pose; empty = the input's frame_id", {}),
-    "max_pairs": (2000, "above it, evenly spaced pairs are kept (0 = no limit)", _int_range(0, 10_000_000)),
-    "publish_uncertified": (True, "publish a pose for WARN results (uncertified, degenerate)", {}),
-    "solver_process": (True, "solve in a child process so the executor stays responsive",
-                       {"read_only": True}),
-}
-_CHOICES = {"method": METHODS, "robust": ROBUST_MODES}
-_CONFIG_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs",
-                "reference_frame", "publish_uncertified")
-
-
-@dataclass(frozen=True)
-class SolveConfig:
-    method: str
-    robust: str
-    min_pairs: int
-    abs_tol: float
-    rel_tol: float
-    max_pairs: int
-    reference_frame: str
-    publish_uncertified: bool
+SHUTDOWN_GRACE_S = 0.5  # a solve in progress at shutdown gets this long before its child is killed
 
 
 @dataclass(frozen=True)
 class Job:
+    raw: bytes  # the serialized PointCloud2
+    received: float  # time.monotonic() when the callback took it
+    config: SolveConfig
+
+
+@dataclass(frozen=True)
+class Input:
     f1: np.ndarray
     f2: np.ndarray
     weights: np.ndarray | None
     stamp: object  # builtin_interfaces/Time of the input
     frame_id: str  # output frame
-    config: SolveConfig
 
 
 @dataclass(frozen=True)
@@ -98,15 +69,28 @@ class NodeStats:
 
     received: int  # matches messages taken by the callback
     rejected: int  # invalid input: ERROR diagnostic, no pose
-    dropped: int  # replaced in the queue by a newer input (or discarded at shutdown)
+    dropped: int  # replaced in the queue by a newer input, or discarded at shutdown: no answer
+    stale: int  # older than max_input_age at dequeue, or its result was: no answer
     published: int  # a pose was published
     unpublished: int  # solved with a WARN result, publish_uncertified false: WARN diagnostic only
-    failed: int  # solver exception or ERROR result: ERROR diagnostic, no pose
+    failed: int  # solver exception, timeout or ERROR result: ERROR diagnostic, no pose
     pending: int  # queued or being solved
+    timeouts: int = 0  # of failed: solver_timeout
+    dds_lost: int = 0  # lost by the middleware before the callback: sequence gaps (not in received)
+
+    @property
+    def answered(self) -> int:
+        return self.rejected + self.published + self.unpublished + self.failed
+
+    @property
+    def queue_dropped(self) -> int:
+        """Every input without an answer: published inputs == answered + queue_dropped."""
+        return self.dropped + self.stale + self.dds_lost
 
     @property
     def accounted(self) -> int:
-        return self.rejected + self.dropped + self.published + self.unpublished + self.failed
+        """Received inputs answered or dropped (dds_lost were never received)."""
+        return self.answered + self.dropped + self.stale
 
 
 def _reliable(depth: int) -> QoSProfile:
@@ -126,8 +110,12 @@ class RelPoseNode(Node):
     def __init__(self, node_name: str = "relpose", *, solve_fn=None, **kwargs):
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
-        self._counts = dict.fromkeys(("received", "rejected", "published", "unpublished", "failed"), 0)
+        self._counts = dict.fromkeys(("received", "rejected", "stale", "published", "unpublished",
+                                      "failed", "timeouts", "dds_lost", "discarded"), 0)
         self._closed = False
+        self._started = time.monotonic()
+        self._last_answer: float | None = None
+        self._busy_since: float | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
         for name, (default, text, extra) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text, **extra))
@@ -135,7 +123,9 @@ class RelPoseNode(Node):
         if solve_fn is None and self._param("solver_process"):
             from relpose_ros.ros.solver_process import ProcessSolver
 
-            solve_fn = self._solver_proc = ProcessSolver()
+            self._solver_proc = ProcessSolver()
+            if not self._solver_proc.wait_ready():
+                self.get_logger().error("solver process did not start; every input will fail")
         self._solve_fn = solve_fn or solve_relative_pose
         self._worker = BoundedWorker(self._process, self._param("queue_size"),
                                      on_error=self._on_worker_error, name=f"{node_name}-worker")
@@ -144,7 +134,11 @@ class RelPoseNode(Node):
         self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, "relative_pose", out_qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", out_qos)
         self._worker.start()
-        self._sub = self.create_subscription(PointCloud2, "matches", self._on_matches, _reliable(depth))
+        self._last_seq: int | None = None
+        self._sub = self.create_subscription(PointCloud2, "matches", self._on_matches, _reliable(depth),
+                                             raw=True)
+        self._state_prev: NodeStats | None = None
+        self._state_timer = self.create_timer(self._param("state_period"), self._publish_state)
         self.get_logger().info(f"ready: method={self._param('method')} robust={self._param('robust')} "
                                f"input={self._sub.topic_name} output={self._pose_pub.topic_name}")
 
@@ -153,19 +147,26 @@ class RelPoseNode(Node):
         """Counters for tools that account for every input (see NodeStats)."""
         w = self._worker.stats()
         with self._lock:
-            return NodeStats(dropped=w.dropped, pending=w.pending, **self._counts)
+            c = dict(self._counts)
+        return NodeStats(dropped=w.dropped + c.pop("discarded"), pending=w.pending, **c)
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until no input is queued or being solved (does not spin the executor)."""
         return self._worker.wait_idle(timeout)
 
+    def solver_state(self):
+        """SolverState of the child process (None when solving in-thread)."""
+        return None if self._solver_proc is None else self._solver_proc.state()
+
     def destroy_node(self):
-        """Stop and join the worker (queued inputs count as dropped), then destroy the node."""
+        """Bounded shutdown: queued inputs are dropped, a solve in progress gets SHUTDOWN_GRACE_S,
+        then the solver child is killed and the worker joined (never waits on a hung child)."""
         if not self._closed:
             self._closed = True
-            self._worker.stop()
+            self._worker.stop(timeout=SHUTDOWN_GRACE_S)
             if self._solver_proc is not None:
                 self._solver_proc.close()
+            self._worker.stop(timeout=1.0)
         return super().destroy_node()
 
     # ------------------------------------------------------------------------------- parameters
@@ -174,33 +175,93 @@ class RelPoseNode(Node):
 
     def _check_parameters(self, params) -> SetParametersResult:
         for p in params:
-            if p.name in _CHOICES and p.value not in _CHOICES[p.name]:
-                return SetParametersResult(successful=False,
-                                           reason=f"{p.name} must be one of {_CHOICES[p.name]}")
+            reason = choice_error(p.name, p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _config(self) -> SolveConfig:
-        return SolveConfig(*(p.value for p in self.get_parameters(_CONFIG_KEYS)))
+        return solve_config({p.name: p.value for p in self.get_parameters(CONFIG_KEYS)})
 
     # ------------------------------------------------------------------------- executor thread
-    def _count(self, key: str) -> None:
+    def _count(self, key: str, n: int = 1) -> None:
         with self._lock:
-            self._counts[key] += 1
+            self._counts[key] += n
 
-    def _on_matches(self, msg: PointCloud2) -> None:
-        """Validate and convert, then hand over to the worker. Never solves."""
+    def _on_matches(self, raw: bytes, info: dict) -> None:
+        """Count and queue the serialized message. Never decodes or solves.
+
+        Its age starts at the middleware's reception time (time spent in the DDS history counts);
+        gaps in the publication sequence numbers are inputs the middleware lost (dds_lost)."""
+        now = time.monotonic()
         self._count("received")
-        cfg = self._config()
+        self._count_sequence_gap(info.get("publication_sequence_number"))
+        rx = info.get("received_timestamp")
+        received = now - max(0.0, (time.time_ns() - rx) * 1e-9) if rx else now
+        self._worker.submit(Job(raw, received, self._config()))
+
+    def _count_sequence_gap(self, seq) -> None:
+        """Sequence numbers are per publisher and the rmw gives no publisher id, so gaps are counted
+        only while exactly one publisher is matched; a lower number (new publisher) resets."""
+        last, self._last_seq = self._last_seq, seq
+        if seq is None or last is None or seq <= last + 1 or self._sub.get_publisher_count() != 1:
+            return
+        self._count("dds_lost", seq - last - 1)
+
+    def _publish_state(self) -> None:
+        """The periodic '<node>: state' diagnostic (counters, solver child, last answer age)."""
+        if self._closed:
+            return
+        stats, cfg = self.stats(), self._config()
+        with self._lock:
+            busy, last = self._busy_since, self._last_answer
+        now = time.monotonic()
+        status = state_status(self.get_name(), stats, self._state_prev, self.solver_state(),
+                              busy_s=None if busy is None else now - busy,
+                              last_answer_age_s=None if last is None else now - last,
+                              uptime_s=now - self._started, solve_timeout=cfg.solve_timeout)
+        self._state_prev = stats
+        self._publish_diag(status)
+
+    # --------------------------------------------------------------------------- worker thread
+    def _process(self, job: Job) -> None:
+        if self._too_old(job):
+            return self._count("stale")
+        msg = None
         try:
-            job = self._make_job(msg, cfg)
+            msg = deserialize_message(job.raw, PointCloud2)
+            inp = self._decode(msg, job.config)
         except Exception as exc:  # noqa: BLE001 - any malformed message is rejected, never raised
             self._count("rejected")
-            self._publish_error(str(exc), msg.header.stamp, "invalid_input", msg.width * msg.height,
-                                cfg.method)
-            return
-        self._worker.submit(job)
+            stamp, n = (None, 0) if msg is None else (msg.header.stamp, msg.width * msg.height)
+            return self._publish_error(str(exc), stamp, "invalid_input", n, job.config.method)
+        with self._lock:
+            self._busy_since = time.monotonic()
+        try:
+            res = self._solve(inp, job.config)
+        except SolverClosed:
+            return self._count("discarded")
+        except SolverTimeout as exc:
+            self._count("timeouts")
+            return self._fail(inp, job.config, str(exc), "solver_timeout")
+        except ValueError as exc:
+            return self._fail(inp, job.config, f"solver rejected the input: {exc}", "invalid_input")
+        except Exception as exc:  # noqa: BLE001 - any solver exception is reported, node keeps serving
+            return self._fail(inp, job.config, f"solver raised {exc!r}", "solver_failure")
+        finally:
+            with self._lock:
+                self._busy_since = None
+        if self._too_old(job) and level_for_status(res.status) != ERROR:
+            return self._count("stale")
+        self._publish_result(inp, job.config, res)
 
-    def _make_job(self, msg: PointCloud2, cfg: SolveConfig) -> Job:
+    @staticmethod
+    def _too_old(job: Job) -> bool:
+        limit = job.config.max_input_age
+        return limit > 0 and time.monotonic() - job.received > limit
+
+    @staticmethod
+    def _decode(msg: PointCloud2, cfg: SolveConfig) -> Input:
         f1, f2, w = matches_from_cloud(msg)
         validate_bearings(f1, f2, w)
         if len(f1) < cfg.min_pairs:
@@ -208,45 +269,45 @@ class RelPoseNode(Node):
         idx = subsample_indices(len(f1), max(cfg.max_pairs, cfg.min_pairs) if cfg.max_pairs else 0)
         if idx is not None:
             f1, f2, w = f1[idx], f2[idx], None if w is None else w[idx]
-        return Job(f1, f2, w, msg.header.stamp, cfg.reference_frame or msg.header.frame_id, cfg)
+        return Input(f1, f2, w, msg.header.stamp, cfg.reference_frame or msg.header.frame_id)
 
-    # --------------------------------------------------------------------------- worker thread
-    def _process(self, job: Job) -> None:
-        c = job.config
-        try:
-            res = self._solve_fn(job.f1, job.f2, method=c.method, weights=job.weights,
-                                 robust=None if c.robust == "none" else c.robust, abs_tol=c.abs_tol,
-                                 rel_tol=c.rel_tol, min_pairs=c.min_pairs)
-        except ValueError as exc:
-            return self._fail(job, f"solver rejected the input: {exc}", "invalid_input")
-        except Exception as exc:  # noqa: BLE001 - any solver exception is reported, node keeps serving
-            return self._fail(job, f"solver raised {exc!r}", "solver_failure")
-        self._publish_result(job, res)
+    def _solve(self, inp: Input, c: SolveConfig):
+        kwargs = dict(method=c.method, weights=inp.weights, robust=None if c.robust == "none" else c.robust,
+                      abs_tol=c.abs_tol, rel_tol=c.rel_tol, min_pairs=c.min_pairs)
+        if self._solver_proc is not None:
+            return self._solver_proc.solve(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs)
+        return self._solve_fn(inp.f1, inp.f2, **kwargs)
 
-    def _publish_result(self, job: Job, res) -> None:
+    def _publish_result(self, inp: Input, cfg: SolveConfig, res) -> None:
         level = level_for_status(res.status)
-        publish = res.R is not None and (level == OK or (level == WARN and job.config.publish_uncertified))
+        publish = res.R is not None and (level == OK or (level == WARN and cfg.publish_uncertified))
         if publish:
-            self._pose_pub.publish(pose_from_result(res, job.f1, job.f2, job.weights, stamp=job.stamp,
-                                                    frame_id=job.frame_id))
-        dropped = self._worker.stats().dropped
-        self._publish_diag(diagnostic_from_result(res, self.get_name(), stamp=job.stamp,
-                                                  queue_dropped=dropped))
+            cov = pose_covariance(res, inp.f1, inp.f2, inp.weights)
+            self._pose_pub.publish(pose_from_result(res, cov, stamp=inp.stamp, frame_id=inp.frame_id))
+        self._publish_diag(diagnostic_from_result(res, self.get_name(), level, stamp=inp.stamp,
+                                                  queue_dropped=self.stats().queue_dropped))
         self._count("published" if publish else "failed" if level == ERROR else "unpublished")
+        self._answered()
 
-    def _fail(self, job: Job, reason: str, status: str) -> None:
+    def _fail(self, inp: Input, cfg: SolveConfig, reason: str, status: str) -> None:
         self._count("failed")
-        self._publish_error(reason, job.stamp, status, len(job.f1), job.config.method)
+        self._publish_error(reason, inp.stamp, status, len(inp.f1), cfg.method)
+
+    def _answered(self) -> None:
+        with self._lock:
+            self._last_answer = time.monotonic()
 
     def _on_worker_error(self, job: Job, exc: BaseException) -> None:
         """_process raised (e.g. while building the pose message): report, keep serving."""
-        self._fail(job, f"processing raised {exc!r}", "solver_failure")
+        self._count("failed")
+        self._publish_error(f"processing raised {exc!r}", None, "solver_failure", 0, job.config.method)
 
     def _publish_error(self, reason: str, stamp, status: str, num_pairs: int, method: str) -> None:
         self.get_logger().warning(f"{status}: {reason}", throttle_duration_sec=5.0)
         self._publish_diag(diagnostic_error(self.get_name(), reason, status=status, stamp=stamp,
-                                            queue_dropped=self._worker.stats().dropped,
+                                            queue_dropped=self.stats().queue_dropped,
                                             num_pairs=num_pairs, method=method))
+        self._answered()
 
     def _publish_diag(self, status) -> None:
         self._diag_pub.publish(diagnostic_array(status, self.get_clock().now().to_msg()))
@@ -266,7 +327,7 @@ def _spin_until_stopped(node: Node, stop: threading.Event) -> None:
 
 
 def main(args=None) -> int:
-    """rclpy init, spin until SIGINT/SIGTERM, stop and join the worker, shut down; exit code 0."""
+    """rclpy init, spin until SIGINT/SIGTERM, bounded shutdown (see destroy_node); exit code 0."""
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     node, code = None, 0

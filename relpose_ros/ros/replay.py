@@ -112,8 +112,11 @@ class _Spinner:
         self.ex.shutdown(timeout_sec=1.0)
 
 
-def node_parameters(method=None, robust=None, queue_size=None) -> list[Parameter]:
-    given = {"method": method, "robust": robust, "queue_size": queue_size}
+LOCAL_ONLY = ("queue_size", "max_input_age")  # set on an in-process node only, never on a running one
+
+
+def node_parameters(method=None, robust=None, queue_size=None, max_input_age=None) -> list[Parameter]:
+    given = {"method": method, "robust": robust, "queue_size": queue_size, "max_input_age": max_input_age}
     return [Parameter(k, value=v) for k, v in given.items() if v is not None]
 
 
@@ -198,7 +201,7 @@ def _set_remote_parameters(col, node_name, params, timeout):
     client = AsyncParameterClient(col, node_name)
     if not client.wait_for_services(timeout_sec=timeout):
         raise ReplayError(f"node {node_name!r} has no parameter services (not running?)")
-    settable = [p for p in params if p.name != "queue_size"]
+    settable = [p for p in params if p.name not in LOCAL_ONLY]
     if not settable:
         return
     fut = client.set_parameters(settable)

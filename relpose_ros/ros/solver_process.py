@@ -1,67 +1,286 @@
-"""Run solve_relative_pose in one child process (no ROS).
+"""Run solve_relative_pose in a child process, with a per-solve deadline and a warm spare (no ROS).
 
 An rclpy executor shares the GIL with the solver; C stages that keep the GIL (executor gaps of up
 to 0.1 s, once 0.4 s, measured with the SDP in a thread) would stall it. ProcessSolver has the
-signature of solve_relative_pose; the calling thread only waits on a pipe, and a solver crash
-cannot take the node down. The child is `python -c ...` running _serve(), speaking pickles over stdin/stdout (no
-__main__ re-import as with multiprocessing "spawn"). It ignores SIGINT/SIGTERM (the parent owns
-shutdown), exits on EOF, and is replaced on the next call if it died (a call during which it dies
-raises SolverProcessError). Solver exceptions are re-raised in the parent with their type.
+signature of solve_relative_pose; the calling thread only waits on a pipe (select with a deadline),
+and a solver crash cannot take the node down. Each child is `python -c ...` running _serve(),
+speaking length-prefixed pickles over stdin/stdout (no __main__ re-import as with multiprocessing
+"spawn"). A child ignores SIGINT/SIGTERM (the parent owns shutdown) and exits on EOF.
+
+Watchdog: solve(..., timeout=s) kills the child when no reply came within s seconds (a stopped or
+looping child), promotes the warm spare (a child that has already imported and warmed up the
+solver, so a replacement is ready at once) and raises SolverTimeout. A child that dies during a
+call is replaced the same way and the call is retried once on the replacement. close() never waits
+for a call in progress: it kills the children, which makes a blocked call raise SolverClosed.
 """
 from __future__ import annotations
 
 import os
 import pickle
+import select
 import signal
+import struct
 import subprocess
 import sys
 import threading
-
+import time
+from dataclasses import dataclass
 
 # sys.path[0] (the cwd for -c) is replaced by the root this package was imported from, so the child
 # runs the same copy of relpose_ros as the parent whatever the working directory.
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _CHILD = f"import sys; sys.path[0] = {_ROOT!r}; from relpose_ros.ros.solver_process import _serve; _serve()"
+_HEADER = struct.Struct("<Q")  # frame = 8-byte little-endian length + pickle
+STARTUP_TIMEOUT_S = 60.0  # a new child imports and warms up the solver, then says "ready"
 
 
 class SolverProcessError(RuntimeError):
     """The child process died or sent garbage."""
 
 
-class ProcessSolver:
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._proc = self._spawn()
+class SolverTimeout(SolverProcessError):
+    """No reply within the deadline; the child was killed and replaced."""
 
-    @staticmethod
-    def _spawn() -> subprocess.Popen:
-        return subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE)
+
+class SolverClosed(SolverProcessError):
+    """close() was called while (or before) the call ran."""
+
+
+@dataclass(frozen=True)
+class SolverState:
+    """Snapshot for the node's periodic diagnostic."""
+
+    pid: int | None  # the child that serves the next (or current) call
+    proc_state: str  # kernel state of that child: R running, S sleeping, T stopped, Z zombie, ? unknown
+    busy_s: float | None  # seconds the current call has been waiting, None when idle
+    ready: bool  # that child has finished importing and warming up
+    spare_pid: int | None
+    respawns: int  # children replaced (timeouts + crashes)
+    timeouts: int
+    crashes: int
+
+
+def proc_state(pid: int | None) -> str:
+    """One-letter kernel state from /proc/<pid>/stat ('?' when unknown)."""
+    if pid is None:
+        return "?"
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0].decode()
+    except (OSError, IndexError):
+        return "?"
+
+
+class _Child:
+    """One solver child and its pipes; send/receive frames against a monotonic deadline."""
+
+    def __init__(self):
+        self.proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, close_fds=True)
+        self._wfd, self._rfd = self.proc.stdin.fileno(), self.proc.stdout.fileno()
+        os.set_blocking(self._wfd, False)
+        self.ready = False
+
+    def wait_ready(self, deadline: float) -> None:
+        """Consume the child's "ready" frame (sent after its imports and warm-up solve)."""
+        if not self.ready:
+            if self.recv(deadline) != "ready":
+                raise EOFError("solver process sent no ready frame")
+            self.ready = True
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def send(self, obj, deadline: float) -> None:
+        payload = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        view = memoryview(_HEADER.pack(len(payload)) + payload)
+        while view:
+            _wait(self._wfd, deadline, write=True)
+            try:
+                n = os.write(self._wfd, view)
+            except BlockingIOError:
+                continue
+            view = view[n:]
+
+    def recv(self, deadline: float):
+        (size,) = _HEADER.unpack(self._read(_HEADER.size, deadline))
+        return pickle.loads(self._read(size, deadline))
+
+    def _read(self, size: int, deadline: float) -> bytes:
+        parts, left = [], size
+        while left:
+            _wait(self._rfd, deadline, write=False)
+            chunk = os.read(self._rfd, min(left, 1 << 20))
+            if not chunk:
+                raise EOFError("solver process closed its output")
+            parts.append(chunk)
+            left -= len(chunk)
+        return b"".join(parts)
+
+    def kill(self) -> None:
+        """SIGKILL (works on a stopped child too), reap, close the pipes."""
+        try:
+            self.proc.kill()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            pass
+        for f in (self.proc.stdin, self.proc.stdout):
+            try:
+                f.close()
+            except OSError:
+                pass
+
+
+def _wait(fd: int, deadline: float, write: bool) -> None:
+    left = deadline - time.monotonic()
+    if left <= 0:
+        raise TimeoutError
+    r, w, _ = select.select([] if write else [fd], [fd] if write else [], [], left)
+    if not (r or w):
+        raise TimeoutError
+
+
+class ProcessSolver:
+    """solve_relative_pose in a child process. spare=True keeps a second, warmed-up child ready."""
+
+    def __init__(self, spare: bool = True):
+        self._call_lock = threading.Lock()  # one call at a time; only ever held by the calling thread
+        self._state_lock = threading.Lock()  # guards the fields below; never held while blocking
+        self._use_spare = spare
+        self._closed = False
+        self._busy_since: float | None = None
+        self._counts = {"respawns": 0, "timeouts": 0, "crashes": 0}
+        self._active = _Child()
+        self._spare = _Child() if spare else None
 
     def __call__(self, f1, f2, **kwargs):
-        with self._lock:
-            if self._proc.poll() is not None:
-                self._proc = self._spawn()
-            try:
-                pickle.dump((f1, f2, kwargs), self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
-                self._proc.stdin.flush()
-                ok, value = pickle.load(self._proc.stdout)
-            except (OSError, EOFError, pickle.UnpicklingError) as exc:
-                self._proc.kill()
-                raise SolverProcessError(f"solver process failed: {exc!r}") from exc
+        return self.solve(f1, f2, timeout=None, **kwargs)
+
+    def solve(self, f1, f2, *, timeout: float | None = None, **kwargs):
+        """solve_relative_pose(f1, f2, **kwargs) in the child; SolverTimeout after timeout seconds."""
+        deadline = time.monotonic() + (1e9 if timeout is None else timeout)
+        with self._call_lock:
+            for attempt in (0, 1):
+                child = self._ready_child()
+                with self._state_lock:
+                    self._busy_since = time.monotonic()
+                try:
+                    child.send((f1, f2, kwargs), deadline)
+                    ok, value = child.recv(deadline)
+                    break
+                except TimeoutError:
+                    self._replace(child, "timeouts")
+                    raise SolverTimeout(f"no reply within {timeout:g} s; solver process "
+                                        f"{child.pid} killed and replaced") from None
+                except (OSError, EOFError, pickle.UnpicklingError, struct.error) as exc:
+                    self._replace(child, "crashes")
+                    if self._closed:
+                        raise SolverClosed("solver process closed during the call") from None
+                    if attempt == 1 or time.monotonic() >= deadline:
+                        raise SolverProcessError(f"solver process failed: {exc!r}") from exc
+                finally:
+                    with self._state_lock:
+                        self._busy_since = None
         if not ok:
             raise value
         return value
 
-    def close(self, timeout: float = 5.0) -> None:
-        """Close the child's stdin (it exits after the current solve) and reap it."""
-        with self._lock:
+    def state(self) -> SolverState:
+        """Non-blocking snapshot (never waits for a call in progress)."""
+        with self._state_lock:
+            active, spare, busy = self._active, self._spare, self._busy_since
+            counts = dict(self._counts)
+        pid = None if active is None else active.pid
+        return SolverState(pid=pid, proc_state=proc_state(pid), ready=active is not None and active.ready,
+                           busy_s=None if busy is None else time.monotonic() - busy,
+                           spare_pid=None if spare is None else spare.pid, **counts)
+
+    def close(self) -> None:
+        """Kill every child now (a call in progress raises SolverClosed); does not wait for a call."""
+        with self._state_lock:
+            self._closed = True
+            children = [c for c in (self._active, self._spare) if c is not None]
+            self._spare = None
+        for c in children:
+            c.kill()
+
+    # ------------------------------------------------------------------------------------ internals
+    def wait_ready(self, timeout: float = STARTUP_TIMEOUT_S) -> bool:
+        """Block until the active child is ready (False if it did not start in time)."""
+        with self._call_lock:
             try:
-                self._proc.stdin.close()
-                self._proc.wait(timeout)
-            except (OSError, subprocess.TimeoutExpired):
-                self._proc.kill()
-                self._proc.wait()
+                self._ready_child(time.monotonic() + timeout)
+                return True
+            except SolverProcessError:
+                return False
+
+    def _ready_child(self, deadline: float | None = None) -> _Child:
+        """The active child, replaced first when it died, is stopped (SIGSTOP) or never got ready.
+
+        Start-up time is not charged to a call's deadline."""
+        deadline = deadline or time.monotonic() + STARTUP_TIMEOUT_S
+        for _ in range(3):
+            with self._state_lock:
+                if self._closed:
+                    raise SolverClosed("solver process closed")
+                child = self._active
+            if child.alive() and proc_state(child.pid) not in ("T", "t"):
+                try:
+                    child.wait_ready(deadline)
+                    return child
+                except (TimeoutError, OSError, EOFError, pickle.UnpicklingError, struct.error):
+                    pass
+            self._replace(child, "crashes")
+        raise SolverProcessError("solver process failed to start three times")
+
+    def _replace(self, child: _Child, reason: str) -> None:
+        """Kill child; the spare (if alive) becomes active and a new spare is started."""
+        child.kill()
+        fresh = None if self._closed else _Child()
+        leftover = []
+        with self._state_lock:
+            self._counts["respawns"] += 1
+            self._counts[reason] += 1
+            if self._closed:
+                leftover = [fresh]
+            elif self._spare is not None and self._spare.alive():
+                self._active, self._spare = self._spare, fresh
+            else:
+                leftover = [self._spare]
+                self._active, self._spare = fresh, None
+        for c in leftover:
+            if c is not None:
+                c.kill()
+        if self._use_spare and not self._closed and self._spare is None:
+            spare = _Child()
+            with self._state_lock:
+                if self._closed:
+                    leftover = spare
+                else:
+                    self._spare, leftover = spare, None
+            if leftover is not None:
+                leftover.kill()
+
+
+# ----------------------------------------------------------------------------------------- child
+def _warm_up(solve) -> None:
+    """One small robust solve so lazily imported stages are loaded before the first real call."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    f2 = rng.normal(size=(30, 3)) + [0, 0, 4]
+    f1 = f2 + [0.2, 0, 0]
+    try:
+        solve(f1, f2, robust="ransac")
+    except Exception:  # noqa: BLE001 - warm-up only
+        pass
 
 
 def _serve() -> None:
@@ -71,22 +290,28 @@ def _serve() -> None:
     os.dup2(2, 1)  # stray prints of the solver go to stderr, not into the protocol
     from relpose_ros.core import solve_relative_pose
 
+    _warm_up(solve_relative_pose)
+    _send(out, "ready")
     inp = sys.stdin.buffer
     while True:
-        try:
-            f1, f2, kwargs = pickle.load(inp)
-        except EOFError:
-            return
+        head = inp.read(_HEADER.size)
+        if len(head) < _HEADER.size:
+            return  # EOF: the parent closed the pipe
+        f1, f2, kwargs = pickle.loads(inp.read(_HEADER.unpack(head)[0]))
         try:
             reply = (True, solve_relative_pose(f1, f2, **kwargs))
         except Exception as exc:  # noqa: BLE001 - sent back and re-raised in the parent
             reply = (False, exc)
         try:
-            data = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+            _send(out, reply)
         except Exception as exc:  # noqa: BLE001 - unpicklable exception
-            data = pickle.dumps((False, RuntimeError(repr(exc))))
-        out.write(data)
-        out.flush()
+            _send(out, (False, RuntimeError(repr(exc))))
+
+
+def _send(out, obj) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    out.write(_HEADER.pack(len(data)) + data)
+    out.flush()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,22 @@
+"""The 6x6 covariance published with a pose: which estimate of relpose_ros.local.covariance applies."""
+from __future__ import annotations
+
+import numpy as np
+
+from relpose_ros.local.covariance import relative_pose_covariance, rotation_only_covariance
+
+
+def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
+    """6x6 covariance for res from the bearings it was solved on (inlier subset if res.inliers).
+
+    pure_rotation (or no t): position block unobservable, rotation from the alignment residuals;
+    otherwise the Gauss-Newton estimate of the epipolar cost with the magnitude along t unobservable.
+    """
+    f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
+    w = None if weights is None else np.asarray(weights, float)
+    if res.inliers is not None and len(res.inliers) == len(f1):
+        f1, f2 = f1[res.inliers], f2[res.inliers]
+        w = None if w is None else w[res.inliers]
+    if res.status == "pure_rotation" or res.t is None:
+        return rotation_only_covariance(f1, f2, res.R, w)
+    return relative_pose_covariance(f1, f2, res.R, res.t, w)
