@@ -8,11 +8,11 @@
     abs_tol: 1.0e-09          # certified iff gap <= max(abs_tol x smallest weight, rel_tol * cost); <= 1e-6
     rel_tol: 1.0e-06
     queue_size: 1             # read-only; 1 = keep only the newest input, drops counted
-    qos_depth: 10             # read-only; reliable keep-last depth of the matches subscription (outputs >= 100)
+    qos_depth: 100            # read-only; reliable keep-last depth of the matches subscription (outputs >= 100)
     reference_frame: ""       # frame_id of relative_pose; empty = the input's frame_id
     max_pairs: 2000           # above it, evenly spaced pairs are kept (0 = no limit)
     publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)
     solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)
     solve_timeout: 2.0        # per-solve deadline (s): the solver child is killed and replaced, ERROR solver_timeout
-    max_input_age: 1.0        # s since reception: older inputs dropped at dequeue, older results not published (counted); 0 = off
+    max_input_age: 1.0        # s since publication: older inputs dropped at dequeue, older results not published (counted); 0 = off
     state_period: 1.0         # read-only; s between "<node>: state" diagnostics

@@ -245,6 +245,6 @@ def test_msg_adapters_import_no_solver_code():
 
     code = ("import sys, msg_adapters.pointcloud, msg_adapters.ros_messages; "
             "bad = sorted(m for m in sys.modules if m.split('.')[0] == 'relpose_ros'); "
-            "sys.exit(', '.join(bad))")
+            "sys.exit(', '.join(bad) or None)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr

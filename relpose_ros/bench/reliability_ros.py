@@ -238,8 +238,10 @@ def _summary(xs) -> dict:
     return {"median": statistics.median(xs), "max": max(xs), "n": len(xs)} if xs else {}
 
 
-def overload(domain: int, n: int, factor: float, duration: float, max_age: float) -> dict:
-    proc = start_node(domain, f"max_input_age:={max_age}")
+def overload(domain: int, n: int, factor: float, duration: float, max_age: float,
+             qos_depth: int | None = None) -> dict:
+    params = [f"max_input_age:={max_age}"] + ([f"qos_depth:={qos_depth}"] if qos_depth else [])
+    proc = start_node(domain, *params)
     probe = Probe(domain)
     rss = {"node": [], "child": []}
     stop_rss = threading.Event()
@@ -278,7 +280,7 @@ def overload(domain: int, n: int, factor: float, duration: float, max_age: float
         ages = [got[k][0] - k * 1e-9 for k in got]
         d = {key: int(after[key]) - int(before[key]) for key in
              ("received", "answered", "queue_dropped", "dropped_replaced", "dropped_stale", "dds_lost")}
-        return {"N": n, "sustainable_hz": rate, "input_hz": sent_rate, "inputs": len(sent),
+        return {"N": n, "qos_depth": qos_depth or "default", "sustainable_hz": rate, "input_hz": sent_rate, "inputs": len(sent),
                 "answered_seen": len(got), **d,
                 "unaccounted": len(sent) - len(got) - d["queue_dropped"],
                 "max_answer_age_s": max(ages) if ages else float("nan"),
@@ -309,6 +311,8 @@ def main(argv=None) -> int:
     ap.add_argument("--factor", type=float, default=10.0, help="overload: x the sustainable rate")
     ap.add_argument("--duration", type=float, default=5.0, help="overload: seconds of input")
     ap.add_argument("--max-age", type=float, default=1.0, help="max_input_age of the overload runs")
+    ap.add_argument("--qos-depths", type=int, nargs="*", default=[0],
+                    help="overload: qos_depth values to run (0 = the node's default)")
     ap.add_argument("--skip", nargs="*", default=[], choices=("hung", "killed", "overload"))
     ap.add_argument("--json", help="also write the figures here")
     a = ap.parse_args(argv)
@@ -322,8 +326,10 @@ def main(argv=None) -> int:
         _print("killed child (SIGKILL)", out["killed_child"])
     if "overload" not in a.skip:
         for n in a.sizes:
-            out[f"overload_N{n}"] = overload(a.domain, n, a.factor, a.duration, a.max_age)
-            _print(f"overload {a.factor:g}x, N = {n}", out[f"overload_N{n}"])
+            for depth in a.qos_depths:
+                key = f"overload_N{n}" + (f"_depth{depth}" if depth else "")
+                out[key] = overload(a.domain, n, a.factor, a.duration, a.max_age, depth or None)
+                _print(f"overload {a.factor:g}x, N = {n}" + (f", qos_depth {depth}" if depth else ""), out[key])
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=2, default=float))
     return 0

@@ -50,7 +50,7 @@ SHUTDOWN_GRACE_S = 0.5  # a solve in progress at shutdown gets this long before 
 @dataclass(frozen=True)
 class Job:
     raw: bytes  # the serialized PointCloud2
-    received: float  # time.monotonic() when the callback took it
+    received: float  # time.monotonic() when the publisher wrote it (see _on_matches)
     config: SolveConfig
 
 
@@ -191,14 +191,15 @@ class RelPoseNode(Node):
     def _on_matches(self, raw: bytes, info: dict) -> None:
         """Count and queue the serialized message. Never decodes or solves.
 
-        Its age starts at the middleware's reception time (time spent in the DDS history counts);
-        gaps in the publication sequence numbers are inputs the middleware lost (dds_lost)."""
+        Its age starts when the publisher wrote it (DDS source timestamp, else reception time), so
+        time spent in transport and in the DDS history counts; a clock ahead of ours counts as age 0.
+        Gaps in the publication sequence numbers are inputs the middleware lost (dds_lost)."""
         now = time.monotonic()
         self._count("received")
         self._count_sequence_gap(info.get("publication_sequence_number"))
-        rx = info.get("received_timestamp")
-        received = now - max(0.0, (time.time_ns() - rx) * 1e-9) if rx else now
-        self._worker.submit(Job(raw, received, self._config()))
+        written = info.get("source_timestamp") or info.get("received_timestamp")
+        age = max(0.0, (time.time_ns() - written) * 1e-9) if written else 0.0
+        self._worker.submit(Job(raw, now - age, self._config()))
 
     def _count_sequence_gap(self, seq) -> None:
         """Sequence numbers are per publisher and the rmw gives no publisher id, so gaps are counted

@@ -28,7 +28,7 @@ PARAMETERS = {
     "rel_tol": (1e-6, "certificate relative tolerance", _float_range(1e-15, 1e-3)),
     "queue_size": (1, "inputs waiting for the worker; the oldest is dropped when full",
                    {**_int_range(1, 1000), "read_only": True}),
-    "qos_depth": (10, "keep-last depth of the reliable matches subscription (outputs: >= 100)",
+    "qos_depth": (100, "keep-last depth of the reliable matches subscription (outputs: >= 100)",
                   {**_int_range(1, 1000), "read_only": True}),
     "reference_frame": ("", "frame_id of relative_pose; empty = the input's frame_id", {}),
     "max_pairs": (2000, "above it, evenly spaced pairs are kept (0 = no limit)", _int_range(0, 10_000_000)),
@@ -37,7 +37,7 @@ PARAMETERS = {
                        {"read_only": True}),
     "solve_timeout": (2.0, "seconds per solve (solver_process): on expiry the child is killed and "
                       "replaced, the input gets an ERROR solver_timeout", _float_range(0.01, 3600.0)),
-    "max_input_age": (1.0, "seconds since receipt: older inputs are dropped at dequeue and older "
+    "max_input_age": (1.0, "seconds since publication: older inputs are dropped at dequeue and older "
                       "results are not published (counted in queue_dropped); 0 = no limit",
                       _float_range(0.0, 3600.0)),
     "state_period": (1.0, "seconds between '<node>: state' diagnostics",
