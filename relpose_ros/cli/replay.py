@@ -79,9 +79,11 @@ def _replay(a, msgs):
 
     fast = a.rate is None
     qsize = a.queue_size if a.queue_size is not None else (min(1000, len(msgs)) if fast else None)
-    # --fast answers every input in turn: no staleness limit (a slow solve is not a stale input)
-    params = node_parameters(a.method, a.robust, None if a.external else qsize,
-                             0.0 if fast and not a.external else None)
+    # in-process: the watchdog gets the whole --timeout (scoring must not lose slow solves), and
+    # --fast answers every input in turn, so no staleness limit (a slow solve is not a stale input)
+    local = not a.external
+    params = node_parameters(a.method, a.robust, qsize if local else None,
+                             0.0 if fast and local else None, a.timeout if local else None)
     bar = None if a.quiet else (lambda xs: progress(xs, len(xs), "replay"))
     try:
         return run_replay(msgs, external=a.external, node_name=a.node_name, params=params, fast=fast,

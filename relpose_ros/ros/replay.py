@@ -112,11 +112,13 @@ class _Spinner:
         self.ex.shutdown(timeout_sec=1.0)
 
 
-LOCAL_ONLY = ("queue_size", "max_input_age")  # set on an in-process node only, never on a running one
+LOCAL_ONLY = ("queue_size", "max_input_age", "solve_timeout")  # in-process node only, never a running one
 
 
-def node_parameters(method=None, robust=None, queue_size=None, max_input_age=None) -> list[Parameter]:
-    given = {"method": method, "robust": robust, "queue_size": queue_size, "max_input_age": max_input_age}
+def node_parameters(method=None, robust=None, queue_size=None, max_input_age=None,
+                    solve_timeout=None) -> list[Parameter]:
+    given = {"method": method, "robust": robust, "queue_size": queue_size, "max_input_age": max_input_age,
+             "solve_timeout": solve_timeout}
     return [Parameter(k, value=v) for k, v in given.items() if v is not None]
 
 

@@ -165,10 +165,12 @@ class ProcessSolver:
 
     def solve(self, f1, f2, *, timeout: float | None = None, **kwargs):
         """solve_relative_pose(f1, f2, **kwargs) in the child; SolverTimeout after timeout seconds."""
-        deadline = time.monotonic() + (1e9 if timeout is None else timeout)
+        deadline = None  # set once a child is ready: start-up is not charged to the call
         with self._call_lock:
             for attempt in (0, 1):
                 child = self._ready_child()
+                if deadline is None:
+                    deadline = time.monotonic() + (1e9 if timeout is None else timeout)
                 with self._state_lock:
                     self._busy_since = time.monotonic()
                 try:
