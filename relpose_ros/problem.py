@@ -73,9 +73,11 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
         raise ValueError(f"f1 and f2 have different lengths ({f1.shape[0]} vs {f2.shape[0]})")
     if not (np.all(np.isfinite(f1)) and np.all(np.isfinite(f2))):
         raise ValueError("bearing vectors contain NaN or inf")
+    s1, s2 = _row_scale(f1), _row_scale(f2)
+    f1, f2 = f1 / s1[:, None], f2 / s2[:, None]  # norms of ~1e154 and above would overflow
     n1 = np.linalg.norm(f1, axis=1)
     n2 = np.linalg.norm(f2, axis=1)
-    if np.any(n1 < 1e-12) or np.any(n2 < 1e-12):
+    if np.any(n1 * s1 < 1e-12) or np.any(n2 * s2 < 1e-12):
         raise ValueError("bearing vectors contain zero vectors")
     return Problem(f1 / n1[:, None], f2 / n2[:, None], _weights(weights, f1.shape[0]))
 
@@ -101,7 +103,20 @@ def epipolar_cost(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:
     return float(problem.weights @ algebraic(problem.f1, problem.f2, R, t) ** 2)
 
 
+def _row_scale(f: np.ndarray) -> np.ndarray:
+    """Largest |component| of each row (1 for zero rows)."""
+    s = np.max(np.abs(f), axis=1, initial=0.0)
+    return np.where(s > 0, s, 1.0)
+
+
 def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     """e^T C_E e with e = vec([t]x R) (column-major): the same cost as a quadratic form in the data."""
     e = essential(R, t).reshape(-1, order="F")
     return float(e @ CE @ e)
+
+
+def subsample_indices(n: int, max_pairs: int) -> np.ndarray | None:
+    """Deterministic subsampling: max_pairs evenly spaced indices (first and last kept), None if n fits."""
+    if max_pairs <= 0 or n <= max_pairs:
+        return None
+    return np.unique(np.round(np.linspace(0, n - 1, max_pairs)).astype(int))

@@ -102,11 +102,6 @@ def _ros_parameters(doc, path) -> dict:
     raise ValueError(f"{path}: no 'ros__parameters' section")
 
 
-def subsample_indices(n: int, max_pairs: int) -> np.ndarray | None:
-    """Deterministic subsampling: max_pairs evenly spaced indices (first and last kept), None if n fits."""
-    if max_pairs <= 0 or n <= max_pairs:
-        return None
-    return np.unique(np.round(np.linspace(0, n - 1, max_pairs)).astype(int))
 
 
 def accepts_focal_px() -> bool:

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from relpose_ros import __version__
-from relpose_ros.batch.config import SolveParams, accepts_focal_px, subsample_indices
+from relpose_ros.batch.config import SolveParams, accepts_focal_px
+from relpose_ros.problem import subsample_indices
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem import validate_bearings
 
