@@ -3,15 +3,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.local.covariance import relative_pose_covariance, rotation_only_covariance
+from relpose_ros.local.covariance import UNOBSERVABLE_VARIANCE, relative_pose_covariance, rotation_only_covariance
 
 
 def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
     """6x6 covariance for res from the bearings it was solved on (inlier subset if res.inliers).
 
-    pure_rotation (or no t): position block unobservable, rotation from the alignment residuals;
-    otherwise the Gauss-Newton estimate of the epipolar cost with the magnitude along t unobservable.
+    ambiguous: the pose is not determined (another physically valid pose fits as well): every
+    variance UNOBSERVABLE_VARIANCE. pure_rotation (or no t): position block unobservable, rotation
+    from the alignment residuals; otherwise the Gauss-Newton estimate of the epipolar cost with the
+    magnitude along t unobservable.
     """
+    if res.status == "ambiguous":
+        return UNOBSERVABLE_VARIANCE * np.eye(6)
     f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
     w = None if weights is None else np.asarray(weights, float)
     if res.inliers is not None and len(res.inliers) == len(f1):
