@@ -16,7 +16,8 @@ import numpy as np
 import yaml
 
 SOLVE_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs")
-NODE_ONLY_KEYS = ("queue_size", "qos_depth", "reference_frame", "publish_uncertified", "solver_process")
+NODE_ONLY_KEYS = ("queue_size", "qos_depth", "reference_frame", "publish_uncertified", "solver_process",
+                  "solve_timeout", "max_input_age", "state_period")
 ROBUST_MODES = ("none", "ransac", "gnc")
 DEFAULT_FILE = "relpose.yaml"
 
