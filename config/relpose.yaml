@@ -13,3 +13,6 @@
     max_pairs: 2000           # above it, evenly spaced pairs are kept (0 = no limit)
     publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)
     solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)
+    refine: sampson           # sampson: publish the Sampson refinement of the certified optimum | none: the optimum
+    focal_px: 0.0             # camera focal length in pixels (0 = unknown: angular inlier threshold 2.5e-3 rad)
+    threshold_px: 1.0         # inlier threshold and refinement loss scale in pixels (used with focal_px)

@@ -23,7 +23,8 @@ from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_mat
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
 DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
-                   "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp")
+                   "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp", "refined",
+                   "refinement_angle_deg", "direction_sigma_deg")
 _LEVELS = {"certified": OK, "uncertified": WARN, "pure_rotation": WARN, "ambiguous": WARN,
            "insufficient_data": ERROR, "invalid_input": ERROR, "solver_failure": ERROR}
 
@@ -134,7 +135,10 @@ def diagnostic_from_result(res, node_name: str, *, stamp: Time | None = None,
               "relative_gap": _num(res.relative_gap), "status": res.status, "method": res.method,
               "num_pairs": str(res.num_pairs), "num_inliers": str(_num_inliers(res)),
               "solve_time_ms": _num(res.solve_time_s * 1e3),
-              "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp)}
+              "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp),
+              "refined": "true" if getattr(res, "refined", False) else "false",
+              "refinement_angle_deg": _num(getattr(res, "refinement_angle_deg", None)),
+              "direction_sigma_deg": _num(getattr(res, "direction_sigma_deg", None))}
     return _status(node_name, level_for_status(res.status), _message(res), values)
 
 

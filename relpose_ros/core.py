@@ -1,14 +1,16 @@
 """Public entry point: solve_relative_pose() and verify_certificate(). No ROS imports.
 
-    res = solve_relative_pose(f1, f2, method="auto")
-    res.R, res.t            # camera 2 in camera 1: X1 = R X2 + s t, s > 0, |t| = 1
-    res.certified, res.gap  # certified only from a recomputable lower bound
+    res = solve_relative_pose(f1, f2, method="auto", focal_px=500.0)
+    res.R, res.t            # camera 2 in camera 1: X1 = R X2 + s t, s > 0, |t| = 1 (refined)
+    res.R_certified, res.t_certified  # the certified optimum of the algebraic cost
+    res.certified, res.gap  # certified only from a recomputable lower bound (algebraic problem)
     verify_certificate(f1, f2, res)  # == res.lower_bound up to rounding
 
 Pipeline per call: validate (problem.py) -> [robust consensus (robust/), which calls back into the
 solve below on the consensus set] -> solve (certificate/essential16 fast path, extra local starts,
 certificate/shor40 SDP; or the seed's baselines) -> result with the certificate's verdict ->
-degeneracy relabelling (degeneracy/).
+degeneracy relabelling (degeneracy/) -> geometric refinement (local/refinement.py) -> support test
+of the final inliers (robust/support.py, ransac only).
 """
 from __future__ import annotations
 
@@ -27,30 +29,43 @@ from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
 from relpose_ros.degeneracy.classify import relabel
 from relpose_ros.geometry.cheirality import cheirality_counts
-from relpose_ros.geometry.essential import reflect_about, symmetric_candidates
+from relpose_ros.geometry.essential import decompose_essential, reflect_about, symmetric_candidates
+from relpose_ros.local.covariance import direction_sigma_deg, sampson_covariance
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
+from relpose_ros.local.refinement import DEFAULT_LOSS, refine_certified
 from relpose_ros.problem import MIN_PAIRS, Problem, epipolar_cost, validate_bearings
 from relpose_ros.result import RelPoseResult
 from relpose_ros.robust import dispatch as robust_dispatch
 from relpose_ros.robust.options import RobustOptions
+from relpose_ros.robust.support import check_support
 
 METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
 ROBUST_MODES = (None, "ransac", "gnc")
+REFINEMENTS = ("sampson", None)
+UNREFINED = ("pure_rotation", "no_consensus", "insufficient_data", "invalid_input", "solver_failure",
+             "solver_timeout")  # statuses whose pose is not refined (pure rotation: t unobservable)
 
 
 def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None, *,
                         abs_tol: float = DEFAULT_ABS_TOL, rel_tol: float = DEFAULT_REL_TOL,
                         min_pairs: int = MIN_PAIRS,
-                        robust_options: RobustOptions | None = None) -> RelPoseResult:
+                        robust_options: RobustOptions | None = None, refine: str | None = "sampson",
+                        focal_px: float | None = None, threshold_px: float = 1.0) -> RelPoseResult:
     """Relative pose from N bearing pairs f1[i] (camera 1) <-> f2[i] (camera 2), each (N, 3).
 
     method: "sdp" (the seed's certified relaxation), "fast" (local solve + dual certificate of
     the 16-variable essential form), "auto" (default: fast, then extra local starts, then sdp;
     res.method names the path that produced the result), "8pt", "8pt+eig" (the seed's baselines).
     weights: optional per-pair non-negative weights of the squared epipolar residuals.
-    robust: None, "ransac" or "gnc" (robust_options: thresholds, seed, ...); res.inliers is then
-    the consensus mask and the certificate refers to those pairs.
+    robust: None, "ransac" or "gnc" (robust_options: thresholds, seed, ...); the certificate then
+    refers to the consensus set res.inliers_certified, res.inliers are the refined pose's inliers.
+    refine: "sampson" (default): the published (R, t) is the robust Sampson refinement of the
+    certified optimum (local/refinement.py; kept in res.R_certified, res.t_certified); None: the
+    published pose is that optimum. focal_px (pixels per unit of normalized coordinate) and
+    threshold_px: the inlier threshold and the refinement's loss scale are threshold_px / focal_px
+    radians of angular Sampson error; without focal_px, robust_options.threshold (default 2.5e-3
+    rad, about 1 px at f = 400 px). With focal_px it overrides robust_options.threshold.
     abs_tol is per unit weight: the absolute gap allowed is abs_tol x the smallest positive weight
     (the seed's 1e-9 for unit weights), so rescaling all weights rescales cost, bound and tolerance
     alike, and a few heavy weights cannot loosen it. abs_tol <= 1e-6, rel_tol <= 1e-3.
@@ -59,11 +74,23 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     """
     t0 = time.perf_counter()
     _check_arguments(method, robust, abs_tol, rel_tol, min_pairs)
+    opt = _options(robust_options, refine, focal_px, threshold_px)
     problem = validate_bearings(f1, f2, weights)
-    if robust is not None:
+    if robust is None:
+        res = _solve(problem, method, weights, abs_tol, rel_tol, min_pairs, t0)
+    else:
         inner = partial(solve_relative_pose, method=method, abs_tol=abs_tol, rel_tol=rel_tol,
-                        min_pairs=min_pairs)
-        return robust_dispatch.run(problem, robust, inner, weights, robust_options)
+                        min_pairs=min_pairs, refine=None)
+        res = robust_dispatch.run(problem, robust, inner, weights, opt)
+    if refine is not None:
+        res = _refine(problem, res, opt.threshold, weights is not None, robust is not None)
+    if robust == "ransac":
+        res = _support(problem, res, opt)
+    return dataclasses.replace(res, solve_time_s=time.perf_counter() - t0)
+
+
+def _solve(problem: Problem, method: str, weights, abs_tol, rel_tol, min_pairs, t0) -> RelPoseResult:
+    """The certified (or baseline) solve of all pairs of the problem."""
     user_weights = weights is not None
     n_eff = problem.num_effective
     need = max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5)
@@ -90,17 +117,76 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
 
 
 def verify_certificate(f1, f2, res: RelPoseResult) -> float:
-    """Recompute the lower bound from the data and res.certificate alone (the pairs res.inliers
-    selects): equal to res.lower_bound up to rounding."""
+    """Recompute the lower bound from the data and res.certificate alone (the pairs
+    res.inliers_certified, else res.inliers, selects): equal to res.lower_bound up to rounding."""
     if res.certificate is None:
         raise ValueError("result carries no certificate")
     f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
-    if res.inliers is not None:
-        f1, f2 = f1[res.inliers], f2[res.inliers]
+    mask = res.inliers if res.inliers_certified is None else res.inliers_certified
+    if mask is not None:
+        f1, f2 = f1[mask], f2[mask]
     return res.certificate.verify(validate_bearings(f1, f2, res.certificate.weights))
 
 
 # ------------------------------------------------------------------------------------------ stages
+def _options(robust_options, refine, focal_px, threshold_px) -> RobustOptions:
+    """Robust options with the pixel threshold applied; one certified solve of the consensus set
+    when refining (the refinement re-selects the inliers instead of the re-consensus solves)."""
+    if refine not in REFINEMENTS:
+        raise ValueError(f"unknown refine {refine!r}; expected 'sampson' or None")
+    opt = robust_options or RobustOptions()
+    if focal_px is not None:
+        for name, v in (("focal_px", focal_px), ("threshold_px", threshold_px)):
+            if isinstance(v, bool) or not np.isfinite(float(v)) or float(v) <= 0:
+                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+        opt = dataclasses.replace(opt, threshold=float(threshold_px) / float(focal_px))
+    if refine is not None:
+        opt = dataclasses.replace(opt, reconsensus=0)
+    return opt
+
+
+def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bool,
+            robust: bool) -> RelPoseResult:
+    """The published pose: the robust Sampson refinement of the certified optimum (local/refinement.py),
+    on the pairs it supports with a consensus (Huber at the inlier scale, the consensus' best model as
+    an extra start; the final inliers from the refined pose), on all pairs without (least squares).
+    Pure rotations and failed solves are not refined."""
+    if res.R is None or res.status in UNREFINED:
+        return res
+    w = problem.weights if user_weights else None
+    if robust:
+        starts = [decompose_essential(res.info["consensus_E"])[0]] if res.info.get("consensus_E") is not None else []
+        ref = refine_certified(problem.f1, problem.f2, res.R, res.t, scale, w, starts, DEFAULT_LOSS)
+    else:
+        ref = refine_certified(problem.f1, problem.f2, res.R, res.t, scale, w, kind="squared",
+                               rounds=0, support_factor=None)
+    if ref is None:
+        return res
+    sel = ref.support
+    kind = DEFAULT_LOSS if robust else "squared"
+    cov = sampson_covariance(problem.f1[sel], problem.f2[sel], ref.R, ref.t, None if w is None else w[sel],
+                             scale if robust else None, kind)
+    out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
+               geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
+               direction_sigma_deg=direction_sigma_deg(cov, ref.t),
+               info=dict(res.info, refinement_start=ref.start, refinement_iterations=ref.iterations,
+                         refinement_translation_change_deg=ref.translation_change_deg,
+                         refinement_support=int(sel.sum())))
+    if robust:
+        out.update(inliers=ref.inliers, inliers_certified=res.inliers)
+        out["info"].update(num_inliers=int(ref.inliers.sum()), num_inliers_certified=int(res.inliers.sum()))
+    return dataclasses.replace(res, **out)
+
+
+def _support(problem: Problem, res: RelPoseResult, opt: RobustOptions) -> RelPoseResult:
+    """The a-contrario support test (robust/support.py) of the final inliers of a refined pose."""
+    if not res.refined or res.status == "no_consensus":
+        return res
+    rng = np.random.default_rng(opt.seed + 1)
+    return check_support(problem, res, res.inliers, res.info.get("support_tests", 1), opt.threshold,
+                         opt.threshold * opt.rotation_threshold_factor, rng)
+
+
 def _check_arguments(method, robust, abs_tol, rel_tol, min_pairs) -> None:
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
@@ -166,7 +252,7 @@ def _result(problem: Problem, R, t, out: Certified | None, method: str, t0: floa
     f = epipolar_cost(problem, R, t)  # from the bearings: no cancellation in a quadratic form
     info = {"cheirality_inliers": n_front}
     common = dict(R=R, t=t, cost=f, method=method, candidates=cands, num_pairs=problem.num_pairs,
-                  inliers=np.ones(problem.num_pairs, bool))
+                  inliers=np.ones(problem.num_pairs, bool), R_certified=R, t_certified=t)
     if out is None:
         res = RelPoseResult(status="uncertified", info=info, **common)
     else:

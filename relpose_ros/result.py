@@ -19,13 +19,20 @@ SEVERITY = {"certified": "ok", "uncertified": "warn", "pure_rotation": "warn", "
 class RelPoseResult:
     """Relative pose of camera 2 in camera 1 (X1 = R X2 + s t, s > 0, |t| = 1) and its certificate.
 
-    cost: sum_i w_i (t . (f1_i x R f2_i))^2 at (R, t) (seed eq. 3); lower_bound: a valid lower bound
-    on the global minimum recomputable by verify_certificate() (None for uncertifiable methods);
-    gap = cost - lower_bound; certified only from that bound and only for a non-degenerate status;
-    optimum_certified: the bound certified the solver's optimum before any degeneracy relabelling.
-    candidates: the 4 symmetric solutions (seed eq. 21), the returned one chosen by cheirality.
-    inliers: bool mask of the pairs the solution and certificate refer to (all True without robust
-    mode). info: diagnostics of the stages (free-form, for people and logs).
+    (R, t) is the published pose: the geometric (Sampson) refinement of the certified algebraic
+    optimum when refined is True, else that optimum itself. (R_certified, t_certified): the solver's
+    optimum of the algebraic cost sum_i w_i (t . (f1_i x R f2_i))^2 (seed eq. 3); cost is that cost
+    there, lower_bound a valid lower bound on its global minimum recomputable by verify_certificate()
+    (None for uncertifiable methods), gap = cost - lower_bound: the certificate and gap refer to the
+    algebraic problem, never to the refined pose. certified only from that bound and only for a
+    non-degenerate status; optimum_certified: the bound certified the solver's optimum before any
+    degeneracy relabelling. geometric_cost: the refinement's robust Sampson cost at (R, t);
+    refinement_angle_deg: rotation angle from R_certified to R; direction_sigma_deg: 1-sigma angle of
+    the translation direction from the geometric cost's Gauss-Newton covariance.
+    candidates: the 4 symmetric solutions (seed eq. 21) of (R, t), the returned one chosen by cheirality.
+    inliers: bool mask of the pairs the published pose explains (all True without robust mode);
+    inliers_certified: the pairs the certificate refers to (None: the same as inliers).
+    info: diagnostics of the stages (free-form, for people and logs).
     """
 
     R: np.ndarray | None
@@ -43,6 +50,13 @@ class RelPoseResult:
     solve_time_s: float = 0.0
     certificate: Certificate | None = None
     info: dict = field(default_factory=dict)
+    R_certified: np.ndarray | None = None
+    t_certified: np.ndarray | None = None
+    inliers_certified: np.ndarray | None = None
+    geometric_cost: float | None = None
+    refined: bool = False
+    refinement_angle_deg: float | None = None
+    direction_sigma_deg: float | None = None
 
     @property
     def relative_gap(self) -> float | None:

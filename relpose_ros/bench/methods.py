@@ -83,7 +83,8 @@ def _ours(name: str) -> Method:
         used = int(res.num_pairs if res.inliers is None else np.count_nonzero(res.inliers))
         return MethodOutput(res.R, res.t, res.status, certified=bool(res.certified),
                             lower_bound=res.lower_bound, time_s=dt, n_used=used, path=res.method,
-                            on_subset=robust is not None, info={"cost": res.cost})
+                            on_subset=robust is not None,
+                            info={"cost": res.cost, "pose_certified": (res.R_certified, res.t_certified)})
 
     return Method(name, "ours", method not in ("8pt", "8pt+eig"), run)
 

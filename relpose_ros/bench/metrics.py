@@ -2,7 +2,8 @@
 
 On one instance with outputs {method: MethodOutput}:
 - cost f(R, t) = sum_i w_i (t . (f1_i x R f2_i))^2, recomputed here for every method from its (R, t)
-  (the same objective for all methods, seed §6: "fair to compare ... the attained objective value").
+  (the same objective for all methods, seed §6: "fair to compare ... the attained objective value");
+  for ours from the certified algebraic optimum (R_certified, t_certified), not the refined pose.
 - f* = the lowest cost among certified outputs on all pairs (NaN if none; robust variants, certified
   on their inlier subset, do not count); (R*, t*) its pose. If no output is certified (e.g. core
   reports pure_rotation / ambiguous although its bound is tight) but some cost is within core's
@@ -107,10 +108,12 @@ def pose_auc(errors, thresholds=AUC_THRESHOLDS) -> list[float]:
 def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=None, t_gt=None,
                   weights=None) -> list[dict]:
     """One row per method. outputs: name -> (family, MethodOutput)."""
-    costs = {}
+    costs, alg = {}, {}
     for name, (_, out) in outputs.items():
-        ok = out.R is not None and out.t is not None and np.all(np.isfinite(out.R))
-        costs[name] = epipolar_cost(f1, f2, out.R, out.t, weights) if ok else NAN
+        alg[name] = out.info.get("pose_certified", (out.R, out.t))  # ours: the algebraic optimum
+        R, t = alg[name]
+        ok = R is not None and t is not None and np.all(np.isfinite(R))
+        costs[name] = epipolar_cost(f1, f2, R, t, weights) if ok else NAN
     cert = [(costs[n], n) for n, (_, o) in outputs.items()
             if o.certified and not o.on_subset and math.isfinite(costs[n])]
     bounds = [o.lower_bound for _, o in outputs.values()  # a subset's bound is weaker: left out
@@ -125,7 +128,7 @@ def instance_rows(f1, f2, outputs: dict[str, tuple[str, MethodOutput]], R_gt=Non
     f_star, R_star, t_star = NAN, None, None
     if cert:
         f_star, best = min(cert)
-        R_star, t_star = outputs[best][1].R, outputs[best][1].t
+        R_star, t_star = alg[best]
     else:
         source = ""
     rows = []

@@ -12,7 +12,8 @@ data as well as the epipolar model does, in noise units estimated from the epipo
 
 Under pure rotation and isotropic bearing noise F ~ F(2n-3, n-5) (approximately); parallax p adds
 about p^2 / (4 sigma^2). We flag "pure_rotation" when F is below the (1 - alpha) quantile, capped
-for small n (docs/robust.md). info["m_eig_ratio"] = lambda_2/lambda_1 of M(R*) (seed eq. 1) is
+for small n (docs/robust.md), and still is with S_epi at the least-squares Sampson minimum
+(sampson_minimum) instead of the solver's algebraic optimum. info["m_eig_ratio"] = lambda_2/lambda_1 of M(R*) (seed eq. 1) is
 reported, not used (it overlaps between pure rotation and generic motion at small n).
 
 Rotation-only estimate: R_o = argmin_R sum_i w_i |f1_i - R f2_i|^2 over SO(3), the weighted
@@ -29,6 +30,8 @@ from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pa
 from relpose_ros.geometry.essential import essential
 from relpose_ros.geometry.residuals import rotation_sq, sampson_angular
 from relpose_ros.geometry.so3 import kabsch, skew
+from relpose_ros.local.refinement import translation_starts
+from relpose_ros.local.sampson import MIN_PAIRS, refine_best
 from relpose_ros.problem import Problem
 
 PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (the 99% quantile explodes with few dof)
@@ -45,11 +48,24 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes; a
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
+    if F <= q and n >= MIN_PAIRS:  # confirm on the epipolar model's own (Sampson) optimum
+        s_epi = min(s_epi, sampson_minimum(f1, f2, w, R, t, R_o))
+        F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
     ev = linalg.eigvalsh(m_matrix(problem, R))
     ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
             "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
             "pure_rotation": bool(F <= q)}
+
+
+def sampson_minimum(f1, f2, w, R, t, R_o) -> float:
+    """Least-squares Sampson cost sum w e^2 (local/sampson.py) minimized from (R, t) and from R_o
+    with each eigenvector of its M(R_o) as translation: S_epi of the F test must be the epipolar
+    model's best fit, not the algebraic optimum's (which sits higher at small baselines and would
+    make a weak parallax look like noise)."""
+    starts = [(R, t)] + translation_starts(f1, f2, R_o, w)
+    fit = refine_best(f1, f2, starts, 1.0, w, kind="squared", max_iter=15)
+    return float(w @ fit.residuals**2)
 
 
 def m_matrix(problem: Problem, R: np.ndarray) -> np.ndarray:

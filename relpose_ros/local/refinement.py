@@ -54,10 +54,12 @@ def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=No
 
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
                      weights=None, extra_starts=(), kind: str = DEFAULT_LOSS, metric: str = "angular",
-                     rounds: int = 2, max_iter: int = 30) -> Refinement | None:
-    """Refinement stage (module docstring); None if fewer than MIN_PAIRS pairs support the pose."""
+                     rounds: int = 2, max_iter: int = 30,
+                     support_factor: float | None = SUPPORT_FACTOR) -> Refinement | None:
+    """Refinement stage (module docstring); None if fewer than MIN_PAIRS pairs support the pose.
+    support_factor None: every pair with positive weight is used (no support selection)."""
     w = None if weights is None else np.asarray(weights, float)
-    cut = SUPPORT_FACTOR * scale
+    cut = np.inf if support_factor is None else support_factor * scale
     support = np.abs(residuals(f1, f2, R_c, t_c, metric)) <= cut
     if w is not None:
         support &= w > 0

@@ -31,7 +31,7 @@ from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import reflect_about, symmetric_candidates
 from relpose_ros.geometry.residuals import cross_rows
 from relpose_ros.geometry.so3 import exp_so3, skew, tangent_basis
-from relpose_ros.local.lm import _damped_step
+from relpose_ros.local.lm import damped_step
 
 METRICS = ("angular", "pinhole")
 LOSSES = ("cauchy", "huber", "truncated", "squared")
@@ -160,7 +160,7 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
             break
         improved = False
         while mu < 1e10:
-            step, ok = _damped_step(H, g, mu)
+            step, ok = damped_step(H, g, mu)
             if not ok:
                 mu *= 10.0
                 continue

@@ -114,6 +114,7 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions = Robus
         res, mask, rounds = _reconsensus(problem, solve, weights, mask_e, opt)
         info.update(consensus_model="essential", reconsensus_rounds=rounds)
     n_tests = 10 * iters + info.get("rotation_iterations", 0)  # up to 10 five-point roots per sample
+    info.update(support_tests=n_tests, consensus_E=E)  # for a later stage (refinement, support test)
     res = check_support(problem, res, mask, n_tests, opt.threshold,
                         opt.threshold * opt.rotation_threshold_factor, rng)
     return finish(res, mask, t0, info)

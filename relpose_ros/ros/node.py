@@ -65,10 +65,15 @@ PARAMETERS = {
     "publish_uncertified": (True, "publish a pose for WARN results (uncertified, degenerate)", {}),
     "solver_process": (True, "solve in a child process so the executor stays responsive",
                        {"read_only": True}),
+    "refine": ("sampson", "published pose: sampson (refined certified optimum) | none (certified optimum)", {}),
+    "focal_px": (0.0, "camera focal length in pixels (0 = unknown: angular default threshold)",
+                 _float_range(0.0, 1e7)),
+    "threshold_px": (1.0, "inlier threshold and refinement loss scale in pixels (with focal_px)",
+                     _float_range(1e-3, 1e3)),
 }
-_CHOICES = {"method": METHODS, "robust": ROBUST_MODES}
+_CHOICES = {"method": METHODS, "robust": ROBUST_MODES, "refine": ("sampson", "none")}
 _CONFIG_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs",
-                "reference_frame", "publish_uncertified")
+                "reference_frame", "publish_uncertified", "refine", "focal_px", "threshold_px")
 
 
 @dataclass(frozen=True)
@@ -81,6 +86,9 @@ class SolveConfig:
     max_pairs: int
     reference_frame: str
     publish_uncertified: bool
+    refine: str
+    focal_px: float
+    threshold_px: float
 
 
 @dataclass(frozen=True)
@@ -217,7 +225,9 @@ class RelPoseNode(Node):
         try:
             res = self._solve_fn(job.f1, job.f2, method=c.method, weights=job.weights,
                                  robust=None if c.robust == "none" else c.robust, abs_tol=c.abs_tol,
-                                 rel_tol=c.rel_tol, min_pairs=c.min_pairs)
+                                 rel_tol=c.rel_tol, min_pairs=c.min_pairs,
+                                 refine=None if c.refine == "none" else c.refine,
+                                 focal_px=c.focal_px or None, threshold_px=c.threshold_px)
         except ValueError as exc:
             return self._fail(job, f"solver rejected the input: {exc}", "invalid_input")
         except Exception as exc:  # noqa: BLE001 - any solver exception is reported, node keeps serving

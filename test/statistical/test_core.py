@@ -253,7 +253,7 @@ def test_certificate_is_tied_to_its_data(one_certified):
     f2[0] = f2[1]
     lb = verify_certificate(inst.f1, f2, res)
     problem = validate_bearings(inst.f1, f2)
-    assert lb <= seed_form_cost(data_matrix(problem), res.R, res.t)
+    assert lb <= seed_form_cost(data_matrix(problem), res.R_certified, res.t_certified)
     assert lb < res.lower_bound - 1e-6
 
 
@@ -402,7 +402,7 @@ def test_weights_change_the_objective():
     res = solve_relative_pose(inst.f1, inst.f2, method="sdp", weights=w)
     assert res.certified
     problem = validate_bearings(inst.f1, inst.f2, w)
-    assert res.cost == pytest.approx(cost_direct(problem, res.R, res.t), rel=1e-9, abs=1e-18)
+    assert res.cost == pytest.approx(cost_direct(problem, res.R_certified, res.t_certified), rel=1e-9, abs=1e-18)
     assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, rel=0, abs=1e-12)
 
 

@@ -83,9 +83,9 @@ def test_ransac_certified_and_verified_on_inlier_set():
     lb = verify_certificate(inst.f1, inst.f2, res)
     assert abs(lb - res.lower_bound) <= 1e-12 + 1e-9 * abs(res.lower_bound)
     # the certificate is about the inlier set: without two of its pairs the bound drops
-    fewer = res.inliers.copy()
+    fewer = res.inliers_certified.copy()
     fewer[np.flatnonzero(fewer)[:2]] = False
-    lb_fewer = verify_certificate(inst.f1, inst.f2, dataclasses_replace(res, inliers=fewer))
+    lb_fewer = verify_certificate(inst.f1, inst.f2, dataclasses_replace(res, inliers_certified=fewer))
     assert lb_fewer < res.lower_bound - 1e-3 * res.cost
 
 

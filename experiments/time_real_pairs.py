@@ -1,0 +1,88 @@
+"""Time per real pair with robust="ransac": this checkout against another commit, side by side.
+
+    .venv/bin/python experiments/time_real_pairs.py --base 23bcaba --bag BAG [--focal-px 517]
+
+The pairs of a bag recorded by relpose_record_tum with 300-500 matches are solved by
+solve_relative_pose(f1, f2, robust="ransac") in each tree (base: a temporary git worktree), each
+in its own child process with PYTHONPATH pointing at its tree, alternating in rounds so machine load
+hits both alike; this checkout also gets focal_px / threshold_px when --focal-px is given (the base
+takes them only if its solve_relative_pose does). Prints the median time per pair and the ratio.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+CHILD = r'''
+import inspect, json, sys, time
+import numpy as np
+from threadpoolctl import threadpool_limits
+threadpool_limits(1)
+import relpose_ros
+from relpose_ros.core import solve_relative_pose
+data = np.load(sys.argv[1])
+kw = json.loads(sys.argv[2])
+kw = {k: v for k, v in kw.items() if k in inspect.signature(solve_relative_pose).parameters}
+ts = []
+for k in range(int(data["count"])):
+    f1, f2 = data[f"f1_{k}"], data[f"f2_{k}"]
+    t0 = time.perf_counter(); solve_relative_pose(f1, f2, robust="ransac", **kw); ts.append(time.perf_counter() - t0)
+print(json.dumps({"file": relpose_ros.__file__, "times": ts, "kwargs": sorted(kw)}))
+'''
+
+
+def run(tree: str, npz: str, kwargs: dict) -> dict:
+    env = {**os.environ, "PYTHONPATH": tree}
+    res = subprocess.run([sys.executable, "-c", CHILD, npz, json.dumps(kwargs)], env=env, capture_output=True,
+                         text=True, check=True, cwd=tree)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if not out["file"].startswith(tree):
+        raise RuntimeError(f"{tree}: imported {out['file']}")
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--base", required=True, help="commit to compare against")
+    p.add_argument("--bag", required=True, help="bag recorded by relpose_record_tum")
+    p.add_argument("--pairs", type=int, default=40, help="pairs with 300-500 matches (the first ones)")
+    p.add_argument("--rounds", type=int, default=4, help="rounds, alternating the trees")
+    p.add_argument("--focal-px", type=float, default=None, help="focal_px for this checkout's solve")
+    args = p.parse_args(argv)
+    from relpose_ros.data.bags import read_matches_bag
+
+    frames = [f for f in read_matches_bag(args.bag) if 300 <= len(f.f1) <= 500][:args.pairs]
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    kw = {} if args.focal_px is None else {"focal_px": args.focal_px, "threshold_px": 1.0}
+    with tempfile.TemporaryDirectory() as tmp:
+        npz = os.path.join(tmp, "pairs.npz")
+        arrays = {f"f{v}_{k}": getattr(f, f"f{v}") for k, f in enumerate(frames) for v in (1, 2)}
+        np.savez(npz, count=len(frames), **arrays)
+        base = os.path.join(tmp, "base")
+        subprocess.run(["git", "-C", here, "worktree", "add", "-q", "--detach", base, args.base], check=True)
+        try:
+            trees = {"base " + args.base: base, "this checkout": here}
+            times = {k: [] for k in trees}
+            for r in range(args.rounds):
+                for k, tree in (trees.items() if r % 2 == 0 else reversed(list(trees.items()))):
+                    times[k] += run(tree, npz, kw)["times"]
+                print(f"round {r + 1}/{args.rounds}", file=sys.stderr)
+        finally:
+            subprocess.run(["git", "-C", here, "worktree", "remove", "--force", base], check=False)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    print(f"{len(frames)} pairs with 300-500 matches from {args.bag}, {args.rounds} rounds; "
+          f"this checkout {kw or 'defaults'}")
+    for k, v in med.items():
+        print(f"{k:>22}: median {1e3 * v:.1f} ms per pair")
+    print(f"time ratio this/base: {med['this checkout'] / med['base ' + args.base]:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
