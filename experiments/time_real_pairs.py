@@ -1,6 +1,6 @@
 """Time per real pair with robust="ransac": this checkout against another commit, side by side.
 
-    .venv/bin/python experiments/time_real_pairs.py --base 23bcaba --bag BAG [--focal-px 517]
+    .venv/bin/python experiments/time_real_pairs.py --base 23bcaba --bags BAG [BAG ...] [--focal-px 517]
 
 The pairs of a bag recorded by relpose_record_tum with 300-500 matches are solved by
 solve_relative_pose(f1, f2, robust="ransac") in each tree (base: a temporary git worktree), each
@@ -50,14 +50,14 @@ def run(tree: str, npz: str, kwargs: dict) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--base", required=True, help="commit to compare against")
-    p.add_argument("--bag", required=True, help="bag recorded by relpose_record_tum")
+    p.add_argument("--bags", nargs="+", required=True, help="bags recorded by relpose_record_tum")
     p.add_argument("--pairs", type=int, default=40, help="pairs with 300-500 matches (the first ones)")
     p.add_argument("--rounds", type=int, default=4, help="rounds, alternating the trees")
     p.add_argument("--focal-px", type=float, default=None, help="focal_px for this checkout's solve")
     args = p.parse_args(argv)
     from relpose_ros.data.bags import read_matches_bag
 
-    frames = [f for f in read_matches_bag(args.bag) if 300 <= len(f.f1) <= 500][:args.pairs]
+    frames = [f for bag in args.bags for f in read_matches_bag(bag) if 300 <= len(f.f1) <= 500][:args.pairs]
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     kw = {} if args.focal_px is None else {"focal_px": args.focal_px, "threshold_px": 1.0}
     with tempfile.TemporaryDirectory() as tmp:
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
         finally:
             subprocess.run(["git", "-C", here, "worktree", "remove", "--force", base], check=False)
     med = {k: float(np.median(v)) for k, v in times.items()}
-    print(f"{len(frames)} pairs with 300-500 matches from {args.bag}, {args.rounds} rounds; "
+    print(f"{len(frames)} pairs with 300-500 matches from {' '.join(args.bags)}, {args.rounds} rounds; "
           f"this checkout {kw or 'defaults'}")
     for k, v in med.items():
         print(f"{k:>22}: median {1e3 * v:.1f} ms per pair")

@@ -13,8 +13,9 @@ data as well as the epipolar model does, in noise units estimated from the epipo
 Under pure rotation and isotropic bearing noise F ~ F(2n-3, n-5) (approximately); parallax p adds
 about p^2 / (4 sigma^2). We flag "pure_rotation" when F is below the (1 - alpha) quantile, capped
 for small n (docs/robust.md), and still is with S_epi at the least-squares Sampson minimum
-(sampson_minimum) instead of the solver's algebraic optimum. info["m_eig_ratio"] = lambda_2/lambda_1 of M(R*) (seed eq. 1) is
-reported, not used (it overlaps between pure rotation and generic motion at small n).
+(sampson_confirmation) instead of the solver's algebraic optimum. info["m_eig_ratio"] =
+lambda_2/lambda_1 of M(R*) (seed eq. 1) is reported, not used (it overlaps between pure rotation
+and generic motion at small n).
 
 Rotation-only estimate: R_o = argmin_R sum_i w_i |f1_i - R f2_i|^2 over SO(3), the weighted
 orthogonal Procrustes problem, solved exactly by one SVD (Kabsch/Umeyama with the det fix). It is
@@ -35,6 +36,8 @@ from relpose_ros.local.sampson import MIN_PAIRS, refine_best
 from relpose_ros.problem import Problem
 
 PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (the 99% quantile explodes with few dof)
+EPIPOLE_EXCLUSION_DEG = 10.0  # pairs this close to an epipole are left out of the Sampson confirmation
+OVERFIT_ALLOWANCE = 1.5  # confirmation threshold x (1 + this / sqrt(m)): measured in docs/accuracy.md
 
 
 def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
@@ -49,8 +52,7 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
     if F <= q and n >= MIN_PAIRS:  # confirm on the epipolar model's own (Sampson) optimum
-        s_epi = min(s_epi, sampson_minimum(f1, f2, w, R, t, R_o))
-        F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
+        F, q = sampson_confirmation(f1, f2, w, R, t, R_o, problem.weight_unit, alpha, (F, q))
     ev = linalg.eigvalsh(m_matrix(problem, R))
     ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
@@ -58,14 +60,28 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
             "pure_rotation": bool(F <= q)}
 
 
-def sampson_minimum(f1, f2, w, R, t, R_o) -> float:
-    """Least-squares Sampson cost sum w e^2 (local/sampson.py) minimized from (R, t) and from R_o
-    with each eigenvector of its M(R_o) as translation: S_epi of the F test must be the epipolar
-    model's best fit, not the algebraic optimum's (which sits higher at small baselines and would
-    make a weak parallax look like noise)."""
+def sampson_confirmation(f1, f2, w, R, t, R_o, w_unit: float, alpha: float, fallback):
+    """(F, threshold) of the same test with S_epi at the least-squares Sampson minimum (local/sampson.py,
+    from (R, t) and from R_o with each eigenvector of M(R_o) as translation), on the pairs more than
+    EPIPOLE_EXCLUSION_DEG from the refined epipoles +-t. The algebraic optimum sits higher than the
+    epipolar model's best fit at small baselines (a weak parallax then looks like noise); the pairs near
+    the epipole carry no parallax, and there the Sampson error fits noise by moving the epipole onto
+    them, which would bias the test against pure rotation. Under pure rotation the minimized S_epi still
+    sits below its dof count (the epipole is a nonlinear parameter), so the threshold gets the
+    empirical allowance (1 + OVERFIT_ALLOWANCE / sqrt(m)). fallback when too few pairs remain."""
     starts = [(R, t)] + translation_starts(f1, f2, R_o, w)
     fit = refine_best(f1, f2, starts, 1.0, w, kind="squared", max_iter=15)
-    return float(w @ fit.residuals**2)
+    cos_far = np.cos(np.radians(EPIPOLE_EXCLUSION_DEG))
+    keep = (np.abs(f1 @ fit.t) < cos_far) & (np.abs(f2 @ (R_o.T @ fit.t)) < cos_far)
+    m = int(keep.sum())
+    if m < 10:
+        return fallback
+    wk = w[keep]
+    s_rot = float(wk @ rotation_sq(f1[keep], f2[keep], R_o))
+    s_epi = float(wk @ fit.residuals[keep] ** 2)
+    F = f_ratio(s_rot, 2.0 * (2 * m - 3), s_epi, m - 5, w_unit)
+    q = min(f_quantile(1 - alpha, 2 * m - 3, m - 5), PURE_ROTATION_F_CAP)
+    return F, q * (1.0 + OVERFIT_ALLOWANCE / np.sqrt(m))
 
 
 def m_matrix(problem: Problem, R: np.ndarray) -> np.ndarray:
