@@ -8,7 +8,8 @@ local/sampson.py on the pairs the certified pose supports (|e| <= SUPPORT_FACTOR
 - the certified optimum (its four symmetric solutions share E up to sign: one start),
 - the same rotation with the other two eigenvectors of M(R_c) = sum w m m^T, m = f1 x R_c f2
   (seed eq. 1-2) as translation: at small baselines the algebraic and the geometric minima can sit
-  in different translation basins, and these are the algebraic cost's stationary directions at R_c,
+  in different translation basins, and these are the algebraic cost's stationary directions at R_c
+  (only when lambda_2 / lambda_1 of M(R_c) < TRANSLATION_START_RATIO, i.e. t is weakly determined),
 - any extra hypotheses (e.g. the consensus' best model),
 
 keeps the lowest geometric cost, then cheirality; re-selects the support from the refined pose and
@@ -27,6 +28,7 @@ from relpose_ros.local.sampson import MIN_PAIRS, refine_best, residuals
 
 SUPPORT_FACTOR = 3.0  # pairs within 3 thresholds of the model enter the refinement (Huber beyond 1)
 DEFAULT_LOSS = "huber"
+TRANSLATION_START_RATIO = 100.0  # lambda_2 / lambda_1 of M(R_c) above which t has one basin (docs/accuracy.md)
 
 
 @dataclass(frozen=True)
@@ -44,12 +46,14 @@ class Refinement:
     iterations: int
 
 
-def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=None):
-    """(R, v_k) for the three eigenvectors v_k of M(R) (seed eq. 1), smallest first."""
+def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=None, max_ratio: float = np.inf):
+    """(R, v_k) for the three eigenvectors v_k of M(R) (seed eq. 1), smallest first; only the first
+    when lambda_2 / lambda_1 >= max_ratio (t well determined: no second translation basin nearby)."""
     m = cross_rows(f1, f2 @ R.T)
     w = np.ones(len(f1)) if weights is None else weights
-    _, V = np.linalg.eigh((m * w[:, None]).T @ m)
-    return [(R, V[:, k].copy()) for k in range(3)]
+    lam, V = np.linalg.eigh((m * w[:, None]).T @ m)
+    k = 1 if lam[1] >= max_ratio * max(lam[0], 1e-300) else 3
+    return [(R, V[:, j].copy()) for j in range(k)]
 
 
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
@@ -65,7 +69,9 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
         support &= w > 0
     if support.sum() < MIN_PAIRS:
         return None
-    starts = [(R_c, t_c)] + translation_starts(f1, f2, R_c, w)[1:] + list(extra_starts)
+    ws = None if w is None else w[support]
+    basins = translation_starts(f1[support], f2[support], R_c, ws, TRANSLATION_START_RATIO)[1:]
+    starts = [(R_c, t_c)] + basins + list(extra_starts)
     fit, first = None, 0
     for k in range(rounds + 1):
         ws = None if w is None else w[support]

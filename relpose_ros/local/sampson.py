@@ -36,6 +36,8 @@ from relpose_ros.local.lm import damped_step
 METRICS = ("angular", "pinhole")
 LOSSES = ("cauchy", "huber", "truncated", "squared")
 MIN_PAIRS = 6  # 5 dof: fewer pairs leave no residual to estimate anything from
+SCREEN_ITERATIONS = 5  # with several starts: each runs this many iterations, the best one continues
+SAME_START_DEG = 0.5  # starts whose essential matrices are this close share a basin: one refinement
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,7 @@ def geometric_cost(f1, f2, R, t, scale: float, weights=None, kind: str = "cauchy
 
 # ------------------------------------------------------------------------------------ LM
 def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float, weights=None,
-           kind: str = "cauchy", metric: str = "angular", max_iter: int = 30, tol: float = 1e-10):
+           kind: str = "cauchy", metric: str = "angular", max_iter: int = 30, tol: float = 1e-8):
     """Levenberg-Marquardt from (R, t) on sum w rho(e^2). Returns (R, t, cost, e, iterations).
 
     Gauss-Newton with IRLS weights w rho'(e^2) (PoseLib-style), damping mu diag(H); a step is
@@ -202,16 +204,22 @@ def _distinct(starts, tol_deg: float = 1e-3):
 
 def refine_best(f1: np.ndarray, f2: np.ndarray, starts, scale: float, weights=None,
                 kind: str = "cauchy", metric: str = "angular", max_iter: int = 30) -> SampsonFit | None:
-    """Refine every distinct start (E up to sign), keep the lowest robust geometric cost, then
-    pick among its four symmetric solutions the one with most points in front of both cameras.
+    """Refine every distinct start (E up to sign) for SCREEN_ITERATIONS, continue the lowest robust
+    geometric cost to convergence, then pick among its four symmetric solutions the one with most
+    points in front of both cameras.
     None when there are fewer than MIN_PAIRS pairs or no start."""
     if len(f1) < MIN_PAIRS or not starts:
         return None
     best = None
-    for i, R, t in _distinct(starts):
-        R2, t2, f, e, it = refine(f1, f2, R, t, scale, weights, kind, metric, max_iter)
+    distinct = _distinct(starts, SAME_START_DEG)
+    screen = max_iter if len(distinct) == 1 else min(SCREEN_ITERATIONS, max_iter)
+    for i, R, t in distinct:
+        R2, t2, f, e, it = refine(f1, f2, R, t, scale, weights, kind, metric, screen)
         if best is None or f < best[2]:
             best = (R2, t2, f, e, it, i)
+    if screen < max_iter and best[4] >= screen:  # the best start, polished to convergence
+        R2, t2, f, e, it = refine(f1, f2, best[0], best[1], scale, weights, kind, metric, max_iter - screen)
+        best = (R2, t2, f, e, best[4] + it, best[5])
     R, t, f, e, it, i = best
     R, t, front = pick_cheirality(f1, f2, R, t)
     return SampsonFit(R, t, f, residuals(f1, f2, R, t, metric), it, i, front)
