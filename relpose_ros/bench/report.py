@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from relpose_ros.bench.metrics import FIELDS
+from relpose_ros.bench.metrics import FIELDS, pose_error_deg
 
 CERT_TOL = 1e-9  # the seed's tolerance: |gap| below this counts as "at the certified optimum"
 SYNTH_FIELDS = ("sigma_px", "num_points", "fov_deg", "max_t", "instance", "seed", "baseline_m") + FIELDS
@@ -45,6 +45,11 @@ def read_csv(path) -> list[dict]:
                                                  "stamp_ns", "num_pairs") else float(v)
                     except ValueError:
                         row[k] = v
+            if "pose_err_deg" not in row and "rot_err_gt_deg" in row:  # CSVs from before the AUC column
+                rot, tr = row["rot_err_gt_deg"], row["trans_err_gt_deg"]
+                failed = not (isinstance(rot, float) and isinstance(tr, float))
+                row["pose_err_deg"] = pose_error_deg(float("nan") if failed else rot,
+                                                     float("nan") if failed else tr, failed)
             out.append(row)
     return out
 
