@@ -325,7 +325,7 @@ def test_parameters_reach_the_solver_and_change_at_runtime(graph_factory, inst):
     g.send(inst.f1, inst.f2, sec=2)
     assert g.spin_until(lambda: g.diag(2) is not None)
     assert seen[0] == {"method": "sdp", "weights": None, "robust": "ransac", "abs_tol": 1e-8, "rel_tol": 1e-5,
-                       "min_pairs": 10}
+                       "min_pairs": 10, "refine": "sampson", "focal_px": None, "threshold_px": 1.0}
     assert (seen[1]["robust"], seen[1]["method"]) == ("gnc", "auto")
 
 
