@@ -73,13 +73,15 @@ def test_noise_free_refinement_recovers_the_truth(kind):
 
 def test_refinement_lowers_the_cost_and_keeps_the_best_start():
     inst = make_instance(7, num_points=100, sigma_px=1.0, fov_deg=60, translation=0.2, max_depth=4)
-    res = solve_relative_pose(inst.f1, inst.f2)
+    res = solve_relative_pose(inst.f1, inst.f2, refine=None)
     f0 = S.geometric_cost(inst.f1, inst.f2, res.R, res.t, PX, kind="huber")
     bad = (exp_so3(np.array([0.3, 0.0, 0.0])) @ res.R, res.t)
     starts = [bad, (res.R, res.t)]
     fit = S.refine_best(inst.f1, inst.f2, starts, PX, kind="huber")
     each = [S.refine(inst.f1, inst.f2, R, t, PX, kind="huber")[2] for R, t in starts]
-    assert fit.cost < f0 and fit.cost == min(each) and fit.start == int(np.argmin(each))
+    # screened (a few iterations per start, the best continues): the same minimum as refining each,
+    # up to the LM stopping tolerance
+    assert fit.cost < f0 and fit.cost == pytest.approx(min(each), rel=1e-7) and fit.start == int(np.argmin(each))
     assert S.refine_best(inst.f1[:5], inst.f2[:5], [bad], PX) is None
 
 
