@@ -81,7 +81,8 @@ def test_refinement_lowers_the_cost_and_keeps_the_best_start():
     each = [S.refine(inst.f1, inst.f2, R, t, PX, kind="huber")[2] for R, t in starts]
     # screened (a few iterations per start, the best continues): the same minimum as refining each,
     # up to the LM stopping tolerance
-    assert fit.cost < f0 and fit.cost == pytest.approx(min(each), rel=1e-7) and fit.start == int(np.argmin(each))
+    assert fit.cost < f0 and fit.cost == pytest.approx(min(each), rel=1e-7)
+    assert each[fit.start] == pytest.approx(min(each), rel=1e-7)  # a start that reaches the minimum
     assert S.refine_best(inst.f1[:5], inst.f2[:5], [bad], PX) is None
 
 
