@@ -12,12 +12,12 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
 import yaml
 
-SOLVE_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs")
+SOLVE_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs", "refine", "threshold_px")
 NODE_ONLY_KEYS = ("queue_size", "qos_depth", "reference_frame", "publish_uncertified", "solver_process",
-                  "solve_timeout", "max_input_age", "state_period")
+                  "solve_timeout", "max_input_age", "state_period",
+                  "focal_px")  # the batch takes the focal length of each pair's camera instead
 ROBUST_MODES = ("none", "ransac", "gnc")
 DEFAULT_FILE = "relpose.yaml"
 
@@ -32,6 +32,8 @@ class SolveParams:
     abs_tol: float = 1e-9
     rel_tol: float = 1e-6
     max_pairs: int = 2000
+    refine: str = "sampson"
+    threshold_px: float = 1.0
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -39,7 +41,8 @@ class SolveParams:
     def solve_kwargs(self) -> dict:
         """Keywords of solve_relative_pose, exactly as the node passes them."""
         return {"method": self.method, "robust": None if self.robust == "none" else self.robust,
-                "abs_tol": self.abs_tol, "rel_tol": self.rel_tol, "min_pairs": self.min_pairs}
+                "abs_tol": self.abs_tol, "rel_tol": self.rel_tol, "min_pairs": self.min_pairs,
+                "refine": None if self.refine == "none" else self.refine, "threshold_px": self.threshold_px}
 
 
 def default_params_file() -> Path:
@@ -73,7 +76,8 @@ def params_from_dict(values: dict) -> SolveParams:
     try:
         p = SolveParams(method=str(kw["method"]), robust=str(kw["robust"]), min_pairs=int(kw["min_pairs"]),
                         abs_tol=float(kw["abs_tol"]), rel_tol=float(kw["rel_tol"]),
-                        max_pairs=int(kw["max_pairs"]))
+                        max_pairs=int(kw["max_pairs"]), refine=str(kw["refine"]),
+                        threshold_px=float(kw["threshold_px"]))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"bad parameter value: {exc}") from None
     _check(p)
@@ -92,6 +96,8 @@ def _check(p: SolveParams) -> None:
         raise ValueError("min_pairs must be >= 5 and max_pairs >= 0")
     if not 0 <= p.abs_tol <= MAX_ABS_TOL or not 0 < p.rel_tol <= 1e-3:
         raise ValueError(f"abs_tol must be in [0, {MAX_ABS_TOL:g}] and rel_tol in (0, 1e-3]")
+    if p.refine not in ("sampson", "none") or not p.threshold_px > 0:
+        raise ValueError("refine must be sampson or none and threshold_px > 0")
 
 
 def _ros_parameters(doc, path) -> dict:

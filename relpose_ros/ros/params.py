@@ -42,8 +42,13 @@ PARAMETERS = {
                       _float_range(0.0, 3600.0)),
     "state_period": (1.0, "seconds between '<node>: state' diagnostics",
                      {**_float_range(0.05, 60.0), "read_only": True}),
+    "refine": ("sampson", "published pose: sampson (refined certified optimum) | none (certified optimum)", {}),
+    "focal_px": (0.0, "camera focal length in pixels (0 = unknown: angular default threshold)",
+                 _float_range(0.0, 1e7)),
+    "threshold_px": (1.0, "inlier threshold and refinement loss scale in pixels (with focal_px)",
+                     _float_range(1e-3, 1e3)),
 }
-CHOICES = {"method": METHODS, "robust": ROBUST_MODES}
+CHOICES = {"method": METHODS, "robust": ROBUST_MODES, "refine": ("sampson", "none")}
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,9 @@ class SolveConfig:
     publish_uncertified: bool
     solve_timeout: float
     max_input_age: float
+    refine: str
+    focal_px: float
+    threshold_px: float
 
 
 CONFIG_KEYS = tuple(f.name for f in fields(SolveConfig))

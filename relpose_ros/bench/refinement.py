@@ -1,11 +1,10 @@
-#!/usr/bin/env python3
-"""The refinement stage (local/refinement.py) before it is wired into core: our LO-MSAC consensus
-+ certified solve (solve_relative_pose with robust_options, threshold in radians) + refine_certified,
-against PoseLib's estimate_relative_pose on the same inputs with the same 1 px threshold, on relpose_bench's accuracy
-grids; and the choice of the Sampson metric (angular vs image plane) under image-plane pixel noise.
+"""The refinement stage inside solve_relative_pose: the certified optimum (res.R_certified) and the
+published refined pose (res.R) of one robust="ransac" solve with focal_px / threshold_px, against
+PoseLib's estimate_relative_pose on the same inputs with the same pixel threshold, on relpose_bench's
+accuracy grids; and the choice of the Sampson metric (angular vs image plane) under pixel noise.
 
-    .venv/bin/python scripts/bench_refinement.py --instances 40 --plot docs/accuracy_prototype.png
-    .venv/bin/python scripts/bench_refinement.py --metric-check --instances 100
+    .venv/bin/python -m relpose_ros.bench.refinement --instances 40 --plot docs/accuracy_refined.png
+    .venv/bin/python -m relpose_ros.bench.refinement --metric-check --instances 100
 """
 from __future__ import annotations
 
@@ -18,36 +17,34 @@ from relpose_ros.bench.methods import make_poselib
 from relpose_ros.bench.metrics import direction_error_deg, pose_auc, rotation_error_deg
 from relpose_ros.bench.sweeps import Progress, accuracy_cells, cell_label
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.local.refinement import refine_certified
 from relpose_ros.local.sampson import refine_best
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.robust.options import RobustOptions
 
 
 def _errs(R, t, inst):
     return rotation_error_deg(R, inst.R), direction_error_deg(t, inst.t)
 
 
-def run_grid(instances: int, kind: str, threshold_px: float = 1.0):
+def run_grid(instances: int, threshold_px: float = 1.0):
     pl = make_poselib()
     cells = accuracy_cells([])
     rows = []
     bar = Progress(len(cells) * instances, "refinement")
     for grid, cfg in cells:
-        th = threshold_px / cfg["focal_px"]
         gen = {k: v for k, v in cfg.items() if k != "focal_px"}
         for s in range(instances):
             inst = make_instance(s, focal_px=cfg["focal_px"], **gen)
             t0 = time.perf_counter()
-            res = solve_relative_pose(inst.f1, inst.f2, "auto", robust="ransac",
-                                      robust_options=RobustOptions(threshold=th))
-            R_c, t_c = (res.R, res.t) if res.status != "pure_rotation" else res.candidates[0]
-            ref = refine_certified(inst.f1, inst.f2, R_c, t_c, th, kind=kind)
+            res = solve_relative_pose(inst.f1, inst.f2, "auto", robust="ransac", focal_px=cfg["focal_px"],
+                                      threshold_px=threshold_px)
             dt = time.perf_counter() - t0
+            R_c, t_c = res.R_certified, res.t_certified
+            if res.status == "pure_rotation" or R_c is None:
+                R_c, t_c = res.R, res.t
             out = pl.run(inst.f1, inst.f2, None, {"focal_px": cfg["focal_px"], "threshold_px": threshold_px})
             label = cell_label(dict(cfg, grid=grid))
-            for name, R, t, ms in (("certified (auto+ransac)", res.R, res.t, dt * 1e3),
-                                   ("refined", ref.R, ref.t, dt * 1e3),
+            for name, R, t, ms in (("certified (auto+ransac)", R_c, t_c, dt * 1e3),
+                                   ("refined (published)", res.R, res.t, dt * 1e3),
                                    ("poselib", out.R, out.t, out.time_s * 1e3)):
                 er, et = _errs(R, t, inst)
                 rows.append({"cell": label, "method": name, "rot": er, "tdir": et, "ms": ms,
@@ -92,7 +89,8 @@ def plot(rows, path):
     axes[2].set_xticks(range(len(cells)))
     axes[2].set_xticklabels(cells, rotation=30, ha="right", fontsize=8)
     axes[0].legend(fontsize=8)
-    axes[0].set_title("same inputs, 1 px threshold for both; refined = certified + local/refinement.py", fontsize=9)
+    axes[0].set_title("same inputs, 1 px threshold for both; refined = published pose of solve_relative_pose",
+                      fontsize=9)
     for ax in axes:
         ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
@@ -126,21 +124,21 @@ def metric_check(instances: int):
             print(f"| {fov:g} | {m} | {np.median(v[:, 0]):.4f} | {np.median(v[:, 1]):.3f} |")
 
 
-def main():
+def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--instances", type=int, default=40)
-    p.add_argument("--loss", default="huber")
     p.add_argument("--plot", default=None)
     p.add_argument("--metric-check", action="store_true")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     if a.metric_check:
         metric_check(a.instances)
-        return
-    rows = run_grid(a.instances, a.loss)
+        return 0
+    rows = run_grid(a.instances)
     table(rows)
     if a.plot:
         plot(rows, a.plot)
+    return 0
 
 
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
