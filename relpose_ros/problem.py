@@ -11,6 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
+from relpose_ros.compiled import data as compiled_data
 from relpose_ros.geometry.essential import essential
 from relpose_ros.geometry.residuals import algebraic
 
@@ -54,9 +55,10 @@ class Problem:
 
 
 def essential_data_matrix(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """C_E = sum_i w_i a_i a_i^T, a_i = f2_i (x) f1_i, so f1^T E f2 = a_i . vec(E)."""
-    A = np.einsum("ni,nj->nij", f2, f1).reshape(-1, 9)
-    return (A * w[:, None]).T @ A
+    """C_E = sum_i w_i a_i a_i^T, a_i = f2_i (x) f1_i, so f1^T E f2 = a_i . vec(E) (compiled: one pass)."""
+    return compiled_data.essential_data_matrix(np.ascontiguousarray(f1, dtype=float),
+                                               np.ascontiguousarray(f2, dtype=float),
+                                               np.ascontiguousarray(w, dtype=float))
 
 
 def validate_bearings(f1, f2, weights=None) -> Problem:

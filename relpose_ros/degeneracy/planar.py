@@ -8,17 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros import linalg
+from relpose_ros.compiled import degeneracy as compiled_degeneracy
 from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
 from relpose_ros.geometry.cheirality import cheirality_count
 from relpose_ros.geometry.essential import essential, symmetric_candidates
-from relpose_ros.geometry.residuals import homography_sq, sampson_angular
+from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.local.lm import refine_lm_essential
 from relpose_ros.problem import Problem
-
-
-_SWAP = np.arange(9).reshape(3, 3).T.reshape(-1)  # index of f2_b f1_a in C_E for f1_a f2_b
 
 
 def homography_dlt(CE: np.ndarray) -> np.ndarray:
@@ -26,13 +23,8 @@ def homography_dlt(CE: np.ndarray) -> np.ndarray:
     matrix sum_i w_i [f1_i]x^T [f1_i]x (x) f2_i f2_i^T = I (x) G2 - sum w (f1 (x) f2)(f1 (x) f2)^T,
     G2 = sum w f2 f2^T. Both come from the essential data matrix C_E = sum w (f2 (x) f1)(f2 (x) f1)^T:
     the second term is C_E with the Kronecker factors swapped, G2 its partial trace over f1 (|f1| = 1).
-    O(1) given C_E."""
-    B2 = CE[np.ix_(_SWAP, _SWAP)]
-    G2 = np.einsum("ajbj->ab", CE.reshape(3, 3, 3, 3))
-    A = -B2
-    for k in range(3):
-        A[3 * k:3 * k + 3, 3 * k:3 * k + 3] += G2  # I (x) G2
-    return linalg.eigh(A)[1][:, 0].reshape(3, 3)
+    O(1) given C_E (compiled.degeneracy.homography_dlt)."""
+    return compiled_degeneracy.homography_dlt(np.ascontiguousarray(CE, dtype=float))
 
 
 def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
@@ -42,7 +34,8 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
     if n < 9:
         return {"planar": False}
     H = homography_dlt(problem.essential_data)
-    F = f_ratio(float(w @ homography_sq(f1, f2, H)), 2.0 * (2 * n - 8), s_epi, n - 5, problem.weight_unit)
+    s_h = compiled_degeneracy.homography_cost(f1, f2, w, H)  # sum w |f1 - normalize(H f2)|^2
+    F = f_ratio(s_h, 2.0 * (2 * n - 8), s_epi, n - 5, problem.weight_unit)
     q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
     return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
 

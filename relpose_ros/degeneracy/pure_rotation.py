@@ -24,29 +24,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros import linalg
+from relpose_ros.compiled import degeneracy as compiled_degeneracy
 from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
-from relpose_ros.geometry.essential import essential
-from relpose_ros.geometry.residuals import rotation_sq, sampson_angular
-from relpose_ros.geometry.so3 import kabsch, skew
 from relpose_ros.problem import Problem
 
 PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (the 99% quantile explodes with few dof)
 
 
 def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
-    """F statistic of the rotation-only model against the epipolar fit (module docstring)."""
+    """F statistic of the rotation-only model against the epipolar fit (module docstring); the
+    sums over the pairs run in compiled.degeneracy.parallax_stats."""
     f1, f2, w = positive_pairs(problem)
     n = w.shape[0]
-    R_o = kabsch(f1, f2, w)
-    s_rot = float(w @ rotation_sq(f1, f2, R_o))
-    s_epi = float(w @ sampson_angular(f1, f2, essential(R, t)) ** 2)
+    R_o, s_rot, s_epi, ratio = compiled_degeneracy.parallax_stats(
+        f1, f2, w, problem.essential_data, np.ascontiguousarray(R, dtype=float),
+        np.ascontiguousarray(t, dtype=float))  # Kabsch R_o, its cost, the Sampson cost, eig ratio
     F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes; a
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
-    ev = linalg.eigvalsh(m_matrix(problem, R))
-    ratio = float(ev[1] / max(ev[0], 1e-300))  # lambda_2 / lambda_1 of M(R*) (seed eq. 1-2)
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
             "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
             "pure_rotation": bool(F <= q)}
@@ -55,8 +51,7 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
 def m_matrix(problem: Problem, R: np.ndarray) -> np.ndarray:
     """M(R) = sum w m m^T, m_i = f1_i x R f2_i (seed eq. 1), as L^T C_E L: vec([t]x R) = L t with
     L = -[[r_1]x; [r_2]x; [r_3]x] (r_c the columns of R), and t^T M t = e^T C_E e. O(1) given C_E."""
-    L = -np.concatenate([skew(R[:, c]) for c in range(3)])
-    return L.T @ problem.essential_data @ L
+    return compiled_degeneracy.m_matrix(problem.essential_data, np.ascontiguousarray(R, dtype=float))
 
 
 def least_squares_translation(problem: Problem, R: np.ndarray) -> np.ndarray:

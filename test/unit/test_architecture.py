@@ -10,9 +10,9 @@ import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 PACKAGES = ("relpose_ros", "msg_adapters")
-SOLVER = ("relpose_ros.linalg", "relpose_ros.geometry", "relpose_ros.problem", "relpose_ros.local",
-          "relpose_ros.certificate", "relpose_ros.result", "relpose_ros.degeneracy", "relpose_ros.robust",
-          "relpose_ros.core")  # bottom to top; imports only downwards, never ROS
+SOLVER = ("relpose_ros.compiled", "relpose_ros.linalg", "relpose_ros.geometry", "relpose_ros.problem",
+          "relpose_ros.local", "relpose_ros.certificate", "relpose_ros.result", "relpose_ros.degeneracy",
+          "relpose_ros.robust", "relpose_ros.core")  # bottom to top; imports only downwards, never ROS
 
 
 def _module_name(path: pathlib.Path) -> str:

@@ -13,7 +13,8 @@ Both steps run in the canonical frame of canonical.py, where the candidate is (I
 directions, the stationarity pseudo-inverse, its null space, the complement W and the directions of
 step 2 are constants computed once; per solve only C' = K^T C_E K enters, linearly. The multipliers
 are mapped back to the data's frame (the constraint span is invariant under the congruence) and the
-bound is recomputed there from (rho, lam) alone, as verify_certificate does.
+bound is recomputed there from (rho, lam) alone, as verify_certificate does. The per-solve part is
+compiled (relpose_ros.compiled.dual); the constants are computed here once.
 Everything is independent of N; numbers are computed on the scaled objective (trace(C_E) = 1).
 """
 from __future__ import annotations
@@ -23,11 +24,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from relpose_ros import linalg
 from relpose_ros.certificate import bound
 from relpose_ros.certificate.certificate import NULL_TOL
 from relpose_ros.certificate.essential16 import form as ef
-from relpose_ros.geometry import canonical
+from relpose_ros.compiled import dual as compiled_dual
 from relpose_ros.geometry.canonical import E0
 
 
@@ -98,7 +98,8 @@ def _canonical() -> _Canonical:
     Ciso = (np.eye(9) - np.outer(E0, E0) / (E0 @ E0)) / 8.0
     A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ E0)).reshape(m, m)
     nu_iso, _ = _phase1(0.5 * (A0 + A0.T), dirs, 200, -1.0)  # maximizes lambda_min (unreachable target)
-    return _Canonical(P, N, W[1:10], opsW @ P, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
+    parts = (P, N, W[1:10], opsW @ P, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
+    return _Canonical(*(np.ascontiguousarray(a) for a in parts))  # the kernels' layout
 
 
 def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
@@ -106,82 +107,23 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
     """mu maximizing lambda_min(A0 + sum mu_j As[j]) until it exceeds -target: damped Newton
     (step 1/(1 + decrement), which stays strictly feasible for this self-concordant barrier) on
     max tau*s + logdet(A(mu) - s I), with tau multiplied by 8 whenever the decrement is small.
-    Starts from mu0 (a warm start) when that is better than mu = 0."""
-    n, d = A0.shape[0], As.shape[0]
-    Af = As.reshape(d, n * n)
-    mu = np.zeros(d)
-    best, best_l = mu, _lmin(A0)
-    if mu0 is not None and best_l <= -target:
-        l0 = _lmin(A0 + (mu0 @ Af).reshape(n, n))
-        if l0 > best_l:
-            mu, best, best_l = mu0, mu0, l0
-    if best_l > -target:
-        return mu, 0
-    gap = max(abs(best_l), abs(target), 1e-300)
-    s = best_l - gap  # strictly below lambda_min, on its own scale
-    tau = 1.0 / gap
-    idx = np.arange(n)
-    eye = np.eye(n)
-    for it in range(1, max_iter + 1):
-        A = A0 + (mu @ Af).reshape(n, n)
-        X = A.copy()
-        X[idx, idx] -= s
-        Xi, ok = linalg.spd_solve(X, eye)  # X is positive definite inside the barrier
-        if not ok:
-            raise np.linalg.LinAlgError("barrier left its domain")
-        G = (Xi @ As).reshape(d, n * n)  # Xi A_j, flattened
-        grad = np.empty(d + 1)
-        grad[:d] = G[:, :: n + 1].sum(axis=1)
-        grad[d] = tau - np.trace(Xi)
-        Gt = (As @ Xi).reshape(d, n * n)  # A_k Xi = (Xi A_k)^T, so G_j . Gt_k = tr(Xi A_j Xi A_k)
-        H = np.empty((d + 1, d + 1))
-        H[:d, :d] = G @ Gt.T
-        Xi2 = (Xi @ Xi).reshape(-1)
-        H[:d, d] = H[d, :d] = -(Af @ Xi2)
-        H[d, d] = Xi2[:: n + 1].sum()
-        H.flat[:: d + 2] += 1e-12 * np.trace(H) / (d + 1)
-        step, ok = linalg.spd_solve(H, grad)
-        if not ok:
-            step = np.linalg.lstsq(H, grad, rcond=None)[0]
-        dec = float(np.sqrt(max(grad @ step, 0.0)))
-        alpha = 1.0 / (1.0 + dec)
-        mu, s = mu + alpha * step[:d], s + alpha * step[d]
-        lmin = _lmin(A0 + (mu @ Af).reshape(n, n))
-        if lmin > best_l:
-            best, best_l = mu, lmin
-        if best_l > -target:
-            return best, it
-        if dec < 0.5:
-            tau *= 8.0
-    return best, max_iter
-
-
-def _lmin(A: np.ndarray) -> float:
-    return float(linalg.eigvalsh(A)[0])
+    Starts from mu0 (a warm start) when that is better than mu = 0. Stops at the best point so far
+    when the barrier matrix stops being numerically positive definite (compiled.dual.phase1)."""
+    warm = mu0 is not None
+    mu0 = np.zeros(As.shape[0]) if mu0 is None else mu0
+    mu, it, _ = compiled_dual.phase1(np.ascontiguousarray(A0), np.ascontiguousarray(As), int(max_iter),
+                                     float(target), np.ascontiguousarray(mu0, dtype=float), warm)
+    return mu, it
 
 
 def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
                   max_iter: int = 60) -> FastCertificate:
     """Dual certificate for (R, t) on the scaled essential-form objective (see module doc)."""
     k = _canonical()
-    U, V = canonical.frame(R, t)
-    Cc = canonical.to_canonical(CE_scaled, U, V)
-    y = Cc @ E0
-    A0 = k.W_E.T @ Cc @ k.W_E + (k.A0_lin @ y).reshape(k.W_E.shape[1], -1)
-    lam2 = linalg.eigvalsh(Cc)[1]
-    try:
-        nu, iters = _phase1(0.5 * (A0 + A0.T), k.dirs, max_iter, target, lam2 * k.nu_iso)
-    except np.linalg.LinAlgError:  # numerically singular barrier: keep the stationarity solution
-        nu, iters = np.zeros(k.dirs.shape[0]), -1
-    x = k.P @ y + k.N @ (k.B.T @ nu)
-    lam_c, rho = x[:-1], float(x[-1])
-    M = canonical.act(np.tensordot(lam_c, ef.constraints(), 1), U, V)  # back to the data's frame
-    lam = k.coef @ M.reshape(-1)
-    lb, ev = _bound(ef.objective(CE_scaled), rho, lam)
+    rho, lam, ev, iters = compiled_dual.certify(
+        np.ascontiguousarray(CE_scaled, dtype=float), np.ascontiguousarray(R, dtype=float),
+        np.ascontiguousarray(t, dtype=float), float(target), int(max_iter), E0, k.P, k.N, k.W_E,
+        k.A0_lin, k.dirs, k.B, k.coef, k.nu_iso, ef.constraints())
+    lb = bound.lower_bound(rho, ev, ef.NORM_SQ)
     null_dim = int(np.sum(ev <= NULL_TOL * ev[-1]))
     return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
-
-
-def _bound(Q0: np.ndarray, rho: float, lam: np.ndarray) -> tuple[float, np.ndarray]:
-    ev = linalg.eigvalsh(ef.certificate_matrix(Q0, rho, lam))
-    return bound.lower_bound(rho, ev, ef.NORM_SQ), ev

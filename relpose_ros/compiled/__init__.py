@@ -1,0 +1,13 @@
+"""Compiled inner loops of the fast certifiable path (numba, nopython).
+
+Every kernel is compiled with nogil=True (the node's worker thread can solve while the executor
+runs) and cache=True: the machine code is written next to the sources (or, when the package is
+installed read-only, to numba's per-user cache directory, or NUMBA_CACHE_DIR), so only the very
+first call on a machine pays the compilation; later processes load it (docs/bench_fast.md,
+"compiled path", gives both latencies). Nothing is downloaded at run time.
+
+The Python wrappers that the rest of the package calls keep their names and signatures
+(problem.essential_data_matrix, local.lm.refine_lm_essential, certificate.essential16.dual,
+degeneracy.pure_rotation.parallax_test, degeneracy.planar.planar_test); the former pure-numpy
+versions live on only as the test oracle (test/fast_path_oracle.py).
+"""

@@ -1,0 +1,160 @@
+"""Small dense linear algebra for the kernels: 3x3 rotations, the canonical-frame congruence and a
+Cholesky solve that reports failure instead of raising (the damped steps and the barrier test it)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from relpose_ros.compiled.jit import kernel
+
+
+@kernel
+def det3(A):
+    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+            - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
+
+
+@kernel
+def project_so3(M):
+    """Closest rotation in Frobenius norm (SVD with det fix), as geometry.so3.project_so3."""
+    U, _, Vt = np.linalg.svd(np.ascontiguousarray(M))
+    if det3(U @ Vt) < 0:
+        U[:, 2] = -U[:, 2]
+    return U @ Vt
+
+
+@kernel
+def exp_so3(w0, w1, w2):
+    """exp([w]x) by Rodrigues' formula."""
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    if th2 < 1e-24:
+        a, b = 1.0, 0.5
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    R = np.empty((3, 3))
+    R[0, 0] = 1.0 - b * (w1 * w1 + w2 * w2)
+    R[0, 1] = b * w0 * w1 - a * w2
+    R[0, 2] = b * w0 * w2 + a * w1
+    R[1, 0] = b * w0 * w1 + a * w2
+    R[1, 1] = 1.0 - b * (w0 * w0 + w2 * w2)
+    R[1, 2] = b * w1 * w2 - a * w0
+    R[2, 0] = b * w0 * w2 - a * w1
+    R[2, 1] = b * w1 * w2 + a * w0
+    R[2, 2] = 1.0 - b * (w0 * w0 + w1 * w1)
+    return R
+
+
+@kernel
+def frame(R, t):
+    """(U, V), U = [b1, t x b1, t] right-handed, V = R^T U (geometry.canonical.frame)."""
+    x, y, z = t[0], t[1], t[2]
+    if abs(x) < 0.9:
+        b0, b1, b2 = 0.0, z, -y
+    else:
+        b0, b1, b2 = -z, 0.0, x
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    b0, b1, b2 = b0 / nb, b1 / nb, b2 / nb
+    U = np.empty((3, 3))
+    U[0, 0], U[1, 0], U[2, 0] = b0, b1, b2
+    U[0, 1], U[1, 1], U[2, 1] = y * b2 - z * b1, z * b0 - x * b2, x * b1 - y * b0
+    U[0, 2], U[1, 2], U[2, 2] = x, y, z
+    return U, R.T @ U
+
+
+@kernel
+def kron_vu(U, V):
+    """K = V (x) U (9x9): vec(U E V^T) = K vec(E), column-major vec."""
+    K = np.empty((9, 9))
+    for c in range(3):
+        for r in range(3):
+            for c2 in range(3):
+                for r2 in range(3):
+                    K[3 * c + r, 3 * c2 + r2] = V[c, c2] * U[r, r2]
+    return K
+
+
+@kernel
+def congruence(C, K):
+    """K^T C K for C (n, n), K (n, m), with explicit loops (no BLAS call overhead at 9x9)."""
+    n, m = K.shape
+    T = np.zeros((n, m))
+    for p in range(n):
+        for q in range(n):
+            c = C[p, q]
+            for b in range(m):
+                T[p, b] += c * K[q, b]
+    out = np.zeros((m, m))
+    for p in range(n):
+        for a in range(m):
+            k = K[p, a]
+            for b in range(m):
+                out[a, b] += k * T[p, b]
+    return out
+
+
+@kernel
+def cholesky(A):
+    """(L, ok): lower Cholesky factor of the symmetric A (lower triangle read); ok is False when a
+    pivot is not positive (A not positive definite), as LAPACK potrf decides."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return L, False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / d
+    return L, True
+
+
+@kernel
+def cholesky_solve(L, b):
+    """x with L L^T x = b (b a vector)."""
+    n = L.shape[0]
+    x = b.copy()
+    for i in range(n):
+        v = x[i]
+        for k in range(i):
+            v -= L[i, k] * x[k]
+        x[i] = v / L[i, i]
+    for i in range(n - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, n):
+            v -= L[k, i] * x[k]
+        x[i] = v / L[i, i]
+    return x
+
+
+@kernel
+def spd_solve(A, b):
+    """(A^-1 b, ok) by Cholesky; ok False (and x zero) when A is not positive definite."""
+    L, ok = cholesky(A)
+    if not ok:
+        return np.zeros(b.shape[0]), False
+    return cholesky_solve(L, b), True
+
+
+@kernel
+def spd_inverse(A):
+    """(A^-1, ok) by Cholesky; ok False when A is not positive definite."""
+    n = A.shape[0]
+    L, ok = cholesky(A)
+    X = np.zeros((n, n))
+    if not ok:
+        return X, False
+    e = np.zeros(n)
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        X[:, j] = cholesky_solve(L, e)
+    return X, True

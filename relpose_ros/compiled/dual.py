@@ -1,0 +1,118 @@
+"""The dual certificate of the 16-variable essential form (certificate.essential16.dual documents
+the method): stationarity in closed form, the phase-I barrier Newton on the 13x13 complement, and
+the eigenvalues of S(rho, lam) in the data's frame."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from relpose_ros.compiled.dense import congruence, frame, kron_vu, spd_inverse, spd_solve
+from relpose_ros.compiled.jit import kernel
+
+
+@kernel
+def _lmin(A0, Af, mu):
+    n = A0.shape[0]
+    A = A0 + (mu @ Af).reshape(n, n)
+    return np.linalg.eigvalsh(A)[0]
+
+
+@kernel
+def phase1(A0, As, max_iter, target, mu0, warm):
+    """(mu, iterations, ok): mu maximizing lambda_min(A0 + sum mu_j As[j]) until it exceeds
+    -target, by damped Newton on max tau s + logdet(A(mu) - s I) (tau x8 when the decrement is
+    small); starts from mu0 when warm and that is better than mu = 0. ok is False when the barrier
+    left its domain (numerically singular)."""
+    n, d = A0.shape[0], As.shape[0]
+    Af = np.ascontiguousarray(As).reshape(d, n * n)
+    mu = np.zeros(d)
+    best, best_l = mu, _lmin(A0, Af, mu)
+    if warm and best_l <= -target:
+        l0 = _lmin(A0, Af, mu0)
+        if l0 > best_l:
+            mu, best, best_l = mu0.copy(), mu0.copy(), l0
+    if best_l > -target:
+        return mu, 0, True
+    gap = max(abs(best_l), abs(target), 1e-300)
+    s = best_l - gap  # strictly below lambda_min, on its own scale
+    tau = 1.0 / gap
+    G = np.empty((d, n, n))
+    Gt = np.empty((d, n, n))
+    grad = np.empty(d + 1)
+    H = np.empty((d + 1, d + 1))
+    for it in range(1, max_iter + 1):
+        X = A0 + (mu @ Af).reshape(n, n)
+        for i in range(n):
+            X[i, i] -= s
+        Xi, ok = spd_inverse(X)  # X is positive definite inside the barrier
+        if not ok:
+            return best, it, False
+        for j in range(d):
+            G[j] = Xi @ As[j]
+            Gt[j] = As[j] @ Xi  # (Xi A_j)^T, so G_j . Gt_k = tr(Xi A_j Xi A_k)
+            grad[j] = np.trace(G[j])
+        grad[d] = tau - np.trace(Xi)
+        Gf = G.reshape(d, n * n)
+        H[:d, :d] = Gf @ Gt.reshape(d, n * n).T
+        Xi2 = Xi @ Xi
+        col = -(Af @ Xi2.reshape(n * n))
+        H[:d, d] = col
+        H[d, :d] = col
+        H[d, d] = np.trace(Xi2)
+        reg = 1e-12 * np.trace(H) / (d + 1)
+        for i in range(d + 1):
+            H[i, i] += reg
+        step, ok = spd_solve(H, grad)
+        if not ok:
+            step = np.linalg.lstsq(H, grad, rcond=(d + 1) * 2.220446049250313e-16)[0]
+        dec = math.sqrt(max(grad @ step, 0.0))
+        alpha = 1.0 / (1.0 + dec)
+        mu = mu + alpha * step[:d]
+        s = s + alpha * step[d]
+        lmin = _lmin(A0, Af, mu)
+        if lmin > best_l:
+            best, best_l = mu, lmin
+        if best_l > -target:
+            return best, it, True
+        if dec < 0.5:
+            tau *= 8.0
+    return best, max_iter, True
+
+
+@kernel
+def _lift_action(U, V):
+    """G = blkdiag(1, V (x) U, U, V) (16x16) acting on z = [h, vec(E), t, q]."""
+    G = np.zeros((16, 16))
+    G[0, 0] = 1.0
+    G[1:10, 1:10] = kron_vu(U, V)
+    G[10:13, 10:13] = U
+    G[13:16, 13:16] = V
+    return G
+
+
+@kernel
+def certify(CEs, R, t, target, max_iter, E0, P, N, W_E, A0_lin, dirs, B, coef, nu_iso, A):
+    """(rho, lam, eigenvalues of S ascending, Newton iterations) of
+    certificate.essential16.dual.certify_local; the constants are its _Canonical ones, A the
+    (29, 16, 16) constraints."""
+    U, V = frame(R, t)
+    Cc = congruence(CEs, kron_vu(U, V))
+    y = Cc @ E0
+    m = W_E.shape[1]
+    A0 = congruence(Cc, W_E) + (A0_lin @ y).reshape(m, m)
+    lam2 = np.linalg.eigvalsh(Cc)[1]
+    nu, iters, ok = phase1(0.5 * (A0 + A0.T), dirs, max_iter, target, lam2 * nu_iso, True)
+    if not ok:  # numerically singular barrier: keep the stationarity solution
+        nu, iters = np.zeros(dirs.shape[0]), -1
+    x = P @ y + N @ (B.T @ nu)
+    k = A.shape[0]
+    rho = x[k]
+    Mc = (x[:k] @ A.reshape(k, 256)).reshape(16, 16)
+    M = congruence(Mc, np.ascontiguousarray(_lift_action(U, V).T))  # back to the data's frame
+    lam = coef @ M.reshape(256)
+    S = (lam @ A.reshape(k, 256)).reshape(16, 16)
+    S[1:10, 1:10] += CEs
+    S[0, 0] -= rho
+    ev = np.linalg.eigvalsh(0.5 * (S + S.T))
+    return rho, lam, ev, iters
