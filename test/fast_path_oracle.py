@@ -181,3 +181,18 @@ def homography_dlt(CE):
 
 def homography_cost(f1, f2, w, H):
     return float(w @ homography_sq(f1, f2, H))
+
+
+# ------------------------------------------------------------------ per-solve geometry
+def linear_start(CE):
+    from relpose_ros.geometry.essential import decompose_essential
+
+    _, V = linalg.eigh(CE)
+    return decompose_essential(V[:, 0].reshape(3, 3, order="F"))[0]
+
+
+def cheirality_counts(f1, f2, R, t):
+    from relpose_ros.geometry.cheirality import triangulation_depths
+
+    d1, d2 = triangulation_depths(f1, f2, R, t)
+    return int(np.count_nonzero((d1 > 0) & (d2 > 0))), int(np.count_nonzero((d1 < 0) & (d2 < 0)))

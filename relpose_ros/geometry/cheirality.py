@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from relpose_ros.compiled import geometry as compiled_geometry
+
 
 def triangulation_depths(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray):
     """Depths (d1, d2) with d1 f1 ~= R (d2 f2) + t, per pair (midpoint least squares)."""
@@ -20,9 +22,11 @@ def triangulation_depths(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.nd
 
 def cheirality_counts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[int, int]:
     """Pairs in front of both cameras for (R, t) and for (R, -t), from one triangulation (depths
-    flip sign with t)."""
-    d1, d2 = triangulation_depths(f1, f2, R, t)
-    return int(np.count_nonzero((d1 > 0) & (d2 > 0))), int(np.count_nonzero((d1 < 0) & (d2 < 0)))
+    flip sign with t; compiled.geometry.cheirality_counts, the loop of triangulation_depths)."""
+    return compiled_geometry.cheirality_counts(np.ascontiguousarray(f1, dtype=float),
+                                               np.ascontiguousarray(f2, dtype=float),
+                                               np.ascontiguousarray(R, dtype=float),
+                                               np.ascontiguousarray(t, dtype=float))
 
 
 def cheirality_count(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> int:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros import linalg
+from relpose_ros.compiled import geometry as compiled_geometry
 from relpose_ros.geometry.cheirality import cheirality_count
-from relpose_ros.geometry.essential import decompose_essential, project_essential
+from relpose_ros.geometry.essential import W, decompose_essential, project_essential
 from relpose_ros.problem import Problem
 
 
@@ -51,6 +52,6 @@ def essential_from_data(CE: np.ndarray) -> np.ndarray:
 
 
 def linear_start(CE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One (R, t) decomposition of essential_from_data (the others have the same cost)."""
-    _, V = linalg.eigh(CE)
-    return decompose_essential(V[:, 0].reshape(3, 3, order="F"))[0]
+    """One (R, t) decomposition of essential_from_data (the others have the same cost): the first of
+    decompose_essential, compiled (compiled.geometry.linear_start)."""
+    return compiled_geometry.linear_start(np.ascontiguousarray(CE, dtype=float), W)

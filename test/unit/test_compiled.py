@@ -158,3 +158,22 @@ def test_kernels_are_cached_on_disk(kernel):
     disp = getattr(compiled_data, kernel)
     assert disp._cache.cache_path, "cache=True: compiled code is stored on disk"
     assert disp.stats.cache_hits or disp.stats.cache_misses
+
+
+def test_linear_start_and_cheirality_match_oracle():
+    from relpose_ros.geometry.cheirality import cheirality_counts
+
+    from relpose_ros.geometry.essential import decompose_essential
+
+    for p in _instances():
+        CE = p.essential_data
+        R, t = linear_start(CE)
+        ev, V = np.linalg.eigh(CE)
+        # the smallest eigenvector's sign is LAPACK's choice, and with it which of the 4
+        # equal-cost decompositions comes first; its rounding grows with 1 / (lambda_2 - lambda_1)
+        tol = REL + 1e-15 * ev[-1] / (ev[1] - ev[0])
+        cands = decompose_essential(V[:, 0].reshape(3, 3, order="F"))
+        assert min(max(np.abs(R - Rk).max(), np.abs(t - tk).max()) for Rk, tk in cands) <= tol
+        Ro, to = oracle.linear_start(CE)
+        for Rk, tk in [(R, t), (Ro.T, -to)]:
+            assert cheirality_counts(p.f1, p.f2, Rk, tk) == oracle.cheirality_counts(p.f1, p.f2, Rk, tk)
