@@ -13,7 +13,6 @@ import numpy as np
 
 from relpose_ros.compiled import data as compiled_data
 from relpose_ros.geometry.essential import essential
-from relpose_ros.geometry.residuals import algebraic
 
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
 WEIGHT_RANGE = (1e-100, 1e100)  # outside it, squares in norms and the noise floor under-/overflow
@@ -73,13 +72,12 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
         raise ValueError(f"f2 must have shape (N, 3), got {f2.shape}")
     if f1.shape[0] != f2.shape[0]:
         raise ValueError(f"f1 and f2 have different lengths ({f1.shape[0]} vs {f2.shape[0]})")
-    if not (np.all(np.isfinite(f1)) and np.all(np.isfinite(f2))):
+    (u1, s1), (u2, s2) = (compiled_data.unit_rows(np.ascontiguousarray(f)) for f in (f1, f2))
+    if s1 == 1 or s2 == 1:
         raise ValueError("bearing vectors contain NaN or inf")
-    n1 = np.linalg.norm(f1, axis=1)
-    n2 = np.linalg.norm(f2, axis=1)
-    if np.any(n1 < 1e-12) or np.any(n2 < 1e-12):
+    if s1 or s2:
         raise ValueError("bearing vectors contain zero vectors")
-    return Problem(f1 / n1[:, None], f2 / n2[:, None], _weights(weights, f1.shape[0]))
+    return Problem(u1, u2, _weights(weights, f1.shape[0]))
 
 
 def _weights(weights, n: int) -> np.ndarray:
@@ -99,8 +97,10 @@ def _weights(weights, n: int) -> np.ndarray:
 
 def epipolar_cost(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:
     """sum_i w_i (t . (f1_i x R f2_i))^2 from the bearings (seed eq. 3): no cancellation, unlike a
-    quadratic form in the data matrix."""
-    return float(problem.weights @ algebraic(problem.f1, problem.f2, R, t) ** 2)
+    quadratic form in the data matrix (compiled: one pass)."""
+    c = np.ascontiguousarray
+    return compiled_data.epipolar_cost(c(problem.f1), c(problem.f2), c(problem.weights), c(R, dtype=float),
+                                       c(t, dtype=float))
 
 
 def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:

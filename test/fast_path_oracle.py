@@ -196,3 +196,20 @@ def cheirality_counts(f1, f2, R, t):
 
     d1, d2 = triangulation_depths(f1, f2, R, t)
     return int(np.count_nonzero((d1 > 0) & (d2 > 0))), int(np.count_nonzero((d1 < 0) & (d2 < 0)))
+
+
+# ------------------------------------------------------------------ problem.py's per-pair passes
+def unit_rows(f):
+    """(f / |f|, status) as validate_bearings decided it: 1 non-finite, 2 a zero row."""
+    if not np.all(np.isfinite(f)):
+        return None, 1
+    n = np.linalg.norm(f, axis=1)
+    if np.any(n < 1e-12):
+        return None, 2
+    return f / n[:, None], 0
+
+
+def epipolar_cost(f1, f2, w, R, t):
+    from relpose_ros.geometry.residuals import algebraic
+
+    return float(w @ algebraic(f1, f2, R, t) ** 2)

@@ -25,3 +25,35 @@ def essential_data_matrix(f1, f2, w):
         for q in range(p):
             C[p, q] = C[q, p]
     return C
+
+
+@kernel
+def unit_rows(f):
+    """(f / |f| row-wise, status): status 0 ok, 1 a non-finite entry, 2 a row of norm < 1e-12."""
+    n = f.shape[0]
+    out = np.empty((n, 3))
+    status = 0
+    for i in range(n):
+        a, b, c = f[i, 0], f[i, 1], f[i, 2]
+        if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
+            return out, 1
+        r = np.sqrt(a * a + b * b + c * c)
+        if r < 1e-12:
+            status = 2
+            continue
+        out[i, 0], out[i, 1], out[i, 2] = a / r, b / r, c / r
+    return out, status
+
+
+@kernel
+def epipolar_cost(f1, f2, w, R, t):
+    """sum_i w_i (t . (f1_i x R f2_i))^2 (seed eq. 3), from the bearings."""
+    s = 0.0
+    for i in range(f1.shape[0]):
+        g0 = R[0, 0] * f2[i, 0] + R[0, 1] * f2[i, 1] + R[0, 2] * f2[i, 2]
+        g1 = R[1, 0] * f2[i, 0] + R[1, 1] * f2[i, 1] + R[1, 2] * f2[i, 2]
+        g2 = R[2, 0] * f2[i, 0] + R[2, 1] * f2[i, 1] + R[2, 2] * f2[i, 2]
+        r = (t[0] * (f1[i, 1] * g2 - f1[i, 2] * g1) + t[1] * (f1[i, 2] * g0 - f1[i, 0] * g2)
+             + t[2] * (f1[i, 0] * g1 - f1[i, 1] * g0))
+        s += w[i] * r * r
+    return s

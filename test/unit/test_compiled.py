@@ -3,7 +3,6 @@
 statistics, and the whole fast solve (R, t, cost, bound to 1e-9 relative). Also: the kernels
 release the GIL and are cached on disk."""
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -119,38 +118,31 @@ def test_fast_solve_matches_oracle_pipeline():
     assert n_cert >= 20
 
 
+def _ticks_while(fn) -> int:
+    """How often this thread can count while another thread runs fn once."""
+    done = threading.Event()
+    th = threading.Thread(target=lambda: (fn(), done.set()))
+    ticks = 0
+    th.start()
+    while not done.is_set():
+        ticks += 1
+    th.join()
+    return ticks
+
+
 def test_kernels_release_the_gil():
-    """Two threads solving at once finish while a third counts: the count would stop if a kernel
-    held the GIL for the whole solve (a weak but failing-capable check: compare with a GIL-holding
-    loop of the same length)."""
-    p = validate_bearings(*(lambda i: (i.f1, i.f2))(make_instance(seed=1, num_points=20000)))
-    f1, f2, w = p.f1, p.f2, p.weights
-    compiled_data.essential_data_matrix(f1, f2, w)
-    t0 = time.perf_counter()
-    for _ in range(20):
-        compiled_data.essential_data_matrix(f1, f2, w)
-    single = time.perf_counter() - t0
-    threads = [threading.Thread(target=lambda: [compiled_data.essential_data_matrix(f1, f2, w)
-                                                for _ in range(20)]) for _ in range(2)]
-    ticks = [0]
-    stop = threading.Event()
+    """While one thread is inside a kernel (C_E of a million pairs), another keeps running Python;
+    the same function compiled without nogil blocks it (the control shows the test can fail)."""
+    import numba
 
-    def count():
-        while not stop.is_set():
-            ticks[0] += 1
-
-    counter = threading.Thread(target=count)
-    counter.start()
-    t0 = time.perf_counter()
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
-    both = time.perf_counter() - t0
-    stop.set()
-    counter.join()
-    assert ticks[0] > 1000, ticks  # the counting thread ran while the kernels did
-    assert both > 0 and single > 0
+    rng = np.random.default_rng(0)
+    f1, f2, w = rng.normal(size=(1_000_000, 3)), rng.normal(size=(1_000_000, 3)), np.ones(1_000_000)
+    holding = numba.njit(nogil=False)(compiled_data.essential_data_matrix.py_func)
+    holding(f1[:10], f2[:10], w[:10])
+    compiled_data.essential_data_matrix(f1[:10], f2[:10], w[:10])
+    free = _ticks_while(lambda: compiled_data.essential_data_matrix(f1, f2, w))
+    held = _ticks_while(lambda: holding(f1, f2, w))
+    assert free > 3 * held, (free, held)
 
 
 @pytest.mark.parametrize("kernel", ["essential_data_matrix"])
@@ -177,3 +169,23 @@ def test_linear_start_and_cheirality_match_oracle():
         Ro, to = oracle.linear_start(CE)
         for Rk, tk in [(R, t), (Ro.T, -to)]:
             assert cheirality_counts(p.f1, p.f2, Rk, tk) == oracle.cheirality_counts(p.f1, p.f2, Rk, tk)
+
+
+def test_validation_and_cost_passes_match_oracle():
+    from relpose_ros.compiled.data import unit_rows
+    from relpose_ros.problem import epipolar_cost
+
+    rng = np.random.default_rng(5)
+    for p in _instances(4):
+        raw = p.f1 * rng.uniform(0.1, 10.0, (p.f1.shape[0], 1))
+        u, st = unit_rows(raw)
+        uo, sto = oracle.unit_rows(raw)
+        assert st == sto == 0 and np.array_equal(u, uo)  # the same operations: bit for bit
+        R, t = linear_start(p.essential_data)
+        assert _close(epipolar_cost(p, R, t), oracle.epipolar_cost(p.f1, p.f2, p.weights, R, t))
+    for bad, code in [(np.nan, 1), (np.inf, 1), (0.0, 2)]:
+        f = rng.normal(size=(10, 3))
+        f[4] = bad
+        assert unit_rows(f)[1] == oracle.unit_rows(f)[1] == code
+        with pytest.raises(ValueError, match="NaN or inf" if code == 1 else "zero vectors"):
+            validate_bearings(f, rng.normal(size=(10, 3)))
