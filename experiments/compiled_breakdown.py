@@ -42,7 +42,7 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     R0, t0 = linear_start(CE)
     R, t, _ = refine_lm_essential(CEs, R0, t0)
     s_epi = parallax_test(p, R, t)["epipolar_sampson_cost"]
-    stages = {"validate_bearings (numpy)": lambda: validate_bearings(inst.f1, inst.f2),
+    stages = {"validate_bearings": lambda: validate_bearings(inst.f1, inst.f2),
               "C_E": lambda: essential_data_matrix(p.f1, p.f2, p.weights),
               "linear start": lambda: linear_start(CE),
               "LM on SO(3) x S^2": lambda: refine_lm_essential(CEs, R0, t0),
