@@ -47,7 +47,7 @@ class Problem:
         """C_E (9x9), built once per problem (O(N))."""
         return essential_data_matrix(self.f1, self.f2, self.weights)
 
-    def subset(self, mask: np.ndarray, weights: np.ndarray | None = None) -> "Problem":
+    def subset(self, mask: np.ndarray, weights: np.ndarray | None = None) -> Problem:
         """The pairs selected by mask (with other weights if given); already validated."""
         w = self.weights[mask] if weights is None else np.asarray(weights, float)[mask]
         return Problem(self.f1[mask], self.f2[mask], w)
@@ -107,3 +107,10 @@ def essential_cost(CE: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     """e^T C_E e with e = vec([t]x R) (column-major): the same cost as a quadratic form in the data."""
     e = essential(R, t).reshape(-1, order="F")
     return float(e @ CE @ e)
+
+
+def subsample_indices(n: int, max_pairs: int) -> np.ndarray | None:
+    """Deterministic subsampling: max_pairs evenly spaced indices (first and last kept), None if n fits."""
+    if max_pairs <= 0 or n <= max_pairs:
+        return None
+    return np.unique(np.round(np.linspace(0, n - 1, max_pairs)).astype(int))

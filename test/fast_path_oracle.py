@@ -203,8 +203,11 @@ def unit_rows(f):
     """(f / |f|, status) as validate_bearings decided it: 1 non-finite, 2 a zero row."""
     if not np.all(np.isfinite(f)):
         return None, 1
+    s = np.max(np.abs(f), axis=1, initial=0.0)
+    s = np.where(s > 0, s, 1.0)
+    f = f / s[:, None]
     n = np.linalg.norm(f, axis=1)
-    if np.any(n < 1e-12):
+    if np.any(n * s < 1e-12):
         return None, 2
     return f / n[:, None], 0
 

@@ -23,6 +23,8 @@ SUBCOMMANDS = {
     "table": ("relpose_ros.bench.table", "per-setting table of docs/bench.md from two sweep CSVs"),
     "tum-raw": ("relpose_ros.bench.tum_raw", "TUM raw matches: ours (ransac) against OpenCV, in-process"),
     "pure-rotation": ("relpose_ros.bench.pure_rotation_flag", "pure-rotation flag rates at small N"),
+    "frontend": ("relpose_ros.bench.frontend",
+                 "camera front-end: frames/s at 640x480 (SIFT, ORB), accuracy on rendered images"),
     "reliability": ("relpose_ros.bench.reliability",
                     "adversarial labels: planar scenes, random bearings, heavy outliers (nothing wrong fused)"),
 }

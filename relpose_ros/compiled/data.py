@@ -29,7 +29,8 @@ def essential_data_matrix(f1, f2, w):
 
 @kernel
 def unit_rows(f):
-    """(f / |f| row-wise, status): status 0 ok, 1 a non-finite entry, 2 a row of norm < 1e-12."""
+    """(f / |f| row-wise, status): status 0 ok, 1 a non-finite entry, 2 a row of norm < 1e-12. Each
+    row is first divided by its largest |component| (norms of ~1e154 and above would overflow)."""
     n = f.shape[0]
     out = np.empty((n, 3))
     status = 0
@@ -37,8 +38,13 @@ def unit_rows(f):
         a, b, c = f[i, 0], f[i, 1], f[i, 2]
         if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
             return out, 1
+        s = max(abs(a), abs(b), abs(c))
+        if s == 0.0:
+            status = 2
+            continue
+        a, b, c = a / s, b / s, c / s
         r = np.sqrt(a * a + b * b + c * c)
-        if r < 1e-12:
+        if r * s < 1e-12:
             status = 2
             continue
         out[i, 0], out[i, 1], out[i, 2] = a / r, b / r, c / r
