@@ -27,7 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="relpose_bench", description=__doc__.split("\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=f"methods known here: {', '.join(M.known_names())} "
-                                       "(groups: all, ours, nonmin, cheap = all but sdp; ours also as NAME+ransac, NAME+gnc)")
+                                       "(groups: all, ours, nonmin, cheap = all but sdp; "
+                                       "ours also as NAME+ransac, NAME+gnc)")
     p.add_argument("--out", required=True, help="output directory (created)")
     p.add_argument("--instances", type=int, default=None,
                    help=f"instances per setting (default {DEFAULT_INSTANCES}; --quick: {QUICK_INSTANCES})")

@@ -6,9 +6,9 @@ camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention t
 - ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose;
   "<method>+ransac" / "<method>+gnc" run core's robust mode first (real data with outliers).
 - "opencv" (USAC_ACCURATE: RANSAC + local optimization + final polish on the inliers) and
-  "opencv-ransac" (classic RANSAC, no refit): cv2.findEssentialMat (5-point) on normalized image points f / f_z with focal 1
-  and principal point (0, 0), then cv2.recoverPose. OpenCV returns x2 = Rc x1 + tc (camera-1 points
-  into camera 2), so camera 2 in camera 1 is R = Rc^T, t = -Rc^T tc.
+  "opencv-ransac" (classic RANSAC, no refit): cv2.findEssentialMat (5-point) on normalized image
+  points f / f_z with focal 1 and principal point (0, 0), then cv2.recoverPose. OpenCV returns
+  x2 = Rc x1 + tc (camera-1 points into camera 2), so camera 2 in camera 1 is R = Rc^T, t = -Rc^T tc.
 - nonmin-pose (pip, optional): C2P, C2PFast, EssentialZhao, EssentialGSalguero. Their call is
   model(f0 (3, n), f1 (3, n), w) -> {"R01", "t01", "E01", "is_optimal", ...} with f0^T [t01]x R01 f1 = 0
   and the cheirality X0 = R01 X1 + s t01: the same convention as ours with f0 = our f1.
@@ -27,7 +27,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

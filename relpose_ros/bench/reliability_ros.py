@@ -150,7 +150,7 @@ def warm_up(probe: Probe, raw, timeout=60.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         k = probe.send(raw)
-        if probe.wait(lambda: k in probe.answers, 3.0):
+        if probe.wait(lambda k=k: k in probe.answers, 3.0):
             return probe.wait(lambda: bool(probe.states), 5.0)
     return False
 
@@ -215,7 +215,7 @@ def killed_child(domain: int, repeats: int) -> dict:
         raw = cloud(100)
         assert warm_up(probe, raw), "node did not answer"
         idle, busy = [], []
-        for i in range(repeats):
+        for _ in range(repeats):
             time.sleep(2.5)  # the replacement spare has warmed up
             os.kill(int(probe.last_state()["solver_pid"]), signal.SIGKILL)
             time.sleep(0.05)
@@ -280,7 +280,8 @@ def overload(domain: int, n: int, factor: float, duration: float, max_age: float
         ages = [got[k][0] - k * 1e-9 for k in got]
         d = {key: int(after[key]) - int(before[key]) for key in
              ("received", "answered", "queue_dropped", "dropped_replaced", "dropped_stale", "dds_lost")}
-        return {"N": n, "qos_depth": qos_depth or "default", "sustainable_hz": rate, "input_hz": sent_rate, "inputs": len(sent),
+        return {"N": n, "qos_depth": qos_depth or "default", "sustainable_hz": rate, "input_hz": sent_rate,
+                "inputs": len(sent),
                 "answered_seen": len(got), **d,
                 "unaccounted": len(sent) - len(got) - d["queue_dropped"],
                 "max_answer_age_s": max(ages) if ages else float("nan"),

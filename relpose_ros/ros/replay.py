@@ -180,7 +180,8 @@ def _publish_all(col, msgs, fast, rate, timeout, progress):
         before = col.data.dropped
         col.pub.publish(raw)
         if fast:
-            col.wait_for(lambda: stamp in col.data.diags or col.data.dropped > before, timeout)
+            col.wait_for(lambda stamp=stamp, before=before: stamp in col.data.diags or col.data.dropped > before,
+                         timeout)
 
 
 def _wait_accounted(col, node, msgs, timeout):

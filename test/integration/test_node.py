@@ -216,7 +216,7 @@ def test_bad_inputs_error_diagnostics_and_node_keeps_serving(graph_factory, inst
     bad = _bad_inputs(inst)
     for sec, (what, make, reason) in enumerate(bad, start=1):
         g.send(None, None, sec=sec, msg=make())
-        assert g.spin_until(lambda: g.diag(sec) is not None), what
+        assert g.spin_until(lambda sec=sec: g.diag(sec) is not None), what
         d = g.diag(sec)
         assert d.level == ERROR and reason in d.message, (what, d.message)
         assert diagnostic_values(d)["status"] == "invalid_input"
@@ -377,7 +377,7 @@ def test_parameter_descriptors_and_validation(graph_factory):
     assert not n.set_parameters(_params(robust="maybe"))[0].successful
     assert not n.set_parameters(_params(min_pairs=2))[0].successful
     assert n.set_parameters(_params(method="8pt", robust="ransac"))[0].successful
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017 - rclpy raises its own InvalidParameterValueException
         RelPoseNode("bad", context=g.ctx, parameter_overrides=_params(method="bogus"))
 
 
@@ -464,7 +464,7 @@ def test_cross_process_pose_then_clean_exit(graph_factory, inst, tmp_path, sig, 
             sec += 1
             assert sec < 20 and proc.poll() is None, "no pose from relpose_node"
             g.send(inst.f1, inst.f2, sec=sec)
-            g.spin_until(lambda: g.pose(sec) is not None and g.diag(sec) is not None, timeout=3.0)
+            g.spin_until(lambda sec=sec: g.pose(sec) is not None and g.diag(sec) is not None, timeout=3.0)
         assert rotation_angle_deg(_rotation(g.pose(sec)), inst.R) < 0.5
         assert g.diag(sec).name == "relpose: certificate"
         g.send(inst.f1, inst.f2, sec=sec + 1)  # possibly still in flight when the signal lands
@@ -684,7 +684,7 @@ def test_cross_process_sigterm_with_a_stopped_solver_child(graph_factory, inst, 
             sec += 1
             assert time.monotonic() < end and proc.poll() is None, "no answer from relpose_node"
             g.send(inst.f1, inst.f2, sec=sec)
-            g.spin_until(lambda: g.diag(sec) is not None, timeout=10.0)
+            g.spin_until(lambda sec=sec: g.diag(sec) is not None, timeout=10.0)
         kids = _children(proc.pid)
         assert kids  # the solver child (and its warm spare)
         g.send(inst.f1, inst.f2, sec=sec + 1)
