@@ -138,12 +138,13 @@ def _table(rows, methods, key, keyname, values):
 LEGEND = """Columns: *cert. %* = certified by a recomputable lower bound (ours only; other statuses such as
 `pure_rotation` or `ambiguous` are counted in brackets after the method and are not certified);
 *self-opt. %* = a peer's own optimality flag (nonmin-pose's rank test, not a certificate);
-*at f\\* %* = |f − f\\*| ≤ 1e-9 where f\\* is the lowest certified cost on the instance (or, when no method certified, the lowest cost within tolerance of the
-best valid lower bound: CSV column `f_star_source`); *gap* = f − f\\* (cost units; the seed's Δ uses
-d\\*, the CSV has both as `gap` and `gap_bound`); rotation errors are geodesic angles to the certified
-optimum's R\\* and to ground truth; *t-dir* = angle between translation directions (sign included); times are wall time per call on this machine
-(2 shared cores). A **k below f\\*** mark would mean a certificate was wrong (a method beat a certified cost by
-more than 1e-9); it should never appear."""
+*at f\\* %* = |f − f\\*| ≤ 1e-9 where f\\* is the lowest certified cost on the instance (or, when no
+method certified, the lowest cost within tolerance of the best valid lower bound: CSV column
+`f_star_source`); *gap* = f − f\\* (cost units; the seed's Δ uses d\\*, the CSV has both as `gap` and
+`gap_bound`); rotation errors are geodesic angles to the certified optimum's R\\* and to ground truth;
+*t-dir* = angle between translation directions (sign included); times are wall time per call on this
+machine (2 shared cores). A **k below f\\*** mark would mean a certificate was wrong (a method beat a
+certified cost by more than 1e-9); it should never appear."""
 
 
 ACC_HEADER = ("| {key} | method | n | rot vs GT med [deg] | t-dir vs GT med [deg] | AUC@5 | AUC@10 | AUC@20 "
