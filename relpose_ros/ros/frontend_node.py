@@ -14,19 +14,16 @@ input gets an ERROR diagnostic with the reason and nothing is published.
 """
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, TimeReference
 
 from msg_adapters.camera_info import intrinsics_from_msg
@@ -37,7 +34,8 @@ from relpose_ros.frontend.camera import CameraModel
 from relpose_ros.frontend.images import to_gray8
 from relpose_ros.frontend.keyframes import SelectionConfig
 from relpose_ros.frontend.pipeline import FrontEnd, FrontendConfig, ImageFrame
-from relpose_ros.ros.node import OUTPUT_DEPTH, _spin_until_stopped
+from relpose_ros.ros.lifecycle import run_node
+from relpose_ros.ros.node import OUTPUT_DEPTH
 from relpose_ros.ros.stamp_sync import StampSync, stamp_text
 from relpose_ros.ros.worker import BoundedWorker
 
@@ -226,24 +224,8 @@ class FrontendNode(Node):
 
 
 def main(args=None) -> int:
-    """rclpy init, spin until SIGINT/SIGTERM, stop and join the worker, shut down; exit code 0."""
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    node, code = None, 0
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = FrontendNode()
-        _spin_until_stopped(node, stop)
-    except Exception as exc:  # noqa: BLE001 - bad arguments or parameter overrides: one line, exit 1
-        print(f"relpose_frontend: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return code
+    """relpose_frontend: spin until SIGINT/SIGTERM, stop and join the worker; exit code 0."""
+    return run_node(FrontendNode, "relpose_frontend", args)
 
 
 if __name__ == "__main__":

@@ -13,20 +13,16 @@ a pose), dropped and counted (queue_dropped), see NodeStats.
 """
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import PointCloud2
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -37,6 +33,7 @@ from msg_adapters.ros_messages import (ERROR, OK, WARN, diagnostic_array, diagno
 from relpose_ros import single_threaded_blas
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem import subsample_indices, validate_bearings
+from relpose_ros.ros.lifecycle import run_node
 from relpose_ros.ros.node_state import state_status
 from relpose_ros.ros.params import CONFIG_KEYS, PARAMETERS, SolveConfig, choice_error, solve_config
 from relpose_ros.ros.pose_covariance import pose_covariance
@@ -311,38 +308,10 @@ class RelPoseNode(Node):
 
 
 # ------------------------------------------------------------------------------------------- main
-def _spin_until_stopped(node: Node, stop: threading.Event) -> None:
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-
-
 def main(args=None) -> int:
-    """rclpy init, spin until SIGINT/SIGTERM, bounded shutdown (see destroy_node); exit code 0."""
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    node, code = None, 0
-    try:
-        single_threaded_blas()  # in-process solves (solver_process false)
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = RelPoseNode()
-        _spin_until_stopped(node, stop)
-    except Exception as exc:  # noqa: BLE001 - bad arguments or parameter overrides: one line, exit 1
-        print(f"relpose_node: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return code
+    """relpose_node: spin until SIGINT/SIGTERM, bounded shutdown (see destroy_node); exit code 0."""
+    single_threaded_blas()  # in-process solves (solver_process false)
+    return run_node(RelPoseNode, "relpose_node", args)
 
 
 if __name__ == "__main__":
