@@ -4,11 +4,11 @@ Convention: (R, t) is camera 2 in camera 1, X1 = R @ X2 + s * t, s > 0, |t| = 1.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from relpose_ros import linalg
+from relpose_ros.compiled import dense
 
 GENERATORS = np.stack([np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
                        np.array([[0.0, 0, 1], [0, 0, 0], [-1, 0, 0]]),
@@ -23,17 +23,9 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
-    """exp([w]x) by Rodrigues' formula (on Python floats: cheaper than numpy at 3x3)."""
+    """exp([w]x) by Rodrigues' formula (the compiled kernel of compiled/dense.py)."""
     w0, w1, w2 = np.asarray(w, float).tolist()
-    th2 = w0 * w0 + w1 * w1 + w2 * w2
-    if th2 < 1e-24:
-        a, b = 1.0, 0.5
-    else:
-        th = math.sqrt(th2)
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    return np.array([[1.0 - b * (w1 * w1 + w2 * w2), b * w0 * w1 - a * w2, b * w0 * w2 + a * w1],
-                     [b * w0 * w1 + a * w2, 1.0 - b * (w0 * w0 + w2 * w2), b * w1 * w2 - a * w0],
-                     [b * w0 * w2 - a * w1, b * w1 * w2 + a * w0, 1.0 - b * (w0 * w0 + w1 * w1)]])
+    return dense.exp_so3(w0, w1, w2)
 
 
 def exp_so3_batch(w: np.ndarray) -> np.ndarray:
