@@ -658,11 +658,11 @@ def test_stale_inputs_are_dropped_and_counted(graph_factory, inst):
         gate.set()
     assert g.node.wait_idle(TIMEOUT)
     s = g.node.stats()
-    assert (s.stale, s.published, s.accounted) == (2, 0, 2)  # result of 1 too old, 2 too old at dequeue
+    assert (s.stale, s.published, s.accounted) == (1, 1, 2)  # 1 answered however slow, 2 too old
     g.send(inst.f1, inst.f2, sec=3)
     assert g.spin_until(lambda: g.pose(3) is not None and g.diag(3) is not None)
-    assert g.pose(1) is None and g.diag(1) is None and g.diag(2) is None
-    assert diagnostic_values(g.diag(3))["queue_dropped"] == "2"
+    assert g.pose(1) is not None and g.diag(2) is None and g.pose(2) is None
+    assert diagnostic_values(g.diag(3))["queue_dropped"] == "1"
 
 
 def _children(pid):
@@ -681,7 +681,9 @@ def test_cross_process_sigterm_with_a_stopped_solver_child(graph_factory, inst, 
         sec, end = 0, time.monotonic() + 3 * TIMEOUT
         while g.diag(sec) is None:  # resend until discovery has settled (SDP solves: slow when loaded)
             sec += 1
-            assert time.monotonic() < end and proc.poll() is None, "no answer from relpose_node"
+            if time.monotonic() > end or proc.poll() is not None:
+                err.seek(0)
+                raise AssertionError(f"no answer from relpose_node: {err.read()[-2000:]}")
             g.send(inst.f1, inst.f2, sec=sec)
             g.spin_until(lambda: g.diag(sec) is not None, timeout=10.0)
         kids = _children(proc.pid)

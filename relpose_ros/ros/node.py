@@ -70,7 +70,7 @@ class NodeStats:
     received: int  # matches messages taken by the callback
     rejected: int  # invalid input: ERROR diagnostic, no pose
     dropped: int  # replaced in the queue by a newer input, or discarded at shutdown: no answer
-    stale: int  # older than max_input_age at dequeue, or its result was: no answer
+    stale: int  # older than max_input_age when the worker took it: no answer
     published: int  # a pose was published
     unpublished: int  # solved with a WARN result, publish_uncertified false: WARN diagnostic only
     failed: int  # solver exception, timeout or ERROR result: ERROR diagnostic, no pose
@@ -252,8 +252,6 @@ class RelPoseNode(Node):
         finally:
             with self._lock:
                 self._busy_since = None
-        if self._too_old(job) and level_for_status(res.status) != ERROR:
-            return self._count("stale")
         self._publish_result(inp, job.config, res)
 
     @staticmethod
