@@ -14,7 +14,7 @@
     publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)
     solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)
     solve_timeout: 2.0        # per-solve deadline (s): the solver child is killed and replaced, ERROR solver_timeout
-    max_input_age: 1.0        # s since publication: older inputs dropped at dequeue, older results not published (counted); 0 = off
+    max_input_age: 1.0        # s since publication: older inputs dropped when dequeued (counted); 0 = off
     state_period: 1.0         # read-only; s between "<node>: state" diagnostics
     refine: sampson           # sampson: publish the Sampson refinement of the certified optimum | none: the optimum
     focal_px: 0.0             # camera focal length in pixels (0 = unknown: angular inlier threshold 2.5e-3 rad)
