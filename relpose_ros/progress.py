@@ -1,69 +1,76 @@
-"""A dependency-free text progress bar on stderr."""
+"""The one text progress bar (stderr): `label [#####.....] k/n  r unit/s  eta h:mm:ss  note`.
+
+On a terminal it redraws one line at most every `every` seconds; into a log file it writes a plain
+line per 10 % or per minute. progress() wraps an iterable with it.
+"""
 from __future__ import annotations
 
 import sys
+import time
 
 
-def progress(items, total: int | None = None, label: str = "", enabled: bool = True, width: int = 30):
-    """Yield items while drawing `label [#####.....] k/n` on stderr (a no-op when disabled)."""
-    items = list(items) if total is None else items
-    total = len(items) if total is None else total
-    if not enabled or total == 0:
-        yield from items
-        return
-    for k, item in enumerate(items, 1):
-        yield item
-        done = int(width * k / total)
-        sys.stderr.write(f"\r{label} [{'#' * done}{'.' * (width - done)}] {k}/{total}")
-        sys.stderr.flush()
-    sys.stderr.write("\n")
+class Progress:
+    """Progress(total, label).update(n, note) after each finished batch of n items; close() at the end
+    (also drawn automatically when done reaches total). The rate counts only this run's items."""
 
-
-class RateProgress:
-    """`label [#####.....] k/n  r items/s  ETA h:mm:ss` on stderr, redrawn at most every `every` s.
-
-    The rate counts only the items of this run (update(n) after each finished batch of n items).
-    """
-
-    def __init__(self, total: int, label: str = "", unit: str = "pairs", enabled: bool = True,
-                 width: int = 30, every: float = 0.5):
-        import time
-
-        self._clock = time.monotonic
-        self.total, self.label, self.unit, self.enabled = int(total), label, unit, enabled
+    def __init__(self, total: int, label: str = "", unit: str = "items", enabled: bool = True,
+                 width: int = 30, every: float = 0.2, stream=None):
+        self.total, self.label, self.unit, self.enabled = max(int(total), 0), label, unit, enabled
         self.width, self.every, self.done = width, every, 0
-        self._t0 = self._last = self._clock()
+        self.stream = stream or sys.stderr
+        self._tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._t0 = self._last = time.monotonic()
+        self._last_pct, self._closed = -1, False
 
     @property
     def rate(self) -> float:
-        dt = self._clock() - self._t0
+        dt = time.monotonic() - self._t0
         return self.done / dt if dt > 0 else 0.0
 
     def eta_s(self) -> float | None:
         r = self.rate
         return (self.total - self.done) / r if r > 0 else None
 
-    def update(self, n: int = 1) -> None:
+    def update(self, n: int = 1, note: str = "") -> None:
         self.done += n
-        now = self._clock()
-        if self.enabled and (now - self._last >= self.every or self.done >= self.total):
-            self._last = now
-            self._draw()
+        if not self.enabled or not self.total:
+            return
+        now, final = time.monotonic(), self.done >= self.total
+        pct = int(100 * min(1.0, self.done / self.total))
+        if not final:
+            if self._tty and now - self._last < self.every:
+                return
+            if not self._tty and pct // 10 == self._last_pct // 10 and now - self._last < 60:
+                return
+        self._last, self._last_pct = now, pct
+        self._draw(note, final)
 
     def close(self) -> None:
-        if self.enabled and self.total:
-            self._draw()
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        if self.enabled and self.total and not self._closed:
+            self._draw("", True)
 
-    def _draw(self) -> None:
-        frac = min(1.0, self.done / self.total) if self.total else 1.0
+    def _draw(self, note: str, final: bool) -> None:
+        frac = min(1.0, self.done / self.total)
         bar = "#" * int(self.width * frac)
-        eta = self.eta_s()
-        eta_txt = "--:--:--" if eta is None else _hms(eta)
-        sys.stderr.write(f"\r{self.label} [{bar}{'.' * (self.width - len(bar))}] {self.done}/{self.total} "
-                         f"{self.rate:.1f} {self.unit}/s ETA {eta_txt}")
-        sys.stderr.flush()
+        eta = 0.0 if final else self.eta_s()
+        line = (f"{self.label} [{bar}{'.' * (self.width - len(bar))}] {self.done}/{self.total} "
+                f"{self.rate:.1f} {self.unit}/s eta {'--:--:--' if eta is None else _hms(eta)}  {note}")
+        if self._tty:
+            self.stream.write("\r" + line[:150].ljust(150) + ("\n" if final else ""))
+        else:
+            self.stream.write(line.rstrip() + "\n")
+        self.stream.flush()
+        self._closed = final
+
+
+def progress(items, total: int | None = None, label: str = "", enabled: bool = True, width: int = 30):
+    """Yield items while drawing a Progress bar for them (a no-op when disabled)."""
+    items = list(items) if total is None else items
+    bar = Progress(len(items) if total is None else total, label, enabled=enabled, width=width)
+    for item in items:
+        yield item
+        bar.update(1)
+    bar.close()
 
 
 def _hms(seconds: float) -> str:

@@ -10,7 +10,7 @@ from relpose_ros import __version__
 from relpose_ros.batch.config import SolveParams
 from relpose_ros.batch.sources import num_chunks
 from relpose_ros.batch.store import ResultStore
-from relpose_ros.progress import RateProgress
+from relpose_ros.progress import Progress
 
 DEFAULT_CHUNK_SIZE = 64
 
@@ -27,7 +27,7 @@ def run_batch(source, out, engine, params: SolveParams, chunk_size: int = DEFAUL
                            "chunk_size": chunk_size, "num_chunks": num_chunks(source.num_pairs, chunk_size),
                            "params": params.to_json(), "package_version": __version__}, force=force)
         todo = source.num_pairs - sum(_chunk_len(k, chunk_size, source.num_pairs) for k in done)
-        bar = RateProgress(todo, label=f"relpose_batch {engine.name}", enabled=progress)
+        bar = Progress(todo, label=f"relpose_batch {engine.name}", unit="pairs", enabled=progress, every=0.5)
         t0 = time.perf_counter()
         new = 0
         for k, rows in engine.run(source.chunks(chunk_size, skip=done), params):

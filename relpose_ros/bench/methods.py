@@ -284,14 +284,10 @@ def known_names() -> list[str]:
     return list(core.METHODS) + list(OPENCV_VARIANTS) + [POSELIB] + list(NONMIN_MODELS)
 
 
-def default_names() -> list[str]:
-    return known_names()
-
-
 def parse_names(spec: list[str] | str | None) -> list[str]:
     """'sdp,8pt' or ['sdp', '8pt'] or None (all) -> names; 'all', 'ours', 'nonmin' expand."""
     if spec is None:
-        return default_names()
+        return known_names()
     items = [spec] if isinstance(spec, str) else list(spec)
     out: list[str] = []
     for item in items:

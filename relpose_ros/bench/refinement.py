@@ -15,10 +15,11 @@ import numpy as np
 
 from relpose_ros.bench.methods import make_poselib
 from relpose_ros.bench.metrics import direction_error_deg, pose_auc, rotation_error_deg
-from relpose_ros.bench.sweeps import Progress, accuracy_cells, cell_label
+from relpose_ros.bench.sweeps import accuracy_cells, cell_label
+from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.local.sampson import refine_best
-from relpose_ros.core import solve_relative_pose
+from relpose_ros.progress import Progress
 
 
 def _errs(R, t, inst):

@@ -5,13 +5,12 @@ that differ in one parameter share the draw order, which makes paired comparison
 """
 from __future__ import annotations
 
-import sys
-import time
 from dataclasses import dataclass
 
-from relpose_ros.data.synthetic import make_instance
 from relpose_ros.bench.methods import Method
 from relpose_ros.bench.metrics import instance_rows
+from relpose_ros.data.synthetic import make_instance
+from relpose_ros.progress import Progress
 
 DEFAULTS = {"sigma_px": 0.5, "num_points": 10, "fov_deg": 100.0, "max_t": 2.0}  # seed §6.1
 PARAM_LABELS = {"sigma_px": "noise sigma [px]", "num_points": "N (pairs)", "fov_deg": "FOV [deg]",
@@ -77,50 +76,6 @@ def in_sweep(row: dict, param: str) -> bool:
     return all(float(row[k]) == float(DEFAULTS[k]) for k in SETTING_KEYS if k != param)
 
 
-class Progress:
-    """A one-line text progress bar with ETA (stderr; plain lines when not a terminal)."""
-
-    def __init__(self, total: int, label: str = "", stream=None, enabled: bool = True, width: int = 30):
-        self.total, self.label, self.width = max(total, 1), label, width
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.done = 0
-        self.t0 = time.perf_counter()
-        self._last = -1.0
-        self._tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self._last_pct = -1
-
-    @staticmethod
-    def _fmt(s: float) -> str:
-        s = int(round(s))
-        return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
-
-    def update(self, n: int = 1, note: str = "") -> None:
-        self.done += n
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        el = now - self.t0
-        frac = self.done / self.total
-        pct = int(100 * frac)
-        final = self.done >= self.total
-        if self._tty:
-            if now - self._last < 0.2 and not final:
-                return
-        elif not final and pct // 10 == self._last_pct // 10 and now - self._last < 60:
-            return  # not a terminal (log file): a line per 10 % or per minute
-        self._last, self._last_pct = now, pct
-        eta = el / frac * (1 - frac) if frac > 0 else float("nan")
-        bar = "#" * int(self.width * frac) + "." * (self.width - int(self.width * frac))
-        line = (f"{self.label} [{bar}] {self.done}/{self.total} {pct:3d}%  elapsed {self._fmt(el)}"
-                f"  eta {'0m00s' if final else self._fmt(eta)}  {note}")
-        if self._tty:
-            self.stream.write("\r" + line[:150].ljust(150) + ("\n" if final else ""))
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-
 def run_setting_instance(methods: list[Method], setting: Setting, k: int, base_seed: int = 0) -> list[dict]:
     seed = base_seed + k
     inst = make_instance(seed, setting.num_points, setting.sigma_px, setting.fov_deg, setting.max_t)
@@ -147,7 +102,7 @@ def run_synthetic(methods: list[Method], sweeps: dict[str, list], instances: int
                   progress: bool = True) -> list[dict]:
     settings = settings_for(sweeps)
     warm_up(methods)
-    bar = Progress(len(settings) * instances, "synthetic", enabled=progress)
+    bar = Progress(len(settings) * instances, "synthetic", unit="instances", enabled=progress)
     rows: list[dict] = []
     for s in settings:
         for k in range(instances):
@@ -157,23 +112,6 @@ def run_synthetic(methods: list[Method], sweeps: dict[str, list], instances: int
 
 
 # ------------------------------------------------------------------------------ real data (bags)
-def _frame_field(frame, names, index):
-    for n in names:
-        if isinstance(frame, dict) and n in frame:
-            return frame[n]
-        if hasattr(frame, n):
-            return getattr(frame, n)
-    return frame[index]
-
-
-def frame_tuple(frame):
-    """(stamp_ns, frame_id, f1, f2, weights, R_gt, t_gt) from a bag_io frame (tuple, dict or object)."""
-    return (_frame_field(frame, ("stamp_ns", "stamp"), 0), _frame_field(frame, ("frame_id",), 1),
-            _frame_field(frame, ("f1",), 2), _frame_field(frame, ("f2",), 3),
-            _frame_field(frame, ("weights", "w"), 4), _frame_field(frame, ("R_gt", "gt_R", "R"), 5),
-            _frame_field(frame, ("t_gt", "gt_t", "t"), 6))
-
-
 def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None,
              context: dict | None = None) -> list[dict]:
     """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.data.bags);
@@ -189,10 +127,11 @@ def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: in
         fr = list(bag_io.read_matches_bag(p))
         frames += [(os.path.basename(os.path.normpath(str(p))), i, f) for i, f in enumerate(fr[:max_frames])]
     warm_up(methods)
-    bar = Progress(len(frames), "bags", enabled=progress)
+    bar = Progress(len(frames), "bags", unit="frames", enabled=progress)
     rows = []
     for bag, i, frame in frames:
-        stamp, frame_id, f1, f2, w, R_gt, t_gt = frame_tuple(frame)
+        stamp, frame_id, f1, f2, w, R_gt, t_gt = (frame.stamp_ns, frame.frame_id, frame.f1, frame.f2,
+                                                  frame.weights, frame.R, frame.t)
         f1, f2 = np.asarray(f1, float), np.asarray(f2, float)
         w = None if w is None else np.asarray(w, float)
         R_gt = None if R_gt is None else np.asarray(R_gt, float)
@@ -242,7 +181,7 @@ def run_accuracy(methods: list[Method], cells, instances: int, base_seed: int = 
     """Ground-truth metrics (pose_err_deg for the AUC) on every cell; instance k uses seed base+k in
     every cell, every method gets the same focal_px and threshold_px in its context."""
     warm_up(methods)
-    bar = Progress(len(cells) * instances, "accuracy", enabled=progress)
+    bar = Progress(len(cells) * instances, "accuracy", unit="instances", enabled=progress)
     rows = []
     for grid, cfg in cells:
         gen = {k: v for k, v in cfg.items() if k != "focal_px"}

@@ -288,6 +288,6 @@ def test_params_file_maps_node_parameters(tmp_path):
     got = load_params(p)
     assert (got.method, got.robust, got.max_pairs, got.min_pairs) == ("fast", "none", 50, 8)
     assert got.solve_kwargs() == {"method": "fast", "robust": None, "abs_tol": 1e-9, "rel_tol": 1e-6,
-                                  "min_pairs": 8}
+                                  "min_pairs": 8, "refine": "sampson", "threshold_px": 1.0}
     with pytest.raises(ValueError, match="robust"):
         params_from_dict({"robust": "lmeds"})
