@@ -13,7 +13,9 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "clarabel"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "clarabel", "opencv-python-headless",
+                      "threadpoolctl", "rosbags", "matplotlib", "pyarrow", "PyYAML"],
+    extras_require={"ray": ["ray"], "colmap": ["pycolmap"]},
     zip_safe=True,
     maintainer="relpose_ros maintainers",
     maintainer_email="relpose@example.com",
@@ -23,11 +25,14 @@ setup(
     entry_points={
         "console_scripts": [
             "relpose_demo = relpose_ros.cli.demo:main",
-            "relpose_bench = relpose_ros.bench.cli:main",
+            "relpose_bench = relpose_ros.bench.commands:main",
             "relpose_node = relpose_ros.ros.node:main",
+            "relpose_frontend = relpose_ros.ros.frontend_node:main",
+            "relpose_record_bag = relpose_ros.cli.record_bag:main",
             "relpose_record_tum = relpose_ros.cli.record_tum:main",
             "relpose_synth_bag = relpose_ros.cli.synth_bag:main",
             "relpose_replay = relpose_ros.cli.replay:main",
+            "relpose_batch = relpose_ros.cli.batch:main",
         ],
     },
 )

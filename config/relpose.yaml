@@ -16,3 +16,6 @@
     solve_timeout: 2.0        # per-solve deadline (s): the solver child is killed and replaced, ERROR solver_timeout
     max_input_age: 1.0        # s since publication: older inputs dropped when dequeued (counted); 0 = off
     state_period: 1.0         # read-only; s between "<node>: state" diagnostics
+    refine: sampson           # sampson: publish the Sampson refinement of the certified optimum | none: the optimum
+    focal_px: 0.0             # camera focal length in pixels (0 = unknown: angular inlier threshold 2.5e-3 rad)
+    threshold_px: 1.0         # inlier threshold and refinement loss scale in pixels (used with focal_px)

@@ -1,6 +1,6 @@
 """rclpy message <-> numpy / RelPoseResult conversions (pure functions, no node).
 
-- cloud_from_matches / matches_from_cloud: the `matches` PointCloud2 (GUIDE §2), built on
+- cloud_from_matches / matches_from_cloud / focal_px_from_cloud: the `matches` PointCloud2, built on
   msg_adapters.pointcloud (point_step, offsets, datatypes, endianness and row_step honoured).
 - pose_from_result: RelPoseResult + a 6x6 covariance (computed by the caller) -> PoseWithCovarianceStamped.
 - diagnostic_from_result / diagnostic_error: the "<node name>: certificate" DiagnosticStatus;
@@ -19,18 +19,21 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from .pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_matches
+from .pointcloud import (BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_matches, unpack_focal_px,
+                         unpack_matches)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
 DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
-                   "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp")
+                   "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp", "refined",
+                   "refinement_angle_deg", "direction_sigma_deg")
 
 
 # ------------------------------------------------------------------------------------ PointCloud2
 def cloud_from_matches(f1, f2, weights=None, *, stamp: Time | None = None, frame_id: str = "",
-                       datatype: int = FLOAT64) -> PointCloud2:
-    """Bearing pairs (N, 3) x 2 (+ optional weights) -> `matches` PointCloud2 (height 1, width N)."""
-    p = pack_matches(f1, f2, weights, datatype)
+                       datatype: int = FLOAT64, focal_px: float | None = None) -> PointCloud2:
+    """Bearing pairs (N, 3) x 2 (+ optional weights, focal_px field) -> `matches` PointCloud2
+    (height 1, width N)."""
+    p = pack_matches(f1, f2, weights, datatype, focal_px)
     msg = PointCloud2()
     msg.header = Header(stamp=stamp or Time(), frame_id=frame_id)
     msg.height, msg.width = p["height"], p["width"]
@@ -56,6 +59,12 @@ def matches_from_cloud(msg: PointCloud2):
                          f"{msg.row_step * msg.height}")
     return unpack_matches(fields, msg.point_step, msg.row_step, msg.width, msg.height, msg.data,
                           msg.is_bigendian)
+
+
+def focal_px_from_cloud(msg: PointCloud2) -> float | None:
+    """The optional `focal_px` field of a `matches` cloud (None when absent)."""
+    return unpack_focal_px([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step,
+                           msg.width, msg.data, msg.is_bigendian)
 
 
 # ------------------------------------------------------------------------------------------ pose
@@ -117,7 +126,10 @@ def diagnostic_from_result(res, node_name: str, level: bytes, *, stamp: Time | N
               "relative_gap": _num(res.relative_gap), "status": res.status, "method": res.method,
               "num_pairs": str(res.num_pairs), "num_inliers": str(_num_inliers(res)),
               "solve_time_ms": _num(res.solve_time_s * 1e3),
-              "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp)}
+              "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp),
+              "refined": "true" if getattr(res, "refined", False) else "false",
+              "refinement_angle_deg": _num(getattr(res, "refinement_angle_deg", None)),
+              "direction_sigma_deg": _num(getattr(res, "direction_sigma_deg", None))}
     return _status(node_name, level, _message(res), values)
 
 

@@ -1,16 +1,13 @@
-"""Diagnostic level of each result status (relpose_ros.result.STATUSES)."""
+"""Diagnostic level of each result status (relpose_ros.result.SEVERITY)."""
 from __future__ import annotations
 
 from msg_adapters.ros_messages import ERROR, OK, WARN
 
-from relpose_ros.result import STATUSES
+from relpose_ros.result import SEVERITY
 
 # OK: a certified pose. WARN: a pose that is not proven (published when publish_uncertified).
 # ERROR: no pose is published.
-LEVELS = {"certified": OK, "uncertified": WARN, "pure_rotation": WARN, "ambiguous": WARN,
-          "insufficient_data": ERROR, "invalid_input": ERROR, "solver_failure": ERROR,
-          "no_consensus": ERROR, "solver_timeout": ERROR}
-assert set(LEVELS) >= set(STATUSES), f"no diagnostic level for {set(STATUSES) - set(LEVELS)}"
+LEVELS = {status: {"ok": OK, "warn": WARN, "error": ERROR}[sev] for status, sev in SEVERITY.items()}
 
 
 def level_for_status(status: str) -> bytes:
