@@ -2,7 +2,7 @@
 
     relpose_bench [sweep] --out DIR ...    # the seed's experiments (the default subcommand)
     relpose_bench fast --instances 200     # fast certifiable path: timing, certified fraction, soundness
-    relpose_bench robust | node | sdp | table | tum-raw | pure-rotation | reliability ...
+    relpose_bench robust | node | sdp | table | tum-raw | pure-rotation | reliability | reliability-node ...
 
 Every subcommand runs with single-threaded BLAS (threadpoolctl; `sdp` sets its own --blas-threads)
 and reports bad input, missing files and Ctrl-C as one line `relpose_bench CMD: message` on stderr
@@ -25,6 +25,8 @@ SUBCOMMANDS = {
     "pure-rotation": ("relpose_ros.bench.pure_rotation_flag", "pure-rotation flag rates at small N"),
     "frontend": ("relpose_ros.bench.frontend",
                  "camera front-end: frames/s at 640x480 (SIFT, ORB), accuracy on rendered images"),
+    "reliability-node": ("relpose_ros.bench.reliability_ros",
+                         "node watchdog, killed child, overload accounting (real DDS, node in its own process)"),
     "reliability": ("relpose_ros.bench.reliability",
                     "adversarial labels: planar scenes, random bearings, heavy outliers (nothing wrong fused)"),
 }

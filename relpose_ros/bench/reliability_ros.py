@@ -303,7 +303,7 @@ def _print(title: str, d: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="reliability-node", description=__doc__,
+    ap = argparse.ArgumentParser(prog="relpose_bench reliability-node", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--domain", type=int, default=69)
     ap.add_argument("--deadline", type=float, default=2.0, help="solve_timeout of the hung-child run")
