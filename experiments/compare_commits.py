@@ -13,11 +13,9 @@ with --robust also certified fractions of `auto` at N = 100 and at 30% outliers 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
-import tempfile
+
+from trees import base_and_this, run_in_tree
 
 CHILD = r'''
 import json, sys, time
@@ -65,16 +63,6 @@ print(json.dumps(out))
 '''
 
 
-def run(tree: str, task: str, a: int, b: int) -> dict:
-    env = {**os.environ, "PYTHONPATH": tree}
-    res = subprocess.run([sys.executable, "-c", CHILD, task, str(a), str(b)], env=env, capture_output=True,
-                         text=True, check=True, cwd=tree)
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if not out["file"].startswith(tree):
-        raise RuntimeError(f"{tree}: imported {out['file']}")
-    return out
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--base", required=True, help="commit to compare against")
@@ -84,34 +72,27 @@ def main(argv=None) -> int:
     p.add_argument("--robust", action="store_true",
                    help="also certified fractions at N = 100 (plain and ransac) and at 30%% outliers (ransac)")
     args = p.parse_args(argv)
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    with tempfile.TemporaryDirectory() as tmp:
-        base = os.path.join(tmp, "base")
-        subprocess.run(["git", "-C", here, "worktree", "add", "-q", "--detach", base, args.base], check=True)
-        try:
-            trees = {"base " + args.base: base, "this checkout": here}
-            import numpy as np
+    import numpy as np
 
-            times = {k: [] for k in trees}
-            step = max(1, args.instances // args.rounds)
-            for r in range(args.rounds):
-                for k, tree in (trees.items() if r % 2 == 0 else reversed(list(trees.items()))):
-                    times[k] += run(tree, "time", r * step, (r + 1) * step)["times"]
-                print(f"timing round {r + 1}/{args.rounds}", file=sys.stderr)
-            for k, tree in trees.items():
-                fr = run(tree, "fractions", 0, args.instances)
-                sd = run(tree, "soundness", 0, args.soundness)
-                rb = run(tree, "robust", 0, args.instances) if args.robust else None
-                print(f"{k:>22}: fast N=100 median {1e3 * float(np.median(times[k])):.3f} ms | certified "
-                      f"default fast {fr['default_fast']}/{args.instances} auto {fr['default_auto']}/{args.instances}"
-                      f" | hard fast {fr['hard_fast']}/{args.instances} auto {fr['hard_auto']}/{args.instances}"
-                      f" | soundness {sd['false']} false of {sd['compared']} compared"
-                      + (f" | certified N=100 {rb['n100']}, N=100 ransac {rb['n100_ransac']}, 30% outliers ransac "
-                         f"{rb['out30']} (of {args.instances})" if rb else ""))
-            ratio = float(np.median(times["this checkout"]) / np.median(times["base " + args.base]))
-            print(f"time ratio this/base: {ratio:.3f}")
-        finally:
-            subprocess.run(["git", "-C", here, "worktree", "remove", "--force", base], check=False)
+    with base_and_this(args.base) as trees:
+        times = {k: [] for k in trees}
+        step = max(1, args.instances // args.rounds)
+        for r in range(args.rounds):
+            for k, tree in (trees.items() if r % 2 == 0 else reversed(list(trees.items()))):
+                times[k] += run_in_tree(tree, CHILD, "time", r * step, (r + 1) * step)["times"]
+            print(f"timing round {r + 1}/{args.rounds}", file=sys.stderr)
+        for k, tree in trees.items():
+            fr = run_in_tree(tree, CHILD, "fractions", 0, args.instances)
+            sd = run_in_tree(tree, CHILD, "soundness", 0, args.soundness)
+            rb = run_in_tree(tree, CHILD, "robust", 0, args.instances) if args.robust else None
+            print(f"{k:>22}: fast N=100 median {1e3 * float(np.median(times[k])):.3f} ms | certified "
+                  f"default fast {fr['default_fast']}/{args.instances} auto {fr['default_auto']}/{args.instances}"
+                  f" | hard fast {fr['hard_fast']}/{args.instances} auto {fr['hard_auto']}/{args.instances}"
+                  f" | soundness {sd['false']} false of {sd['compared']} compared"
+                  + (f" | certified N=100 {rb['n100']}, N=100 ransac {rb['n100_ransac']}, 30% outliers ransac "
+                     f"{rb['out30']} (of {args.instances})" if rb else ""))
+        ratio = float(np.median(times["this checkout"]) / np.median(times["base " + args.base]))
+        print(f"time ratio this/base: {ratio:.3f}")
     return 0
 
 

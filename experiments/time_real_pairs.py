@@ -13,11 +13,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 
 import numpy as np
+
+from trees import base_and_this, run_in_tree
 
 CHILD = r'''
 import inspect, json, sys, time
@@ -37,16 +38,6 @@ print(json.dumps({"file": relpose_ros.__file__, "times": ts, "kwargs": sorted(kw
 '''
 
 
-def run(tree: str, npz: str, kwargs: dict) -> dict:
-    env = {**os.environ, "PYTHONPATH": tree}
-    res = subprocess.run([sys.executable, "-c", CHILD, npz, json.dumps(kwargs)], env=env, capture_output=True,
-                         text=True, check=True, cwd=tree)
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if not out["file"].startswith(tree):
-        raise RuntimeError(f"{tree}: imported {out['file']}")
-    return out
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--base", required=True, help="commit to compare against")
@@ -58,23 +49,17 @@ def main(argv=None) -> int:
     from relpose_ros.data.bags import read_matches_bag
 
     frames = [f for bag in args.bags for f in read_matches_bag(bag) if 300 <= len(f.f1) <= 500][:args.pairs]
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     kw = {} if args.focal_px is None else {"focal_px": args.focal_px, "threshold_px": 1.0}
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "pairs.npz")
         arrays = {f"f{v}_{k}": getattr(f, f"f{v}") for k, f in enumerate(frames) for v in (1, 2)}
         np.savez(npz, count=len(frames), **arrays)
-        base = os.path.join(tmp, "base")
-        subprocess.run(["git", "-C", here, "worktree", "add", "-q", "--detach", base, args.base], check=True)
-        try:
-            trees = {"base " + args.base: base, "this checkout": here}
+        with base_and_this(args.base) as trees:
             times = {k: [] for k in trees}
             for r in range(args.rounds):
                 for k, tree in (trees.items() if r % 2 == 0 else reversed(list(trees.items()))):
-                    times[k] += run(tree, npz, kw)["times"]
+                    times[k] += run_in_tree(tree, CHILD, npz, json.dumps(kw))["times"]
                 print(f"round {r + 1}/{args.rounds}", file=sys.stderr)
-        finally:
-            subprocess.run(["git", "-C", here, "worktree", "remove", "--force", base], check=False)
     med = {k: float(np.median(v)) for k, v in times.items()}
     print(f"{len(frames)} pairs with 300-500 matches from {' '.join(args.bags)}, {args.rounds} rounds; "
           f"this checkout {kw or 'defaults'}")
