@@ -21,8 +21,7 @@ from functools import partial
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from relpose_ros.certificate.bound import (DEFAULT_ABS_TOL, DEFAULT_REL_TOL, check_tolerances,
-                                           is_certified)
+from relpose_ros.certificate.bound import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, check_tolerances, is_certified
 from relpose_ros.certificate.essential16.pipeline import solve_fast
 from relpose_ros.certificate.outcome import Certified
 from relpose_ros.certificate.shor40.lifting import data_matrix
@@ -30,6 +29,7 @@ from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
 from relpose_ros.degeneracy.classify import relabel
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import decompose_essential, reflect_about, symmetric_candidates
+from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.local.covariance import direction_sigma_deg, sampson_covariance
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
@@ -172,10 +172,18 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
                info=dict(res.info, refinement_start=ref.start, refinement_iterations=ref.iterations,
                          refinement_translation_change_deg=ref.translation_change_deg,
                          refinement_support=int(sel.sum())))
+    if res.status == "ambiguous":  # the refinement may have moved into an alternative's basin
+        out["alternatives"] = _other_poses(ref.R, ref.t, [(res.R, res.t), *res.alternatives])
     if robust:
         out.update(inliers=ref.inliers, inliers_certified=res.inliers)
         out["info"].update(num_inliers=int(ref.inliers.sum()), num_inliers_certified=int(res.inliers.sum()))
     return dataclasses.replace(res, **out)
+
+
+def _other_poses(R, t, poses, min_deg: float = 1.0) -> tuple:
+    """The poses at least min_deg in rotation from every symmetric copy of (R, t)."""
+    copies = symmetric_candidates(R, t)
+    return tuple((Ra, ta) for Ra, ta in poses if min(rotation_angle_deg(Rk, Ra) for Rk, _ in copies) >= min_deg)
 
 
 def _support(problem: Problem, res: RelPoseResult, opt: RobustOptions) -> RelPoseResult:

@@ -5,7 +5,6 @@ import pytest
 
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.data.synthetic import make_instance, random_unit
-from relpose_ros.geometry.cheirality import cheirality_count
 from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.robust.support import log10_nfa
 
@@ -18,12 +17,11 @@ def test_planar_scenes_are_ambiguous_not_certified_wrong():
         statuses.append(res.status)
         if res.status == "certified":
             assert rotation_angle_deg(res.R, inst.R) < 1.0
-        if res.status == "ambiguous":
-            assert not res.certified and len(res.alternatives) == 1
-            R2, t2 = res.alternatives[0]
-            assert rotation_angle_deg(R2, res.R) >= 1.0
-            f1, f2 = inst.f1[res.inliers], inst.f2[res.inliers]
-            assert cheirality_count(f1, f2, R2, t2) >= 0.9 * cheirality_count(f1, f2, res.R, res.t)
+        if res.status == "ambiguous":  # the pose and its alternatives: distinct, the truth among them
+            assert not res.certified and len(res.alternatives) >= 1
+            assert all(rotation_angle_deg(R2, res.R) >= 1.0 for R2, _ in res.alternatives)
+            errors = [rotation_angle_deg(Rk, inst.R) for Rk, _ in [(res.R, res.t), *res.alternatives]]
+            assert min(errors) < 1.0, errors
             assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, abs=1e-12)
     assert statuses.count("ambiguous") >= 9, statuses
 

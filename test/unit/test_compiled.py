@@ -100,7 +100,7 @@ def test_fast_solve_matches_oracle_pipeline():
     R, t, cost and bound to 1e-9 relative."""
     n_cert = 0
     for p in _instances():
-        res = solve_relative_pose(p.f1, p.f2, method="fast", weights=p.weights)
+        res = solve_relative_pose(p.f1, p.f2, method="fast", weights=p.weights, refine=None)
         if res.info.get("local_starts") != 1 or res.status == "pure_rotation":
             continue
         CE = p.essential_data
