@@ -51,8 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--accuracy", nargs="*", default=None, metavar="GRID",
                    help="ground-truth accuracy grids (baseline, narrow_fov; none given: both): medians and "
                         "pose AUC, DIR/accuracy.csv and DIR/accuracy_<grid>.png")
-    p.add_argument("--threshold-px", type=float, default=1.0,
-                   help="inlier threshold in pixels given to every method in the accuracy grids (default 1)")
+    p.add_argument("--threshold-px", type=float, nargs="+", default=[1.0], metavar="PX",
+                   help="inlier threshold in pixels given to every method (default 1); several values "
+                        "(accuracy grids only): every method runs at each, and the summary adds each method "
+                        "at its best threshold per grid")
     p.add_argument("--focal-px", type=float, default=None,
                    help="focal length of the bags' camera (pixels): methods get threshold-px / focal-px")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -118,6 +120,9 @@ def main(argv=None) -> int:
     notes.append(_provenance())
     outputs = []
 
+    if len(args.threshold_px) > 1 and args.accuracy is None and not args.from_csv:
+        print("relpose_bench: several --threshold-px values need --accuracy", file=sys.stderr)
+        return 2
     synth_rows, real_rows, acc_rows = [], [], []
     if args.from_csv:
         for path in args.from_csv:
@@ -153,11 +158,10 @@ def main(argv=None) -> int:
                                                dpi=args.dpi))
 
     for grid in dict.fromkeys(r["grid"] for r in acc_rows):
-        outputs.append(plots.accuracy_figure(acc_rows, grid, names, os.path.join(args.out, f"accuracy_{grid}.png"),
-                                             dpi=args.dpi))
+        outputs += plots.accuracy_figures(acc_rows, grid, names, args.out, dpi=args.dpi)
     if args.bags and not args.from_csv:
         try:
-            ctx = {"focal_px": args.focal_px, "threshold_px": args.threshold_px} if args.focal_px else None
+            ctx = {"focal_px": args.focal_px, "threshold_px": args.threshold_px[0]} if args.focal_px else None
             real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames, ctx)
         except ImportError as exc:
             note(f"note: cannot read bags ({exc}); skipping --bags")

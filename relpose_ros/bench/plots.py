@@ -175,7 +175,28 @@ def real_figure(rows, methods, path, dpi=72):
     return _save(fig, path, dpi)
 
 
-def accuracy_figure(rows, grid, methods, path, dpi=72):
+def accuracy_figures(rows, grid, methods, out_dir, dpi=72) -> list[str]:
+    """accuracy_<grid>.png (every method, at every threshold of a sweep) and, for a threshold sweep,
+    accuracy_<grid>_best.png (each method at its best threshold for the grid, bench/thresholds.py)."""
+    import os
+
+    from relpose_ros.bench import thresholds as TH
+
+    rows = [r for r in rows if r["grid"] == grid]
+    methods = [m for m in methods if any(r["method"] == m for r in rows)]
+    paths = [accuracy_figure(TH.labelled(rows), grid, TH.variant_names(methods, rows),
+                             os.path.join(out_dir, f"accuracy_{grid}.png"), dpi=dpi,
+                             note="same inputs, every method at every threshold" if TH.is_sweep(rows) else
+                             "same inputs and threshold for every method")]
+    if TH.is_sweep(rows):
+        best = TH.best_rows(rows, methods)
+        paths.append(accuracy_figure(best, grid, list(dict.fromkeys(r["method"] for r in best)),
+                                     os.path.join(out_dir, f"accuracy_{grid}_best.png"), dpi=dpi,
+                                     note="each method at its best threshold for the whole grid"))
+    return paths
+
+
+def accuracy_figure(rows, grid, methods, path, dpi=72, note="same inputs and threshold for every method"):
     """One accuracy grid: rotation and t-direction error vs ground truth (boxes per cell and method)
     and the pose AUC@5/10/20 (bars)."""
     from relpose_ros.bench.metrics import AUC_THRESHOLDS, pose_auc
@@ -209,8 +230,7 @@ def accuracy_figure(rows, grid, methods, path, dpi=72):
     ax.set_xticks(range(len(cells)))
     ax.set_xticklabels(cells, fontsize=8)
     n_inst = len({r["instance"] for r in rows})
-    axes[0].set_title(f"accuracy grid '{grid}': {n_inst} instances per cell, same inputs and threshold "
-                      "for every method", fontsize=9)
+    axes[0].set_title(f"accuracy grid '{grid}': {n_inst} instances per cell, {note}", fontsize=9)
     handles = [plt.Line2D([], [], color=colors[m], marker="s", ls="", label=m) for m in methods]
     fig.legend(handles=handles, loc="upper center", ncol=min(len(methods), 6), fontsize=8,
                bbox_to_anchor=(0.5, 1.0), frameon=False)

@@ -178,7 +178,10 @@ def accuracy_table(rows, methods, key, keyname, values) -> list[str]:
 
 
 def accuracy_markdown(rows, methods) -> list[str]:
-    """One table per accuracy grid (sweeps.ACCURACY_GRIDS), cells in grid order."""
+    """One table per accuracy grid (sweeps.ACCURACY_GRIDS), cells in grid order; with several
+    thresholds (bench/thresholds.py) every method at every threshold, the threshold choice and
+    each method at its best threshold."""
+    from relpose_ros.bench import thresholds as TH
     from relpose_ros.bench.sweeps import ACCURACY_BASE, CELL_KEYS, cell_label
 
     out = []
@@ -189,10 +192,20 @@ def accuracy_markdown(rows, methods) -> list[str]:
                           and not (grid == "narrow_fov" and k == "focal_px"))
         if grid == "narrow_fov":
             fixed += f", focal_px = {float(sel[0]['focal_px']):g}"
-        out += [f"## Accuracy: {grid} ({fixed}; threshold {float(sel[0]['threshold_px']):g} px for every method)",
+        ths = TH.thresholds_of(sel)
+        cells = list(dict.fromkeys(cell_label(r) for r in sel))
+        out += [f"## Accuracy: {grid} ({fixed}; threshold {' / '.join(f'{t:g}' for t in ths)} px for every method)",
                 ""]
-        out += accuracy_table(sel, present, cell_label, "cell", list(dict.fromkeys(cell_label(r) for r in sel)))
+        out += accuracy_table(TH.labelled(sel), TH.variant_names(present, sel), cell_label, "cell", cells)
         out.append("")
+        if TH.is_sweep(sel):
+            out += [f"### {grid}: threshold choice (median pose error [deg] over all cells and seeds of the grid)",
+                    ""]
+            out += TH.choice_table(sel, present)
+            out += ["", f"### {grid}: each method at its best threshold (the same for every cell of the grid)", ""]
+            best = TH.best_rows(sel, present)
+            out += accuracy_table(best, list(dict.fromkeys(r["method"] for r in best)), cell_label, "cell", cells)
+            out.append("")
     return out
 
 

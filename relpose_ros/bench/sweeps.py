@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from relpose_ros.bench.methods import Method
 from relpose_ros.bench.metrics import instance_rows
 from relpose_ros.data.synthetic import make_instance
@@ -176,23 +178,26 @@ def cell_label(row: dict) -> str:
     return f"{head}, {100 * float(row['outlier_ratio']):.0f}% out"
 
 
-def run_accuracy(methods: list[Method], cells, instances: int, base_seed: int = 0, threshold_px: float = 1.0,
+def run_accuracy(methods: list[Method], cells, instances: int, base_seed: int = 0, threshold_px=1.0,
                  progress: bool = True) -> list[dict]:
     """Ground-truth metrics (pose_err_deg for the AUC) on every cell; instance k uses seed base+k in
-    every cell, every method gets the same focal_px and threshold_px in its context."""
+    every cell, every method gets the same focal_px and threshold_px in its context. threshold_px: one
+    value or several (a threshold sweep: every method runs at each, rows tagged with threshold_px)."""
+    ths = [float(threshold_px)] if np.isscalar(threshold_px) else [float(x) for x in threshold_px]
     warm_up(methods)
-    bar = Progress(len(cells) * instances, "accuracy", unit="instances", enabled=progress)
+    bar = Progress(len(cells) * instances * len(ths), "accuracy", unit="runs", enabled=progress)
     rows = []
     for grid, cfg in cells:
         gen = {k: v for k, v in cfg.items() if k != "focal_px"}
-        ctx = {"focal_px": cfg["focal_px"], "threshold_px": threshold_px}
         for k in range(instances):
             inst = make_instance(base_seed + k, focal_px=cfg["focal_px"], **gen)
-            outputs = {m.name: (m.family, m.run(inst.f1, inst.f2, None, ctx)) for m in methods}
-            for r in instance_rows(inst.f1, inst.f2, outputs, inst.R, inst.t):
-                r.update(cfg)
-                r.update({"grid": grid, "instance": k, "seed": base_seed + k, "baseline_m": inst.baseline,
-                          "threshold_px": threshold_px})
-                rows.append(r)
-            bar.update(1, f"{grid} {cell_label(dict(cfg, grid=grid))}")
+            for th in ths:
+                ctx = {"focal_px": cfg["focal_px"], "threshold_px": th}
+                outputs = {m.name: (m.family, m.run(inst.f1, inst.f2, None, ctx)) for m in methods}
+                for r in instance_rows(inst.f1, inst.f2, outputs, inst.R, inst.t):
+                    r.update(cfg)
+                    r.update({"grid": grid, "instance": k, "seed": base_seed + k, "baseline_m": inst.baseline,
+                              "threshold_px": th})
+                    rows.append(r)
+                bar.update(1, f"{grid} {cell_label(dict(cfg, grid=grid))} @ {th:g} px")
     return rows

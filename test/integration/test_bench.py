@@ -171,3 +171,31 @@ def test_accuracy_grid_end_to_end(tmp_path, monkeypatch):
         assert (tmp_path / f"{png}.png").stat().st_size > 1000
     md = (tmp_path / "summary.md").read_text()
     assert "## Accuracy: baseline" in md and "AUC@5" in md and "| T=0.5 m, 30% out | poselib |" in md
+
+
+def test_accuracy_threshold_sweep_end_to_end(tmp_path, monkeypatch):
+    from relpose_ros.bench import sweeps
+
+    monkeypatch.setitem(sweeps.ACCURACY_GRIDS, "baseline", [{"translation": 0.5, "outlier_ratio": 0.0},
+                                                            {"translation": 1.0, "outlier_ratio": 0.3}])
+    names = [CERTIFIED + "+ransac", "poselib"]
+    assert cli.main(["--out", str(tmp_path), "--accuracy", "baseline", "--instances", "2", "--methods",
+                     ",".join(names), "--threshold-px", "1", "3", "--no-progress"]) == 0
+    rows = _read(tmp_path / "accuracy.csv")
+    assert len(rows) == 2 * 2 * 2 * len(names)  # cells x instances x thresholds x methods
+    assert {(r["method"], r["threshold_px"]) for r in rows} == {(m, t) for m in names for t in ("1.0", "3.0")}
+    for png in ("accuracy_baseline", "accuracy_baseline_best"):
+        assert (tmp_path / f"{png}.png").stat().st_size > 1000
+    md = (tmp_path / "summary.md").read_text()
+    assert "| T=0.5 m, 0% out | poselib @ 3 px |" in md and "| T=1 m, 30% out | poselib @ 1 px |" in md
+    assert "### baseline: threshold choice" in md and "### baseline: each method at its best threshold" in md
+    best = md.split("each method at its best threshold")[1]
+    assert sum(f"| T=0.5 m, 0% out | {m} @ " in best for m in names) == 2  # one threshold per method
+    assert cli.main(["--out", str(tmp_path / "redraw"), "--from-csv", str(tmp_path / "accuracy.csv"),
+                     "--no-progress"]) == 0
+    assert (tmp_path / "redraw" / "accuracy_baseline_best.png").stat().st_size > 1000
+
+
+def test_several_thresholds_need_accuracy(tmp_path, capsys):
+    assert cli.main(["--out", str(tmp_path), "--quick", "--threshold-px", "1", "2", "--no-progress"]) == 2
+    assert "need --accuracy" in capsys.readouterr().err
