@@ -84,7 +84,8 @@ def _ours(name: str) -> Method:
         return MethodOutput(res.R, res.t, res.status, certified=bool(res.certified),
                             lower_bound=res.lower_bound, time_s=dt, n_used=used, path=res.method,
                             on_subset=robust is not None,
-                            info={"cost": res.cost, "pose_certified": (res.R_certified, res.t_certified)})
+                            info={"cost": res.cost, "pose_certified": (res.R_certified, res.t_certified),
+                                  "inliers": res.inliers})
 
     return Method(name, "ours", method not in ("8pt", "8pt+eig"), run)
 
@@ -214,8 +215,10 @@ def make_poselib(default_threshold: float = 1.5e-3) -> Method | None:
         if info.get("num_inliers", 0) < 5:
             return MethodOutput(None, None, "no_consensus", time_s=dt, n_used=int(info.get("num_inliers", 0)))
         R, t = opencv_to_ours(np.asarray(pose.R), np.asarray(pose.t))
+        inliers = np.zeros(len(f1), dtype=bool)
+        inliers[np.flatnonzero(front)[np.asarray(info["inliers"], dtype=bool)]] = True
         return MethodOutput(R, t, "uncertified", time_s=dt, n_used=int(info["num_inliers"]),
-                            path="LO-RANSAC", info={"threshold": thr})
+                            path="LO-RANSAC", info={"threshold": thr, "inliers": inliers, "poselib_pose": pose})
 
     return Method(POSELIB, "poselib", False, run)
 

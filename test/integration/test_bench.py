@@ -199,3 +199,23 @@ def test_accuracy_threshold_sweep_end_to_end(tmp_path, monkeypatch):
 def test_several_thresholds_need_accuracy(tmp_path, capsys):
     assert cli.main(["--out", str(tmp_path), "--quick", "--threshold-px", "1", "2", "--no-progress"]) == 2
     assert "need --accuracy" in capsys.readouterr().err
+
+
+def test_inlier_swap_rows_and_markdown(monkeypatch):
+    from relpose_ros.bench import inlier_swap, sweeps
+
+    monkeypatch.setitem(sweeps.ACCURACY_GRIDS, "baseline", [{"translation": 1.0, "outlier_ratio": 0.3}])
+    rows = inlier_swap.run(["baseline"], 2, ours_px=1.0, poselib_px=3.0, progress=False)
+    assert len(rows) == 2 * len(inlier_swap.SETS) * len(inlier_swap.VARIANTS)
+    by = {(r["instance"], r["set"], r["variant"]): r for r in rows}
+    for k in range(2):
+        assert by[(k, "poselib", "full")]["recall"] > 0.9 and by[(k, "poselib", "full")]["outliers_in"] <= 3
+        # res.inliers is |e| <= 1 px: about 68 % of the inliers at sigma 1 px; the support (3 px) keeps ~all
+        assert by[(k, "ours", "full")]["n"] < by[(k, "ours support", "full")]["n"]
+        assert by[(k, "ours support", "full")]["recall"] > 0.9
+        # the two least-squares Sampson refinements agree on the same pairs (angular vs image-plane metric)
+        for s in inlier_swap.SETS:
+            assert abs(by[(k, s, "ours LS")]["rot"] - by[(k, s, "PoseLib LS")]["rot"]) < 0.05
+        assert by[(k, "ours", "full")]["rot"] < 1.0 and by[(k, "poselib", "full")]["rot"] < 1.0
+    md = inlier_swap.markdown(rows, 1.0, 3.0)
+    assert "| T=1 m, 30% out | ours support |" in md and "ours lower in" in md
