@@ -204,8 +204,13 @@ def accuracy_markdown(rows, methods) -> list[str]:
             out += TH.choice_table(sel, present)
             out += ["", f"### {grid}: each method at its best threshold (the same for every cell of the grid)", ""]
             best = TH.best_rows(sel, present)
-            out += accuracy_table(best, list(dict.fromkeys(r["method"] for r in best)), cell_label, "cell", cells)
+            variants = list(dict.fromkeys(r["method"] for r in best))
+            out += accuracy_table(best, variants, cell_label, "cell", cells)
             out.append("")
+            if len(variants) == 2:
+                out += [f"### {grid}: paired per instance, best vs best", ""]
+                out += TH.paired_table(best, variants[0], variants[1], cell_label, cells)
+                out.append("")
     return out
 
 

@@ -86,3 +86,19 @@ def choice_table(rows, methods) -> list[str]:
         cells = [("**%.3g**" if th == best else "%.3g") % scores[th] if th in scores else "–" for th in ths]
         lines.append(f"| {m} | " + " | ".join(cells) + f" | {best:g} px |")
     return lines
+
+
+def paired_table(rows, a: str, b: str, key, cells) -> list[str]:
+    """Markdown: per cell, on how many instances variant a has the lower rotation / pose error than
+    variant b (paired by instance; ties and failed pairs left out). Under no difference the count
+    is Binomial(n, 1/2): 14-26 of 40 is the two-sided 95% range."""
+    lines = [f"| cell | {a}: lower rotation error than {b} in | lower pose error in |", "|---|---|---|"]
+    for c in cells:
+        sel = {m: {r["instance"]: r for r in rows if r["method"] == m and key(r) == c} for m in (a, b)}
+        out = [c]
+        for col in ("rot_err_gt_deg", "pose_err_deg"):
+            d = [float(sel[a][k][col]) - float(sel[b][k][col]) for k in sel[a] if k in sel[b]]
+            d = [x for x in d if math.isfinite(x) and x != 0.0]
+            out.append(f"{sum(x < 0 for x in d)}/{len(d)}")
+        lines.append("| " + " | ".join(out) + " |")
+    return lines

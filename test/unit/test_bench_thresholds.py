@@ -61,3 +61,12 @@ def test_accuracy_table_on_best_rows():
     lines = report.accuracy_table(best, ["a @ 2 px", "b @ 1 px"], lambda r: r["cell"], "cell", ["c0", "c1"])
     assert lines[2].startswith("| c0 | a @ 2 px | 2 | 0.5 | 1 |")
     assert lines[5].startswith("| c1 | b @ 1 px | 1 |")
+
+
+def test_paired_table_counts_instances():
+    best = TH.best_rows(_rows(), ["a", "b"])
+    lines = TH.paired_table(best, "a @ 2 px", "b @ 1 px", lambda r: "all", ["all"])
+    # pose errors a: 1, 1, 9 vs b: 0.5, 0.5, 0.5 -> a lower in 0 of 3
+    assert lines[2] == "| all | 0/3 | 0/3 |"
+    lines = TH.paired_table(best, "b @ 1 px", "a @ 2 px", lambda r: "all", ["all"])
+    assert lines[2] == "| all | 3/3 | 3/3 |"
