@@ -24,8 +24,10 @@ from relpose_ros.local.sampson import residuals
 # name -> (loss, scale / c, window / scale); "adaptive": scale = MAD of the certified pose's residuals
 # within 3c, clipped to [c/3, c], window 3 x scale
 VARIANTS = {"current (Huber c, window 3c)": ("huber", 1.0, 3.0), "Huber 2c, window 3c": ("huber", 2.0, 1.5),
-            "squared, window 3c": ("squared", 1.0, 3.0), "Huber c, window 2c": ("huber", 1.0, 2.0),
-            "adaptive (Huber s, window 3s)": ("huber", None, 3.0)}
+            "squared, window 3c": ("squared", 1.0, 3.0), "adaptive (Huber s, window 3s)": ("huber", None, 3.0),
+            "adaptive (Huber 2s, window 3s)": ("huber", -2.0, 1.5)}
+# mult None / negative: scale = |mult| x s (1 for None), s = MAD of the certified pose's residuals within 3c,
+# clipped to [c/3, c]; window = support factor x scale
 
 
 def adaptive_scale(inst, res, c):
@@ -47,7 +49,7 @@ def run_cell(cfg, instances, threshold_px):
             continue
         starts = [decompose_essential(res.info["consensus_E"])[0]] if res.info.get("consensus_E") is not None else []
         for k, (kind, mult, window) in VARIANTS.items():
-            scale = adaptive_scale(inst, res, c) if mult is None else mult * c
+            scale = mult * c if mult is not None and mult > 0 else -(mult or -1.0) * adaptive_scale(inst, res, c)
             ref = refine_certified(inst.f1, inst.f2, res.R_certified, res.t_certified, scale, None, starts, kind,
                                    support_factor=window)
             errs[k].append((rotation_error_deg(ref.R, inst.R), direction_error_deg(ref.t, inst.t)))
@@ -63,14 +65,28 @@ def main(argv=None) -> int:
     print(f"threshold {args.threshold_px:g} px; per variant: rot med / t-dir med [deg] / AUC@5 [%]")
     print("| cell | " + " | ".join(VARIANTS) + " |")
     print("|---|" + "---|" * len(VARIANTS))
+    pooled: dict = {}
     for grid, cfg in accuracy_cells(args.grids):
         errs = run_cell(cfg, args.instances, args.threshold_px)
         cells = []
-        for v in errs.values():
+        for k, v in errs.items():
             a = np.asarray(v)
+            pooled.setdefault(grid, {}).setdefault(k, []).extend(np.maximum(a[:, 0], a[:, 1]))
             cells.append(f"{np.median(a[:, 0]):.3f} / {np.median(a[:, 1]):.3g} / "
                          f"{100 * pose_auc(list(np.maximum(a[:, 0], a[:, 1])))[0]:.1f}")
         print(f"| {cell_label(dict(cfg, grid=grid))} | " + " | ".join(cells) + " |", flush=True)
+    print("\nPooled over each grid (all cells and seeds): median pose error [deg]; instances with a lower pose "
+          "error than the current refinement (ties left out)")
+    print("| grid | " + " | ".join(VARIANTS) + " |")
+    print("|---|" + "---|" * len(VARIANTS))
+    for grid, by in pooled.items():
+        ref = np.asarray(by[next(iter(VARIANTS))])
+        cells = []
+        for k in VARIANTS:
+            e = np.asarray(by[k])
+            d = (e - ref)[np.isfinite(e - ref) & (e != ref)]
+            cells.append(f"{np.median(e):.3g}; lower in {int(np.sum(d < 0))}/{d.size}")
+        print(f"| {grid} | " + " | ".join(cells) + " |")
     return 0
 
 
