@@ -165,7 +165,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     sel = ref.support
     kind = DEFAULT_LOSS if robust else "squared"
     cov = sampson_covariance(problem.f1[sel], problem.f2[sel], ref.R, ref.t, None if w is None else w[sel],
-                             scale if robust else None, kind)
+                             ref.scale if robust else None, kind)
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
                direction_sigma_deg=direction_sigma_deg(cov, ref.t),

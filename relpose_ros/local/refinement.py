@@ -14,6 +14,14 @@ local/sampson.py on the pairs the certified pose supports (|e| <= SUPPORT_FACTOR
 
 keeps the lowest geometric cost, then cheirality; re-selects the support from the refined pose and
 refines again while it changes (at most `rounds`). Final inliers: |e| <= c for the refined pose.
+
+Loss scale and support window follow the noise, not the threshold alone: s = 1.4826 x the median
+|e| of the pairs within SUPPORT_FACTOR c of the certified pose (the MAD scale, robust to the outliers
+in that window), clipped to [c / SUPPORT_FACTOR, c]; the support is |e| <= SUPPORT_FACTOR s (3 sigma)
+and the loss Huber at LOSS_FACTOR s (2 sigma: nearly efficient on Gaussian inliers, bounded influence
+for the outliers inside the window). A threshold c near the noise level gives the window 3c; a
+threshold that is already a 3-sigma cut (c = 3 px at 1 px noise) keeps the window at ~3 sigma instead
+of 9 sigma, which let outliers in (docs/accuracy.md).
 Nothing here is certified: the certificate stays with (R_c, t_c) and the algebraic cost.
 """
 from __future__ import annotations
@@ -26,7 +34,8 @@ from relpose_ros.geometry.residuals import cross_rows
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 from relpose_ros.local.sampson import MIN_PAIRS, refine_best, residuals
 
-SUPPORT_FACTOR = 3.0  # pairs within 3 thresholds of the model enter the refinement (Huber beyond 1)
+SUPPORT_FACTOR = 3.0  # pairs within 3 noise scales of the model enter the refinement
+LOSS_FACTOR = 2.0  # Huber at 2 noise scales (module docstring)
 DEFAULT_LOSS = "huber"
 TRANSLATION_START_RATIO = 100.0  # lambda_2 / lambda_1 of M(R_c) above which t has one basin (docs/accuracy.md)
 
@@ -38,6 +47,7 @@ class Refinement:
     R: np.ndarray
     t: np.ndarray
     geometric_cost: float  # sum w rho(e^2) over `support` (radians^2 for the angular metric)
+    scale: float  # the loss scale used (LOSS_FACTOR x the noise scale; c without support selection)
     support: np.ndarray  # bool: pairs the refinement used
     inliers: np.ndarray  # bool: |e| <= scale for the refined pose
     rotation_change_deg: float  # certified -> refined
@@ -56,17 +66,29 @@ def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=No
     return [(R, V[:, j].copy()) for j in range(k)]
 
 
+def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: float = SUPPORT_FACTOR) -> float:
+    """1.4826 median |e| (the MAD scale of zero-mean residuals) clipped to [threshold / support_factor,
+    threshold]; threshold when there are no residuals."""
+    if abs_residuals.size == 0:
+        return threshold
+    return float(np.clip(1.4826 * np.median(abs_residuals), threshold / support_factor, threshold))
+
+
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
                      weights=None, extra_starts=(), kind: str = DEFAULT_LOSS, metric: str = "angular",
                      rounds: int = 2, max_iter: int = 30,
                      support_factor: float | None = SUPPORT_FACTOR) -> Refinement | None:
     """Refinement stage (module docstring); None if fewer than MIN_PAIRS pairs support the pose.
-    support_factor None: every pair with positive weight is used (no support selection)."""
+    scale: the inlier threshold c. support_factor None: every pair with positive weight is used and
+    the loss scale is c (no support selection, no noise scale)."""
     w = None if weights is None else np.asarray(weights, float)
-    cut = np.inf if support_factor is None else support_factor * scale
-    support = np.abs(residuals(f1, f2, R_c, t_c, metric)) <= cut
-    if w is not None:
-        support &= w > 0
+    e0 = np.abs(residuals(f1, f2, R_c, t_c, metric))
+    valid = np.ones(len(e0), bool) if w is None else w > 0
+    threshold, cut = scale, np.inf
+    if support_factor is not None:
+        noise = noise_scale(e0[valid & (e0 <= support_factor * threshold)], threshold, support_factor)
+        scale, cut = LOSS_FACTOR * noise, support_factor * noise
+    support = (e0 <= cut) & valid
     if support.sum() < MIN_PAIRS:
         return None
     ws = None if w is None else w[support]
@@ -84,6 +106,6 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
             break
         support, starts = new, [(fit.R, fit.t)]
     e = residuals(f1, f2, fit.R, fit.t, metric)
-    return Refinement(fit.R, fit.t, fit.cost, support, np.abs(e) <= scale,
+    return Refinement(fit.R, fit.t, fit.cost, scale, support, np.abs(e) <= threshold,
                       rotation_angle_deg(R_c, fit.R), direction_angle_deg(t_c, fit.t), first,
                       fit.iterations)
