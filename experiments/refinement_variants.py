@@ -1,8 +1,10 @@
 """Refinement variants on the same consensus and certified pose (paired), on relpose_bench's accuracy grids.
 
 For every instance: solve_relative_pose(robust="ransac", focal_px=f, threshold_px=c) once; then the
-refinement stage (local/refinement.py: refine_certified) is re-run from its certified optimum and the
-consensus' 5-point model with other loss scales / support windows. Prints per cell the medians of the
+refinement stage (local/refinement.py: refine_certified, noise_adaptive=False: the scale and window
+given here) is re-run from its certified optimum and the consensus' 5-point model with each loss
+scale / support window. "before" is the threshold-only rule the pipeline used before the noise
+scale; the last variant is the pipeline's default now. Prints per cell the medians of the
 rotation / t-direction error [deg] and the pose AUC@5 [%] of each variant.
 
     .venv/bin/python experiments/refinement_variants.py --threshold-px 1 --instances 40
@@ -18,21 +20,21 @@ from relpose_ros.bench.sweeps import accuracy_cells, cell_label
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.geometry.essential import decompose_essential
-from relpose_ros.local.refinement import SUPPORT_FACTOR, refine_certified
+from relpose_ros.local.refinement import SUPPORT_FACTOR, noise_scale, refine_certified
 from relpose_ros.local.sampson import residuals
 
 # name -> (loss, scale / c, window / scale); "adaptive": scale = MAD of the certified pose's residuals
 # within 3c, clipped to [c/3, c], window 3 x scale
-VARIANTS = {"current (Huber c, window 3c)": ("huber", 1.0, 3.0), "Huber 2c, window 3c": ("huber", 2.0, 1.5),
+VARIANTS = {"before (Huber c, window 3c)": ("huber", 1.0, 3.0), "Huber 2c, window 3c": ("huber", 2.0, 1.5),
             "squared, window 3c": ("squared", 1.0, 3.0), "adaptive (Huber s, window 3s)": ("huber", None, 3.0),
-            "adaptive (Huber 2s, window 3s)": ("huber", -2.0, 1.5)}
+            "now (Huber 2s, window 3s)": ("huber", -2.0, 1.5)}
 # mult None / negative: scale = |mult| x s (1 for None), s = MAD of the certified pose's residuals within 3c,
 # clipped to [c/3, c]; window = support factor x scale
 
 
 def adaptive_scale(inst, res, c):
     e = np.abs(residuals(inst.f1, inst.f2, res.R_certified, res.t_certified))
-    return float(np.clip(1.4826 * np.median(e[e <= SUPPORT_FACTOR * c]), c / SUPPORT_FACTOR, c))
+    return noise_scale(e[e <= SUPPORT_FACTOR * c], c)
 
 
 def run_cell(cfg, instances, threshold_px):
@@ -51,7 +53,7 @@ def run_cell(cfg, instances, threshold_px):
         for k, (kind, mult, window) in VARIANTS.items():
             scale = mult * c if mult is not None and mult > 0 else -(mult or -1.0) * adaptive_scale(inst, res, c)
             ref = refine_certified(inst.f1, inst.f2, res.R_certified, res.t_certified, scale, None, starts, kind,
-                                   support_factor=window)
+                                   support_factor=window, noise_adaptive=False)
             errs[k].append((rotation_error_deg(ref.R, inst.R), direction_error_deg(ref.t, inst.t)))
     return errs
 
@@ -76,7 +78,7 @@ def main(argv=None) -> int:
                          f"{100 * pose_auc(list(np.maximum(a[:, 0], a[:, 1])))[0]:.1f}")
         print(f"| {cell_label(dict(cfg, grid=grid))} | " + " | ".join(cells) + " |", flush=True)
     print("\nPooled over each grid (all cells and seeds): median pose error [deg]; instances with a lower pose "
-          "error than the current refinement (ties left out)")
+          "error than 'before' (ties left out)")
     print("| grid | " + " | ".join(VARIANTS) + " |")
     print("|---|" + "---|" * len(VARIANTS))
     for grid, by in pooled.items():

@@ -77,15 +77,18 @@ def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: flo
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
                      weights=None, extra_starts=(), kind: str = DEFAULT_LOSS, metric: str = "angular",
                      rounds: int = 2, max_iter: int = 30,
-                     support_factor: float | None = SUPPORT_FACTOR) -> Refinement | None:
+                     support_factor: float | None = SUPPORT_FACTOR, noise_adaptive: bool = True) -> Refinement | None:
     """Refinement stage (module docstring); None if fewer than MIN_PAIRS pairs support the pose.
     scale: the inlier threshold c. support_factor None: every pair with positive weight is used and
-    the loss scale is c (no support selection, no noise scale)."""
+    the loss scale is c (no support selection, no noise scale). noise_adaptive False: loss scale c on
+    |e| <= support_factor c (the threshold-only rule, for comparisons)."""
     w = None if weights is None else np.asarray(weights, float)
     e0 = np.abs(residuals(f1, f2, R_c, t_c, metric))
     valid = np.ones(len(e0), bool) if w is None else w > 0
     threshold, cut = scale, np.inf
-    if support_factor is not None:
+    if support_factor is not None and not noise_adaptive:
+        cut = support_factor * threshold
+    elif support_factor is not None:
         noise = noise_scale(e0[valid & (e0 <= support_factor * threshold)], threshold, support_factor)
         scale, cut = LOSS_FACTOR * noise, support_factor * noise
     support = (e0 <= cut) & valid
