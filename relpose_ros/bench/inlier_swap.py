@@ -5,7 +5,7 @@ PoseLib (estimate_relative_pose) each run at their threshold; then both inlier s
 by the same two least-squares refinements:
 
 Our sets: "ours" = res.inliers (|e| <= threshold for the published pose), "ours support" = the
-pairs our Huber refinement weighs (|e| <= 3 thresholds).
+pairs our Huber refinement weighs (|e| <= 3 noise scales, at most 3 thresholds).
 
 - "ours LS": solve_relative_pose on the set alone, no robust mode (the certified optimum of the
   set, then the squared-loss Sampson refinement of all its pairs);
@@ -31,7 +31,7 @@ from relpose_ros.bench.metrics import direction_error_deg, pose_auc, pose_error_
 from relpose_ros.bench.sweeps import accuracy_cells, cell_label
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.local.refinement import SUPPORT_FACTOR
+from relpose_ros.local.refinement import SUPPORT_FACTOR, noise_scale
 from relpose_ros.local.sampson import residuals
 from relpose_ros.progress import Progress
 
@@ -63,12 +63,14 @@ def poselib_ls(f1, f2, mask, init):
     return opencv_to_ours(np.asarray(pose.R), np.asarray(pose.t))
 
 
-def refinement_support(f1, f2, out, scale):
-    """The pairs our refinement weighs (|e| <= SUPPORT_FACTOR x scale of the published pose; Huber
-    beyond the scale): res.inliers holds only |e| <= scale."""
+def refinement_support(f1, f2, out, threshold):
+    """The pairs our refinement weighs, |e| <= SUPPORT_FACTOR s with s the noise scale of the
+    residuals within SUPPORT_FACTOR thresholds (local/refinement.py), here of the published pose
+    (the refinement takes them at the certified one): res.inliers holds only |e| <= threshold."""
     if out.R is None:
         return None
-    return np.abs(residuals(f1, f2, out.R, out.t)) <= SUPPORT_FACTOR * scale
+    e = np.abs(residuals(f1, f2, out.R, out.t))
+    return e <= SUPPORT_FACTOR * noise_scale(e[e <= SUPPORT_FACTOR * threshold], threshold)
 
 
 def run_instance(inst, focal_px, ours_px, poselib_px, ours, pl) -> list[dict]:
