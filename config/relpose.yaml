@@ -17,5 +17,6 @@
     max_input_age: 1.0        # s since publication: older inputs dropped when dequeued (counted); 0 = off
     state_period: 1.0         # read-only; s between "<node>: state" diagnostics
     refine: sampson           # sampson: publish the Sampson refinement of the certified optimum | none: the optimum
-    focal_px: 0.0             # camera focal length in pixels (0 = unknown: angular inlier threshold 2.5e-3 rad)
+    focal_px: 0.0             # camera focal length in pixels; 0 = the input's focal_px field, else camera_info_topic's, else unknown (angular threshold 2.5e-3 rad)
+    camera_info_topic: ""     # read-only; sensor_msgs/CameraInfo topic: focal_px = sqrt(fx fy) when neither the parameter nor the input has it
     threshold_px: 1.0         # inlier threshold and refinement loss scale in pixels (used with focal_px)

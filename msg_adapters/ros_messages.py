@@ -25,7 +25,7 @@ from .pointcloud import (BEARING_FIELDS, FLOAT32, FLOAT64, WEIGHT_FIELD, pack_ma
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR  # bytes in rclpy
 DIAGNOSTIC_KEYS = ("certified", "cost", "lower_bound", "gap", "relative_gap", "status", "method",
                    "num_pairs", "num_inliers", "solve_time_ms", "queue_dropped", "stamp", "refined",
-                   "refinement_angle_deg", "direction_sigma_deg")
+                   "refinement_angle_deg", "direction_sigma_deg", "focal_px")
 
 
 # ------------------------------------------------------------------------------------ PointCloud2
@@ -119,8 +119,9 @@ def _message(res) -> str:
 
 
 def diagnostic_from_result(res, node_name: str, level: bytes, *, stamp: Time | None = None,
-                           queue_dropped: int = 0) -> DiagnosticStatus:
-    """RelPoseResult -> DiagnosticStatus with the KeyValues DIAGNOSTIC_KEYS (values are strings)."""
+                           queue_dropped: int = 0, focal_px: float | None = None) -> DiagnosticStatus:
+    """RelPoseResult -> DiagnosticStatus with the KeyValues DIAGNOSTIC_KEYS (values are strings);
+    focal_px: the focal length the pixel thresholds used (nan: unknown, angular default)."""
     values = {"certified": "true" if res.certified else "false", "cost": _num(res.cost),
               "lower_bound": _num(res.lower_bound), "gap": _num(res.gap),
               "relative_gap": _num(res.relative_gap), "status": res.status, "method": res.method,
@@ -129,7 +130,8 @@ def diagnostic_from_result(res, node_name: str, level: bytes, *, stamp: Time | N
               "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp),
               "refined": "true" if getattr(res, "refined", False) else "false",
               "refinement_angle_deg": _num(getattr(res, "refinement_angle_deg", None)),
-              "direction_sigma_deg": _num(getattr(res, "direction_sigma_deg", None))}
+              "direction_sigma_deg": _num(getattr(res, "direction_sigma_deg", None)),
+              "focal_px": _num(focal_px)}
     return _status(node_name, level, _message(res), values)
 
 

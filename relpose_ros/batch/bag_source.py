@@ -80,7 +80,7 @@ class BagSource:
             fr = frame_from_messages(ts.deserialize_cdr(data, CLOUD_TYPE))
         except Exception as exc:  # noqa: BLE001 - corrupt CDR or layout: this pair only
             return _error(pid, b, i, name, str(stamp), f"malformed {MATCHES_TOPIC} message #{i}: {exc}")
-        return PairTask(pid, b, i, name, str(fr.stamp_ns), fr.f1, fr.f2, weights=fr.weights)
+        return PairTask(pid, b, i, name, str(fr.stamp_ns), fr.f1, fr.f2, weights=fr.weights, focal_px=fr.focal_px)
 
     def close(self) -> None:
         self._raw.clear()

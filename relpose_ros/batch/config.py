@@ -17,7 +17,7 @@ import yaml
 SOLVE_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs", "refine", "threshold_px")
 NODE_ONLY_KEYS = ("queue_size", "qos_depth", "reference_frame", "publish_uncertified", "solver_process",
                   "solve_timeout", "max_input_age", "state_period",
-                  "focal_px")  # the batch takes the focal length of each pair's camera instead
+                  "focal_px", "camera_info_topic")  # the batch takes each pair's camera's focal length
 ROBUST_MODES = ("none", "ransac", "gnc")
 DEFAULT_FILE = "relpose.yaml"
 

@@ -33,6 +33,7 @@ class PairTask:
     b: np.ndarray
     weights: np.ndarray | None = None
     cameras: tuple | None = None
+    focal_px: float | None = None  # of bearing inputs (bags that store it); cameras give their own
     error: str | None = None  # the source could not build this pair's input (reported, not solved)
 
 
@@ -40,7 +41,8 @@ def task_bearings(task: PairTask):
     """(f1, f2, weights, focal_px or None, rows kept) of a task: matches whose finite pixels do not
     undistort (outside the model's valid region) are dropped."""
     if task.cameras is None:
-        return np.asarray(task.a, float), np.asarray(task.b, float), task.weights, None, np.arange(len(task.a))
+        return (np.asarray(task.a, float), np.asarray(task.b, float), task.weights, task.focal_px,
+                np.arange(len(task.a)))
     c1, c2 = task.cameras
     f1, f2 = c1.bearings(task.a), c2.bearings(task.b)
     finite_px = np.isfinite(task.a).all(axis=1) & np.isfinite(task.b).all(axis=1)

@@ -54,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold-px", type=float, default=1.0,
                    help="inlier threshold in pixels given to every method in the accuracy grids (default 1)")
     p.add_argument("--focal-px", type=float, default=None,
-                   help="focal length of the bags' camera (pixels): methods get threshold-px / focal-px")
+                   help="focal length of the bags' camera (pixels; default: the focal_px the bag stores "
+                        "with each frame, if any): methods get threshold-px / focal-px")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dpi", type=int, default=72, help="PNG resolution (default 72: small files)")
     return p
@@ -157,7 +158,7 @@ def main(argv=None) -> int:
                                              dpi=args.dpi))
     if args.bags and not args.from_csv:
         try:
-            ctx = {"focal_px": args.focal_px, "threshold_px": args.threshold_px} if args.focal_px else None
+            ctx = {"threshold_px": args.threshold_px, **({"focal_px": args.focal_px} if args.focal_px else {})}
             real_rows = sweeps.run_bags(methods, args.bags, progress, args.max_frames, ctx)
         except ImportError as exc:
             note(f"note: cannot read bags ({exc}); skipping --bags")

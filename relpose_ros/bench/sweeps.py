@@ -115,7 +115,8 @@ def run_synthetic(methods: list[Method], sweeps: dict[str, list], instances: int
 def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None,
              context: dict | None = None) -> list[dict]:
     """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.data.bags);
-    context (focal_px, threshold_px) is passed to every method."""
+    context (focal_px, threshold_px) is passed to every method; without a focal_px in it, the focal
+    length the bag stores with each frame (if any)."""
     import os
 
     import numpy as np
@@ -136,7 +137,10 @@ def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: in
         w = None if w is None else np.asarray(w, float)
         R_gt = None if R_gt is None else np.asarray(R_gt, float)
         t_gt = None if t_gt is None else np.asarray(t_gt, float).reshape(3)
-        outputs = {m.name: (m.family, m.run(f1, f2, w, context)) for m in methods}
+        ctx = dict(context or {})
+        if not ctx.get("focal_px") and frame.focal_px:
+            ctx["focal_px"] = frame.focal_px
+        outputs = {m.name: (m.family, m.run(f1, f2, w, ctx)) for m in methods}
         for r in instance_rows(f1, f2, outputs, R_gt, t_gt, w):
             r.update({"bag": bag, "frame": i, "stamp_ns": int(stamp), "frame_id": frame_id,
                       "num_pairs": len(f1),

@@ -19,7 +19,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
-from msg_adapters.pointcloud import FLOAT64, pack_matches, unpack_matches
+from msg_adapters.pointcloud import FLOAT64, pack_matches, unpack_focal_px, unpack_matches
 
 from relpose_ros.data.frames import MatchFrame
 from relpose_ros.data.mcap_crc import McapCorrupt, add_crcs, verify_crcs
@@ -48,7 +48,7 @@ def _header(ts, stamp_ns: int, frame_id: str):
 def cloud_message(ts, frame: MatchFrame, datatype: int = FLOAT64):
     """rosbags PointCloud2 of one frame, exactly the node's input layout."""
     PointField, Cloud = ts.types["sensor_msgs/msg/PointField"], ts.types[CLOUD_TYPE]
-    p = pack_matches(frame.f1, frame.f2, frame.weights, datatype)
+    p = pack_matches(frame.f1, frame.f2, frame.weights, datatype, frame.focal_px)
     fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in p["fields"]]
     return Cloud(header=_header(ts, frame.stamp_ns, frame.frame_id), height=p["height"],
                  width=p["width"], fields=fields, is_bigendian=p["is_bigendian"],
@@ -70,12 +70,13 @@ def frame_from_messages(cloud, pose=None) -> MatchFrame:
     fields = [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields]
     f1, f2, w = unpack_matches(fields, cloud.point_step, cloud.row_step, cloud.width, cloud.height,
                                cloud.data.tobytes(), cloud.is_bigendian)
+    focal = unpack_focal_px(fields, cloud.point_step, cloud.width, cloud.data.tobytes(), cloud.is_bigendian)
     R = t = None
     if pose is not None:
         q, p = pose.pose.orientation, pose.pose.position
         R = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
         t = np.array([p.x, p.y, p.z])
-    return MatchFrame(stamp_to_ns(cloud.header.stamp), cloud.header.frame_id, f1, f2, w, R, t)
+    return MatchFrame(stamp_to_ns(cloud.header.stamp), cloud.header.frame_id, f1, f2, w, R, t, focal)
 
 
 def stamp_to_ns(stamp) -> int:

@@ -12,6 +12,7 @@ class MatchFrame(NamedTuple):
     stamp_ns: the current (second) view's stamp; frame_id: camera-1 optical frame.
     f1, f2: (N, 3) unit bearings; weights: (N,) or None.
     R, t: ground truth X1 = R X2 + t (t metric, not normalized; None if the bag has none).
+    focal_px: focal length of the camera in pixels (pixel-aware thresholds), None if unknown.
     """
 
     stamp_ns: int
@@ -21,3 +22,4 @@ class MatchFrame(NamedTuple):
     weights: np.ndarray | None
     R: np.ndarray | None
     t: np.ndarray | None
+    focal_px: float | None = None

@@ -52,7 +52,7 @@ def synth_frames(num_pairs: int = 20, num_points: int = 100, sigma_px: float = 0
         f1 = add_pixel_noise(_unit(P1), sigma_px, rng, FOCAL_PX)
         f2 = add_pixel_noise(_unit(P2), sigma_px, rng, FOCAL_PX)
         stamp = start_ns + int(round(j * 1e9 / rate_hz))
-        frames.append(MatchFrame(stamp, frame_id, f1, f2, None, R, t))
+        frames.append(MatchFrame(stamp, frame_id, f1, f2, None, R, t, FOCAL_PX))
     return frames
 
 

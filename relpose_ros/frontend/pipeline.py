@@ -95,7 +95,7 @@ class CameraMatches:
     def to_match_frame(self, frame_id: str | None = None, R=None, t=None) -> MatchFrame:
         """MatchFrame stamped with the current view; frame_id defaults to the reference camera's."""
         return MatchFrame(self.stamp_ns, self.ref_frame_id if frame_id is None else frame_id,
-                          self.f1, self.f2, self.weights, R, t)
+                          self.f1, self.f2, self.weights, R, t, self.focal_px)
 
 
 class Extractor:

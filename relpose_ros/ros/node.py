@@ -1,6 +1,7 @@
 """ROS 2 node `relpose` (console script relpose_node): matched bearings in, certified pose out.
 
-sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight])
+sub  matches          sensor_msgs/PointCloud2 (fields b1x b1y b1z b2x b2y b2z [weight] [focal_px])
+sub  <camera_info_topic>  sensor_msgs/CameraInfo (optional: the focal length of pixel thresholds)
 pub  relative_pose    geometry_msgs/PoseWithCovarianceStamped (camera 2 in camera 1, |t| = 1)
 pub  /diagnostics     "<node name>: certificate" per input, "<node name>: state" every state_period
 
@@ -23,12 +24,14 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import CameraInfo, PointCloud2
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 
+from msg_adapters.camera_info import intrinsics_from_msg
 from msg_adapters.ros_messages import (ERROR, OK, WARN, diagnostic_array, diagnostic_error,
-                                       diagnostic_from_result, matches_from_cloud, pose_from_result)
+                                       diagnostic_from_result, focal_px_from_cloud, matches_from_cloud,
+                                       pose_from_result)
 
 from relpose_ros import single_threaded_blas
 from relpose_ros.core import solve_relative_pose
@@ -59,6 +62,7 @@ class Input:
     weights: np.ndarray | None
     stamp: object  # builtin_interfaces/Time of the input
     frame_id: str  # output frame
+    focal_px: float | None = None  # the input's focal_px field
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,10 @@ class RelPoseNode(Node):
         self._last_seq: int | None = None
         self._sub = self.create_subscription(PointCloud2, "matches", self._on_matches, _reliable(depth),
                                              raw=True)
+        self._camera_focal: float | None = None
+        if self._param("camera_info_topic"):
+            self._info_sub = self.create_subscription(CameraInfo, self._param("camera_info_topic"),
+                                                      self._on_camera_info, _reliable(1))
         self._state_prev: NodeStats | None = None
         self._state_timer = self.create_timer(self._param("state_period"), self._publish_state)
         self.get_logger().info(f"ready: method={self._param('method')} robust={self._param('robust')} "
@@ -192,6 +200,19 @@ class RelPoseNode(Node):
         age = max(0.0, (time.time_ns() - written) * 1e-9) if written else 0.0
         self._worker.submit(Job(raw, now - age, self._config()))
 
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        """Keep sqrt(fx fy) of the latest valid CameraInfo; an invalid one is logged and ignored."""
+        try:
+            K = intrinsics_from_msg(msg).K
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring camera_info: {exc}", throttle_duration_sec=5.0)
+            return
+        self._camera_focal = float(np.sqrt(K[0, 0] * K[1, 1]))
+
+    def _focal_px(self, inp: Input, cfg: SolveConfig) -> float | None:
+        """Focal length of the pixel thresholds: the parameter, else the input's field, else camera_info."""
+        return cfg.focal_px or inp.focal_px or self._camera_focal
+
     def _count_sequence_gap(self, seq) -> None:
         """Sequence numbers are per publisher and the rmw gives no publisher id, so gaps are counted
         only while exactly one publisher is matched; a lower number (new publisher) resets."""
@@ -253,18 +274,21 @@ class RelPoseNode(Node):
     @staticmethod
     def _decode(msg: PointCloud2, cfg: SolveConfig) -> Input:
         f1, f2, w = matches_from_cloud(msg)
+        focal = focal_px_from_cloud(msg)
+        if focal is not None and not (np.isfinite(focal) and focal > 0):
+            raise ValueError(f"focal_px field {focal} must be finite and positive")
         validate_bearings(f1, f2, w)
         if len(f1) < cfg.min_pairs:
             raise ValueError(f"{len(f1)} pairs < min_pairs {cfg.min_pairs}")
         idx = subsample_indices(len(f1), max(cfg.max_pairs, cfg.min_pairs) if cfg.max_pairs else 0)
         if idx is not None:
             f1, f2, w = f1[idx], f2[idx], None if w is None else w[idx]
-        return Input(f1, f2, w, msg.header.stamp, cfg.reference_frame or msg.header.frame_id)
+        return Input(f1, f2, w, msg.header.stamp, cfg.reference_frame or msg.header.frame_id, focal)
 
     def _solve(self, inp: Input, c: SolveConfig):
         kwargs = dict(method=c.method, weights=inp.weights, robust=None if c.robust == "none" else c.robust,
                       abs_tol=c.abs_tol, rel_tol=c.rel_tol, min_pairs=c.min_pairs,
-                      refine=None if c.refine == "none" else c.refine, focal_px=c.focal_px or None,
+                      refine=None if c.refine == "none" else c.refine, focal_px=self._focal_px(inp, c),
                       threshold_px=c.threshold_px)
         if self._solver_proc is not None:
             return self._solver_proc.solve(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs)
@@ -277,7 +301,8 @@ class RelPoseNode(Node):
             cov = pose_covariance(res, inp.f1, inp.f2, inp.weights)
             self._pose_pub.publish(pose_from_result(res, cov, stamp=inp.stamp, frame_id=inp.frame_id))
         self._publish_diag(diagnostic_from_result(res, self.get_name(), level, stamp=inp.stamp,
-                                                  queue_dropped=self.stats().queue_dropped))
+                                                  queue_dropped=self.stats().queue_dropped,
+                                                  focal_px=self._focal_px(inp, cfg)))
         self._count("published" if publish else "failed" if level == ERROR else "unpublished")
         self._answered()
 

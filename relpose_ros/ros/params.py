@@ -43,8 +43,10 @@ PARAMETERS = {
     "state_period": (1.0, "seconds between '<node>: state' diagnostics",
                      {**_float_range(0.05, 60.0), "read_only": True}),
     "refine": ("sampson", "published pose: sampson (refined certified optimum) | none (certified optimum)", {}),
-    "focal_px": (0.0, "camera focal length in pixels (0 = unknown: angular default threshold)",
-                 _float_range(0.0, 1e7)),
+    "focal_px": (0.0, "camera focal length in pixels; 0 = the input's focal_px field, else the "
+                 "camera_info topic's, else unknown (angular default threshold)", _float_range(0.0, 1e7)),
+    "camera_info_topic": ("", "sensor_msgs/CameraInfo topic giving focal_px (sqrt(fx fy)) when neither "
+                          "the parameter nor the input has it; empty = none", {"read_only": True}),
     "threshold_px": (1.0, "inlier threshold and refinement loss scale in pixels (with focal_px)",
                      _float_range(1e-3, 1e3)),
 }

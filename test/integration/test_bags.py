@@ -13,6 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 from relpose_ros.evaluation import replay_scoring as ev
 from relpose_ros.data.bags import BagError, read_matches_bag, write_matches_bag
 from relpose_ros.data.frames import MatchFrame
+from relpose_ros.data.synthetic import FOCAL_PX
 from relpose_ros.ros.replay import parse_stamp
 from relpose_ros.data.trajectories import synth_frames
 from relpose_ros.cli import replay, synth_bag
@@ -29,6 +30,7 @@ def test_synth_bag_round_trip(tmp_path, storage):
         assert b.stamp_ns == e.stamp_ns and b.frame_id == "camera_optical" and b.weights is None
         assert np.array_equal(b.f1, e.f1) and np.array_equal(b.f2, e.f2)
         assert np.allclose(b.R, e.R, atol=1e-12) and np.allclose(b.t, e.t, atol=1e-12)
+        assert b.focal_px == e.focal_px == FOCAL_PX  # stored with the matches for the pixel thresholds
     assert 0.05 < np.linalg.norm(back[0].t) < 1.0  # a handheld step, metric
 
 
@@ -38,6 +40,9 @@ def test_weights_and_missing_ground_truth(tmp_path):
     write_matches_bag(tmp_path / "b", frames)
     back = read_matches_bag(tmp_path / "b")
     assert np.allclose(back[0].weights, frames[0].weights) and back[1].R is None
+    frames = [f._replace(focal_px=None)]  # a recorder that does not know its camera: no field
+    write_matches_bag(tmp_path / "c", frames)
+    assert read_matches_bag(tmp_path / "c")[0].focal_px is None
     with pytest.raises(BagError):
         write_matches_bag(tmp_path / "b", frames)  # never overwrites
 

@@ -155,6 +155,7 @@ def test_bags_both_engines_same_rows(bag_folder, ray_cluster, tmp_path):
     gt = [f for b in ("run0", "run1") for f in synth_frames(num_pairs=5, num_points=30, seed=int(b[-1]))]
     for r, f in zip(local[:10], gt):
         assert _rot_deg(np.reshape(r["R"], (3, 3)), f.R) < 0.5
+        assert r["focal_px"] == f.focal_px  # the bag's stored focal length sets the pixel thresholds
 
 
 def test_kill9_then_resume_loses_nothing_and_duplicates_nothing(colmap_db, colmap_local, tmp_path):

@@ -270,6 +270,41 @@ def test_pure_rotation_is_warn_with_unobservable_translation(graph_factory, inst
     assert 0 < C[3:, 3:].diagonal().max() < 1e-2
 
 
+def test_focal_px_from_parameter_input_field_or_camera_info(graph_factory, inst):
+    """The pixel thresholds' focal length: parameter > the input's focal_px field > camera_info."""
+    from sensor_msgs.msg import CameraInfo
+
+    seen = []
+
+    def record(f1, f2, **kw):
+        seen.append(kw["focal_px"])
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    g = graph_factory(18, solve_fn=record, camera_info_topic="camera_info")
+    info_pub = g.tester.create_publisher(CameraInfo, "camera_info", QoSProfile(depth=1))
+    g.wait_connected()
+    g.send(inst.f1, inst.f2, sec=1)  # nothing known: angular default
+    assert g.spin_until(lambda: g.diag(1) is not None)
+    assert diagnostic_values(g.diag(1))["focal_px"] == "nan"
+    info = CameraInfo(width=640, height=480, k=[500.0, 0, 320, 0, 520.0, 240, 0, 0, 1])
+    assert g.spin_until(lambda: info_pub.get_subscription_count() > 0)
+    info_pub.publish(info)
+    assert g.spin_until(lambda: g.node._camera_focal is not None)
+    g.send(inst.f1, inst.f2, sec=2)
+    g.send(None, None, sec=3, msg=cloud_from_matches(inst.f1, inst.f2, focal_px=517.0))
+    assert g.spin_until(lambda: g.diag(2) is not None and g.diag(3) is not None)
+    g.node.set_parameters(_params(focal_px=600.0))
+    g.send(None, None, sec=4, msg=cloud_from_matches(inst.f1, inst.f2, focal_px=517.0))
+    assert g.spin_until(lambda: g.diag(4) is not None)
+    assert seen == [None, pytest.approx(np.sqrt(500 * 520)), 517.0, 600.0]
+    assert float(diagnostic_values(g.diag(3))["focal_px"]) == 517.0
+    for sec, bad in ((5, np.nan), (6, -1.0)):  # a broken field is rejected, not defaulted
+        g.send(None, None, sec=sec, msg=cloud_from_matches(inst.f1, inst.f2, focal_px=bad))
+        assert g.spin_until(lambda sec=sec: g.diag(sec) is not None)
+        assert g.diag(sec).level == ERROR and "focal_px" in g.diag(sec).message
+    assert len(seen) == 4
+
+
 # --------------------------------------------------------------------------- 4. responsiveness
 def test_responsive_during_slow_solve_newest_kept_older_dropped(graph_factory, inst):
     gate, started, calls = threading.Event(), threading.Event(), []

@@ -68,17 +68,20 @@ def test_record_matches_recorder_inputs(seq, tmp_path):
         assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == (cloud.header.stamp.sec,
                                                                       cloud.header.stamp.nanosec)
         assert cloud.header.frame_id == "camera_optical" and cloud.height == 1
-        assert [f.name for f in cloud.fields] == ["b1x", "b1y", "b1z", "b2x", "b2y", "b2z"]
-        assert all(f.datatype == 8 for f in cloud.fields) and cloud.point_step == 48
-        data = np.frombuffer(cloud.data.tobytes(), "<f8").reshape(-1, 6)
+        assert [f.name for f in cloud.fields] == ["b1x", "b1y", "b1z", "b2x", "b2y", "b2z", "focal_px"]
+        assert all(f.datatype == 8 for f in cloud.fields) and cloud.point_step == 56
+        data = np.frombuffer(cloud.data.tobytes(), "<f8").reshape(-1, 7)
+        fr1 = tum.CAMERAS["freiburg1"]
+        assert np.all(data[:, 6] == np.sqrt(fr1.fx * fr1.fy))  # the pixel thresholds' focal length
         assert cloud.width == len(exp.f1) > 50
-        assert np.array_equal(data[:, :3], exp.f1) and np.array_equal(data[:, 3:], exp.f2)
+        assert np.array_equal(data[:, :3], exp.f1) and np.array_equal(data[:, 3:6], exp.f2)
         T = seq.relative_pose(i, j)
         p = pose.pose.position
         assert np.allclose([p.x, p.y, p.z], T[:3, 3], atol=1e-12)
         assert np.all(ft.epipolar_error_deg(exp.f1, exp.f2, T[:3, :3], T[:3, 3]) <= 0.5)
     back = read_matches_bag(bag)
     assert np.allclose(back[0].R, expected[0].R, atol=1e-9) and back[0].weights is None
+    assert back[0].focal_px == pytest.approx(np.sqrt(fr1.fx * fr1.fy))
 
 
 def _sequence_copy(tmp_path, name, skip=(), bad_image=False):
