@@ -18,10 +18,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, TimeReference
 
@@ -33,6 +30,7 @@ from relpose_ros.frontend.camera import CameraModel
 from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.ros.frontend_node import REFERENCE_TOPIC, FrontendNode
 from relpose_ros.ros.node import RelPoseNode
+from ros_graph import RELIABLE, ContextGraph, graph_fixture
 
 TIMEOUT = 120.0  # generous: shared machine; every wait polls and returns early
 FRONTEND_EXE = Path(sys.executable).parent / "relpose_frontend"
@@ -79,24 +77,21 @@ def _ns(stamp):
     return stamp.sec * 10**9 + stamp.nanosec
 
 
-class Graph:
+class Graph(ContextGraph):
     """One Context: FrontendNode (+ optional RelPoseNode) and a driver-like tester node."""
 
+    spin_step = 0.02
+
     def __init__(self, domain_id, relpose=True, **params):
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        super().__init__(domain_id)
         params = {"reliable_input": True, "queue_size": 100, **params}
-        self.frontend = FrontendNode(context=self.ctx,
-                                     parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-        self.nodes = [self.frontend]
+        self.frontend = self.add(FrontendNode(context=self.ctx, parameter_overrides=[
+            Parameter(k, value=v) for k, v in params.items()]))
         if relpose:
-            self.nodes.append(RelPoseNode(context=self.ctx, parameter_overrides=[
+            self.add(RelPoseNode(context=self.ctx, parameter_overrides=[
                 Parameter("qos_depth", value=100), Parameter("queue_size", value=100)]))
-        self.tester = rclpy.create_node("driver", context=self.ctx)
-        for n in self.nodes + [self.tester]:
-            self.executor.add_node(n)
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.tester = self.add(rclpy.create_node("driver", context=self.ctx))
+        qos = RELIABLE
         self.poses, self.diags, self.clouds, self.refs = [], [], [], []
         t = self.tester
         self.subs = [t.create_subscription(PoseWithCovarianceStamped, "relative_pose", self.poses.append, qos),
@@ -107,10 +102,7 @@ class Graph:
         self.info_pub = t.create_publisher(CameraInfo, "camera_info", qos)
 
     def spin_until(self, cond, timeout=TIMEOUT) -> bool:
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-        return bool(cond())
+        return super().spin_until(cond, timeout)
 
     def wait_connected(self):
         assert self.spin_until(lambda: self.image_pub.get_subscription_count() > 0
@@ -120,24 +112,9 @@ class Graph:
     def frontend_diags(self, level=None):
         return [d for d in self.diags if d.name.endswith(": frontend") and (level is None or d.level == level)]
 
-    def close(self):
-        for n in self.nodes + [self.tester]:
-            n.destroy_node()
-        self.executor.shutdown()
-        rclpy.shutdown(context=self.ctx)
 
 
-@pytest.fixture
-def graph_factory():
-    made = []
-
-    def make(*args, **kw):
-        made.append(Graph(*args, **kw))
-        return made[-1]
-
-    yield make
-    for g in made:
-        g.close()
+graph_factory = graph_fixture(Graph)
 
 
 def _rotation(pose):

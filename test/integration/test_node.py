@@ -19,10 +19,8 @@ import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import PointCloud2
 
@@ -37,6 +35,7 @@ from relpose_ros.ros.node import RelPoseNode
 from relpose_ros.ros.params import PARAMETERS
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.ros.worker import BoundedWorker
+from ros_graph import RELIABLE, ContextGraph, graph_fixture
 
 REPO = Path(__file__).resolve().parents[2]
 NODE_EXE = Path(sys.executable).parent / "relpose_node"
@@ -57,21 +56,17 @@ def _params(**kw):
     return [Parameter(k, value=v) for k, v in kw.items()]
 
 
-class Graph:
+class Graph(ContextGraph):
     """One Context: optional RelPoseNode + a tester node publishing matches, collecting outputs."""
 
     def __init__(self, domain_id, node=True, solve_fn=None, **params):
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        super().__init__(domain_id)
         self.node = None
         if node:
-            self.node = RelPoseNode(context=self.ctx, solve_fn=solve_fn,
-                                    parameter_overrides=_params(**params))
-            self.executor.add_node(self.node)
-        self.tester = rclpy.create_node("tester", context=self.ctx)
-        self.executor.add_node(self.tester)
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+            self.node = self.add(RelPoseNode(context=self.ctx, solve_fn=solve_fn,
+                                             parameter_overrides=_params(**params)))
+        self.tester = self.add(rclpy.create_node("tester", context=self.ctx))
+        qos = RELIABLE
         self.poses, self.diags = [], []
         self.pose_sub = self.tester.create_subscription(PoseWithCovarianceStamped, "relative_pose",
                                                         self.poses.append, qos)
@@ -80,10 +75,7 @@ class Graph:
         self.pub = self.tester.create_publisher(PointCloud2, "matches", qos)
 
     def spin_until(self, cond, timeout=TIMEOUT) -> bool:
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-        return bool(cond())
+        return super().spin_until(cond, timeout)
 
     def wait_connected(self) -> None:
         assert self.spin_until(lambda: self.pub.get_subscription_count() > 0
@@ -108,25 +100,8 @@ class Graph:
     def pose(self, sec):
         return next((p for p in self.poses if p.header.stamp.sec == sec), None)
 
-    def close(self) -> None:
-        if self.node is not None:
-            self.node.destroy_node()
-        self.tester.destroy_node()
-        self.executor.shutdown()
-        rclpy.shutdown(context=self.ctx)
 
-
-@pytest.fixture
-def graph_factory():
-    made = []
-
-    def make(*args, **kw):
-        made.append(Graph(*args, **kw))
-        return made[-1]
-
-    yield make
-    for g in made:
-        g.close()
+graph_factory = graph_fixture(Graph)
 
 
 def _rotation(pose_msg) -> np.ndarray:
