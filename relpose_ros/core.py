@@ -168,7 +168,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
                              scale if robust else None, kind)
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
-               direction_sigma_deg=direction_sigma_deg(cov, ref.t),
+               direction_sigma_deg=direction_sigma_deg(cov, ref.t), covariance=cov,
                info=dict(res.info, refinement_start=ref.start, refinement_iterations=ref.iterations,
                          refinement_translation_change_deg=ref.translation_change_deg,
                          refinement_support=int(sel.sum())))

@@ -28,7 +28,8 @@ class RelPoseResult:
     non-degenerate status; optimum_certified: the bound certified the solver's optimum before any
     degeneracy relabelling. geometric_cost: the refinement's robust Sampson cost at (R, t);
     refinement_angle_deg: rotation angle from R_certified to R; direction_sigma_deg: 1-sigma angle of
-    the translation direction from the geometric cost's Gauss-Newton covariance.
+    the translation direction from the geometric cost's Gauss-Newton covariance, which is
+    `covariance` (6x6, position then rotation, the layout of local/covariance.py; None when not refined).
     candidates: the 4 symmetric solutions (seed eq. 21) of (R, t), the returned one chosen by cheirality.
     alternatives: for status "ambiguous", the other physically valid poses (R, t) that fit the data
     as well within noise (e.g. the twisted pair of a planar scene): the pose is not determined.
@@ -60,6 +61,7 @@ class RelPoseResult:
     refined: bool = False
     refinement_angle_deg: float | None = None
     direction_sigma_deg: float | None = None
+    covariance: np.ndarray | None = None
 
     @property
     def relative_gap(self) -> float | None:

@@ -2,7 +2,7 @@
 
     relpose_bench [sweep] --out DIR ...    # the seed's experiments (the default subcommand)
     relpose_bench fast --instances 200     # fast certifiable path: timing, certified fraction, soundness
-    relpose_bench robust | node | sdp | table | tum-raw | pure-rotation | reliability | reliability-node ...
+    relpose_bench robust | node | sdp | table | tum-raw | pure-rotation | coverage | reliability ...
 
 Every subcommand runs with single-threaded BLAS (threadpoolctl; `sdp` sets its own --blas-threads)
 and reports bad input, missing files and Ctrl-C as one line `relpose_bench CMD: message` on stderr
@@ -27,6 +27,7 @@ SUBCOMMANDS = {
                  "camera front-end: frames/s at 640x480 (SIFT, ORB), accuracy on rendered images"),
     "reliability-node": ("relpose_ros.bench.reliability_ros",
                          "node watchdog, killed child, overload accounting (real DDS, node in its own process)"),
+    "coverage": ("relpose_ros.bench.coverage", "calibration of the published covariance (1/2/3-sigma coverage)"),
     "reliability": ("relpose_ros.bench.reliability",
                     "adversarial labels: planar scenes, random bearings, heavy outliers (nothing wrong fused)"),
 }

@@ -11,8 +11,9 @@ def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
 
     ambiguous: the pose is not determined (another physically valid pose fits as well): every
     variance UNOBSERVABLE_VARIANCE. pure_rotation (or no t): position block unobservable, rotation
-    from the alignment residuals; otherwise the Gauss-Newton estimate of the epipolar cost with the
-    magnitude along t unobservable.
+    from the alignment residuals. A refined pose: the covariance of the geometric (Sampson) cost the
+    refinement computed (res.covariance). Otherwise the Gauss-Newton estimate of the epipolar cost,
+    the magnitude along t unobservable in both.
     """
     if res.status == "ambiguous":
         return UNOBSERVABLE_VARIANCE * np.eye(6)
@@ -23,4 +24,6 @@ def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
         w = None if w is None else w[res.inliers]
     if res.status == "pure_rotation" or res.t is None:
         return rotation_only_covariance(f1, f2, res.R, w)
+    if res.covariance is not None:
+        return np.asarray(res.covariance, float)
     return relative_pose_covariance(f1, f2, res.R, res.t, w)

@@ -140,9 +140,14 @@ def test_kernels_release_the_gil():
     holding = numba.njit(nogil=False)(compiled_data.essential_data_matrix.py_func)
     holding(f1[:10], f2[:10], w[:10])
     compiled_data.essential_data_matrix(f1[:10], f2[:10], w[:10])
-    free = _ticks_while(lambda: compiled_data.essential_data_matrix(f1, f2, w))
-    held = _ticks_while(lambda: holding(f1, f2, w))
-    assert free > 3 * held, (free, held)
+    seen = []
+    for _ in range(5):  # a loaded machine may starve either thread once; without nogil no round passes
+        free = _ticks_while(lambda: compiled_data.essential_data_matrix(f1, f2, w))
+        held = _ticks_while(lambda: holding(f1, f2, w))
+        seen.append((free, held))
+        if free > 3 * held:
+            break
+    assert free > 3 * held, seen
 
 
 @pytest.mark.parametrize("kernel", ["essential_data_matrix"])

@@ -96,3 +96,29 @@ def test_robust_loss_ignores_outliers():
     plain = S.refine_best(inst.f1, inst.f2, start, PX, kind="squared")
     assert rotation_error_deg(robust.R, clean.R) < 0.5  # the outliers still pull (core pre-selects)
     assert rotation_error_deg(plain.R, inst.R) > 10 * rotation_error_deg(robust.R, inst.R)
+
+
+def test_published_covariance_is_the_refinements():
+    """The node publishes the refined pose with the Sampson covariance computed for it, not the
+    epipolar cost's; an unrefined result keeps the epipolar Gauss-Newton covariance."""
+    from relpose_ros.local.covariance import relative_pose_covariance, sampson_covariance
+    from relpose_ros.ros.pose_covariance import pose_covariance
+
+    inst = make_instance(2, num_points=100, sigma_px=1.0, fov_deg=60, translation=0.5, max_depth=4,
+                         outlier_ratio=0.2)
+    res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=800.0)
+    assert res.refined and res.covariance.shape == (6, 6)
+    sel = res.info["refinement_support"]
+    assert 70 <= sel <= 100
+    C = pose_covariance(res, inst.f1, inst.f2)
+    np.testing.assert_array_equal(C, res.covariance)
+    assert not np.allclose(C, relative_pose_covariance(inst.f1[res.inliers], inst.f2[res.inliers], res.R, res.t))
+    assert np.all(np.linalg.eigvalsh(C[3:, 3:]) > 0) and C[:3, :3] @ res.t @ res.t > 1e3
+    plain = solve_relative_pose(inst.f1[~inst.outliers], inst.f2[~inst.outliers], refine=None)
+    assert plain.covariance is None
+    np.testing.assert_allclose(pose_covariance(plain, inst.f1[~inst.outliers], inst.f2[~inst.outliers]),
+                               relative_pose_covariance(inst.f1[~inst.outliers], inst.f2[~inst.outliers],
+                                                        plain.R, plain.t))
+    full = solve_relative_pose(inst.f1[~inst.outliers], inst.f2[~inst.outliers])
+    np.testing.assert_allclose(full.covariance, sampson_covariance(
+        inst.f1[~inst.outliers], inst.f2[~inst.outliers], full.R, full.t, scale=None, kind="squared"))
