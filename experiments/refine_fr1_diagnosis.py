@@ -18,9 +18,11 @@ against the bag's ground truth (rotation / t-direction medians, pose AUC@5/10/20
    (a missing or wrong radial model leaves a border excess).
 3. Ground-truth time alignment: the ground truth interpolated at image stamp + offset, both
    published poses scored against it.
-4. Rolling shutter: the sequence's own ground-truth trajectory, 600 random points at 0.8-2.5 m per
-   pair, 0.2 px noise, projected with a rolling shutter (row time = stamp + tau (v - 240)), no
-   distortion, no outliers; both published poses scored against the ground truth at the stamps.
+4. Simulation on the sequence's own ground-truth trajectory: 600 random points at 0.8-2.5 m per
+   pair, 0.2 px noise, no outliers, projected with a global shutter, a rolling shutter (row time =
+   stamp + tau (v - 240)) on the ground-truth motion or on constant-velocity motion between the two
+   stamps, or with a radial term the bearings do not undo; both published poses scored against the
+   ground truth at the stamps.
 """
 from __future__ import annotations
 
@@ -37,9 +39,9 @@ from relpose_ros.data.bags import read_matches_bag
 from relpose_ros.local.refinement import SUPPORT_FACTOR, translation_starts
 from relpose_ros.local.sampson import geometric_cost, refine_best, residuals
 
-TAUS_US = (0.0, 15.0, 30.0, 60.0)
 OFFSETS_MS = (-30.0, -20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0)
 NONE, REFINED = "refine=None (today)", "refined (default)"
+FIXED, GT_START = "support fixed (no re-selection)", "started at ground truth (support fixed)"
 
 
 # ----------------------------------------------------------------------------------- scoring
@@ -93,21 +95,24 @@ def variants(fr, c, f):
         "support = consensus set": dict(starts=cert, support=r1.inliers_certified, reselect=False),
         "support within 1 threshold": dict(starts=cert, support=np.abs(residuals(f1, f2, Rc, tc)) <= c,
                                            reselect=False),
-        "support fixed (no re-selection)": dict(starts=cert, reselect=False),
+        FIXED: dict(starts=cert, reselect=False),
         "squared loss": dict(starts=cert, kind="squared"),
         "cauchy loss": dict(starts=cert, kind="cauchy"),
         "pinhole metric": dict(starts=cert, metric="pinhole"),
         "started at refine=None pose": dict(starts=[(r0.R, r0.t)]),
-        "started at ground truth (support fixed)": dict(starts=[(fr.R, tg)], reselect=False),
+        GT_START: dict(starts=[(fr.R, tg)], reselect=False),
     }
     for name, kw in specs.items():
         out[name] = refine_on(f1, f2, kw["starts"], c, kw.get("support", S), kw.get("kind", "huber"),
                               kw.get("metric", "angular"), kw.get("reselect", True))
-    poses = {k: out[k] for k in (REFINED, "certified start of the refinement", NONE,
-                                 "started at ground truth (support fixed)")}
+    poses = {k: out[k] for k in (FIXED, "certified start of the refinement", NONE, REFINED, GT_START)}
     poses["ground truth"] = (fr.R, tg)
     costs = {k: geometric_cost(f1[S], f2[S], R, t, c, None, "huber") for k, (R, t) in poses.items()}
     return out, costs
+
+
+def poses_of(per_pose, name):
+    return [o[name][0] for o in per_pose if name in o]
 
 
 def part_variants(bags, f):
@@ -115,25 +120,29 @@ def part_variants(bags, f):
     print("# 1. the refinement re-run one change at a time (from the default solve's certified optimum)")
     for bag in bags:
         frames = read_matches_bag(bag)
-        per, costs, moved = {}, [], {}
+        per, costs, moved, per_pose = {}, [], {}, []
         for fr in frames:
             out, cst = variants(fr, c, f)
             costs.append(cst)
+            per_pose.append(out)
             for name, (R, t) in out.items():
                 per.setdefault(name, []).append(errors(R, t, fr.R, fr.t))
                 moved.setdefault(name, []).append(rotation_error_deg(R, out[REFINED][0]))
         print(f"\n## {Path(bag).name}: {len(frames)} pairs\n")
-        print("| variant | rot med [deg] | t-dir med [deg] | AUC@5 / 10 / 20 [%] | rotation to the default refined pose, med [deg] |")
+        print("| variant | rot med [deg] | t-dir med [deg] | AUC@5 / 10 / 20 [%] "
+              "| rotation to the default refined pose, med [deg] |")
         print("|---|---|---|---|---|")
         for name, rows in per.items():
             print(f"| {name} | {summary(rows)} | {np.median(moved[name]):.3f} |")
         ok = [x for x in costs if x]
-        ref = np.array([x[REFINED] for x in ok])
-        print()
-        for k in [k for k in ok[0] if k != REFINED]:
+        ref = np.array([x[FIXED] for x in ok])
+        print(f"\nrobust Sampson cost on the certified pose's support, relative to '{FIXED}' (same support and loss):")
+        for k in [k for k in ok[0] if k != FIXED]:
             q = np.array([x[k] for x in ok]) / ref
-            print(f"robust Sampson cost, {k} / default refined: median {np.median(q):.3f}, "
-                  f"more than 0.1% below it in {int(np.sum(q < 0.999))}/{len(q)}")
+            print(f"  {k}: median {np.median(q):.3f}, more than 0.1% below in {int(np.sum(q < 0.999))}/{len(q)}")
+        d = [rotation_error_deg(a, b) for a, b in zip(poses_of(per_pose, GT_START), poses_of(per_pose, FIXED))]
+        print(f"  rotation between '{GT_START}' and '{FIXED}': median {np.median(d):.3f} deg, "
+              f"within 0.05 deg in {int(np.sum(np.array(d) < 0.05))}/{len(d)}")
         sys.stdout.flush()
 
 
@@ -192,27 +201,59 @@ def _step(seq, frames) -> int:
     return int(np.searchsorted(stamps, frames[0].stamp_ns))
 
 
-# ----------------------------------------------------------------------------------- 4. rolling shutter
-def project_rs(gt, Xw, stamp, tau, cam):
-    """Pixels of world points under a rolling shutter (row time stamp + tau (v - 240)), no distortion."""
+# ----------------------------------------------------------------------------------- 4. simulation
+SIMULATIONS = (  # (label, rolling shutter [us per row], motion during the readout, radial error dk1)
+    ("global shutter", 0.0, "ground truth", 0.0),
+    ("rolling shutter 15 us/row", 15.0, "ground truth", 0.0),
+    ("rolling shutter 30 us/row", 30.0, "ground truth", 0.0),
+    ("rolling shutter 60 us/row", 60.0, "ground truth", 0.0),
+    ("rolling shutter 60 us/row, constant velocity", 60.0, "constant velocity", 0.0),
+    ("global shutter, radial error dk1 = 0.01", 0.0, "ground truth", 0.01),
+)
+
+
+def trajectory(gt, seq, i, j, kind):
+    """times -> (K, 4, 4) camera-to-world: the interpolated ground truth, or the constant-velocity
+    motion (constant angular rate, linear position) through the poses at stamps i and j."""
+    if kind == "ground truth":
+        return lambda times: tum.interpolate_poses(gt, times)
+    from scipy.spatial.transform import Rotation
+
+    T1, T2 = tum.interpolate_poses(gt, seq.stamps[[i, j]])
+    w = Rotation.from_matrix(T1[:3, :3].T @ T2[:3, :3]).as_rotvec()
+    dt = seq.stamps[j] - seq.stamps[i]
+
+    def at(times):
+        s = (np.asarray(times) - seq.stamps[i]) / dt
+        T = np.tile(np.eye(4), (len(s), 1, 1))
+        T[:, :3, :3] = T1[:3, :3] @ Rotation.from_rotvec(s[:, None] * w).as_matrix()
+        T[:, :3, 3] = T1[:3, 3] + s[:, None] * (T2[:3, 3] - T1[:3, 3])
+        return T
+
+    return at
+
+
+def project_rs(poses_at, Xw, stamp, tau, cam, dk1):
+    """Pixels of world points under a rolling shutter (row time stamp + tau (v - 240)), with a radial
+    term x (1 + dk1 r^2) the bearings will not undo."""
     v = np.full(len(Xw), 240.0)
     for _ in range(6):  # fixed point: the row fixes the time, the time the pose, the pose the row
-        T = tum.interpolate_poses(gt, stamp + tau * (v - 240.0))
+        T = poses_at(stamp + tau * (v - 240.0))
         Xc = np.einsum("nji,nj->ni", T[:, :3, :3], Xw - T[:, :3, 3])
-        uv = Xc[:, :2] / Xc[:, 2:] * [cam.fx, cam.fy] + [cam.cx, cam.cy]
+        x = Xc[:, :2] / Xc[:, 2:]
+        uv = x * (1.0 + dk1 * np.sum(x * x, axis=1, keepdims=True)) * [cam.fx, cam.fy] + [cam.cx, cam.cy]
         v = uv[:, 1]
     return uv, Xc[:, 2]
 
 
-def simulated_pair(gt, seq, i, j, tau, cam, rng, n=600, sigma_px=0.2):
-    """(f1, f2, T_ij at the stamps) for random points seen by frames i, j of the sequence."""
-    T1 = tum.interpolate_poses(gt, seq.stamps[[i]])[0]
-    T2 = tum.interpolate_poses(gt, seq.stamps[[j]])[0]
+def simulated_pair(poses_at, seq, i, j, tau, dk1, cam, rng, n=600, sigma_px=0.2):
+    """(f1, f2, T_ij at the stamps) for random points at 0.8-2.5 m seen by frames i, j."""
+    T1, T2 = poses_at(seq.stamps[[i, j]])
     uv = rng.uniform([0, 0], [640, 480], (n, 2))
     x = np.column_stack([(uv - [cam.cx, cam.cy]) / [cam.fx, cam.fy], np.ones(n)])
     Xw = (x * rng.uniform(0.8, 2.5, (n, 1))) @ T1[:3, :3].T + T1[:3, 3]
-    uv1, z1 = project_rs(gt, Xw, seq.stamps[i], tau, cam)
-    uv2, z2 = project_rs(gt, Xw, seq.stamps[j], tau, cam)
+    uv1, z1 = project_rs(poses_at, Xw, seq.stamps[i], tau, cam, dk1)
+    uv2, z2 = project_rs(poses_at, Xw, seq.stamps[j], tau, cam, dk1)
     ok = (z1 > 0) & (z2 > 0) & np.all((uv2 > 0) & (uv2 < [640, 480]), axis=1)
 
     def bearings(p):
@@ -223,49 +264,56 @@ def simulated_pair(gt, seq, i, j, tau, cam, rng, n=600, sigma_px=0.2):
     return bearings(uv1[ok]), bearings(uv2[ok]), np.linalg.inv(T1) @ T2
 
 
-def part_rolling_shutter(seq, gt, steps, f, seed=0):
-    print("\n# 4. rolling-shutter simulation on the sequence's ground-truth motion (0.2 px noise, 600 points)")
-    cam, rng, rows = tum.CAMERAS["freiburg1"], np.random.default_rng(seed), {}
-    for tau in TAUS_US:
+def part_simulation(seq, gt, steps, f, seed=0):
+    print("\n# 4. simulation on the sequence's ground-truth motion (600 points at 0.8-2.5 m, 0.2 px noise, "
+          "no outliers), scored against the ground truth at the stamps")
+    cam, rows = tum.CAMERAS["freiburg1"], {}
+    for label, tau, kind, dk1 in SIMULATIONS:
+        rng = np.random.default_rng(seed)  # the same points and noise in every configuration
         for step in steps:
             e = {NONE: [], REFINED: []}
             for i, j in tum.frame_pairs(len(seq.stamps), step):
-                f1, f2, X = simulated_pair(gt, seq, i, j, 1e-6 * tau, cam, rng)
+                f1, f2, X = simulated_pair(trajectory(gt, seq, i, j, kind), seq, i, j, 1e-6 * tau, dk1, cam, rng)
                 for name, r in zip((NONE, REFINED), published(f1, f2, f)):
                     e[name].append(errors(r.R, r.t, X[:3, :3], X[:3, 3]))
-            rows.update({(step, k, tau): v for k, v in e.items()})
-            print(f"tau {tau:4.0f} us/row, step {step}: " + "; ".join(f"{k}: {summary(v)}" for k, v in e.items()),
-                  flush=True)
+            rows.update({(step, k, label): v for k, v in e.items()})
+            print(f"{label}, step {step}: " + "; ".join(f"{k}: {summary(v)}" for k, v in e.items()), flush=True)
     return rows
 
 
 # ----------------------------------------------------------------------------------- plot
-def plot(path, offsets, shutter, steps):
+def plot(path, offsets, simulated, steps):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, ax = plt.subplots(1, 3, figsize=(16, 4.8))
     style = {NONE: "o-", REFINED: "s--"}
+    labels = [s[0] for s in SIMULATIONS]
     for step in steps:
         for name in (NONE, REFINED):
             x = [o for o in OFFSETS_MS if (step, name, o) in offsets]
-            ax[0].plot(x, [np.median(np.array(offsets[(step, name, o)])[:, 0]) for o in x], style[name],
-                       label=f"step {step}, {name}")
-            xs = [t for t in TAUS_US if (step, name, t) in shutter]
-            ax[1].plot(xs, [np.median(np.array(shutter[(step, name, t)])[:, 0]) for t in xs], style[name],
-                       label=f"step {step}, {name}")
-            ax[2].plot(xs, [100 * pose_auc(np.array(shutter[(step, name, t)])[:, 2])[2] for t in xs],
-                       style[name], label=f"step {step}, {name}")
+            if x:
+                ax[0].plot(x, [np.median(np.array(offsets[(step, name, o)])[:, 0]) for o in x], style[name],
+                           label=f"step {step}, {name}")
+            k = [n for n, lab in enumerate(labels) if (step, name, lab) in simulated]
+            if k:
+                ax[1].plot(k, [np.median(np.array(simulated[(step, name, labels[n])])[:, 0]) for n in k],
+                           style[name], label=f"step {step}, {name}")
+                ax[2].plot(k, [100 * pose_auc(np.array(simulated[(step, name, labels[n])])[:, 2])[2] for n in k],
+                           style[name], label=f"step {step}, {name}")
     ax[0].set(xlabel="ground truth at image stamp + offset [ms]", ylabel="rotation error median [deg]",
-              title="fr1_xyz raw matches vs ground-truth timing")
-    ax[1].set(xlabel="rolling shutter [us per row]", ylabel="rotation error median [deg]",
-              title="simulated on fr1_xyz's motion")
-    ax[2].set(xlabel="rolling shutter [us per row]", ylabel="pose AUC@20 [%]", title="simulated: AUC@20")
+              title="fr1_xyz raw matches against the ground truth")
+    ax[1].set(ylabel="rotation error median [deg]", title="simulated on fr1_xyz's motion", yscale="log")
+    ax[2].set(ylabel="pose AUC@20 [%]", title="simulated: pose AUC@20")
+    for a in ax[1:]:
+        a.set_xticks(range(len(labels)))
+        a.set_xticklabels([lab.replace(", ", ",\n").replace("shutter ", "shutter\n") for lab in labels],
+                          fontsize=6, rotation=30, ha="right")
     for a in ax:
         a.grid(alpha=0.3)
-    ax[0].legend(fontsize=7)
+        a.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     print(f"wrote {path}")
@@ -282,7 +330,7 @@ def main(argv=None) -> int:
     seq = tum.load_sequence(a.data)
     gt = np.loadtxt(Path(a.data) / "groundtruth.txt", comments="#")
     steps = [_step(seq, read_matches_bag(b)) for b in a.bags]
-    offsets, shutter = {}, {}
+    offsets, simulated = {}, {}
     if "1" in a.parts:
         part_variants(a.bags, a.focal_px)
     if "2" in a.parts:
@@ -290,9 +338,9 @@ def main(argv=None) -> int:
     if "3" in a.parts:
         offsets = part_offsets(seq, gt, a.bags, a.focal_px)
     if "4" in a.parts:
-        shutter = part_rolling_shutter(seq, gt, steps, a.focal_px)
+        simulated = part_simulation(seq, gt, steps, a.focal_px)
     if a.plot:
-        plot(a.plot, offsets, shutter, steps)
+        plot(a.plot, offsets, simulated, steps)
     return 0
 
 

@@ -4,7 +4,8 @@ Conventions (GUIDE §1): f1[i] in camera 1, f2[i] in camera 2, unit rows; (R, t)
 camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention to ours.
 
 - ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose;
-  "<method>+ransac" / "<method>+gnc" run core's robust mode first (real data with outliers).
+  "<method>+ransac" / "<method>+gnc" run core's robust mode first (real data with outliers);
+  a trailing "+unrefined" ("auto+ransac+unrefined") publishes the certified optimum (refine=None).
 - "opencv" (USAC_ACCURATE: RANSAC + local optimization + final polish on the inliers) and
   "opencv-ransac" (classic RANSAC, no refit): cv2.findEssentialMat (5-point) on normalized image
   points f / f_z with focal 1 and principal point (0, 0), then cv2.recoverPose. OpenCV returns
@@ -67,18 +68,21 @@ class Method:
 
 # ------------------------------------------------------------------------------------------ ours
 ROBUST_MODES = ("ransac", "gnc")
+UNREFINED = "+unrefined"  # name suffix: solve_relative_pose(..., refine=None)
 
 
 def _ours(name: str) -> Method:
     """name: a core method, optionally with a robust suffix ("auto+ransac", "sdp+gnc"): then the
-    consensus runs first and the certificate refers to the inlier subset (on_subset=True)."""
-    method, _, robust = name.partition("+") if name.split("+")[-1] in ROBUST_MODES else (name, "", "")
+    consensus runs first and the certificate refers to the inlier subset (on_subset=True); then
+    optionally UNREFINED: the published pose is the certified optimum, not its refinement."""
+    base, refine = (name[:-len(UNREFINED)], None) if name.endswith(UNREFINED) else (name, "sampson")
+    method, _, robust = base.partition("+") if base.split("+")[-1] in ROBUST_MODES else (base, "", "")
     robust = robust or None
 
     def run(f1, f2, weights=None, context=None):
         t0 = time.perf_counter()
         res = core.solve_relative_pose(f1, f2, method=method, weights=weights, robust=robust,
-                                       **pixel_kwargs(context))
+                                       refine=refine, **pixel_kwargs(context))
         dt = time.perf_counter() - t0
         used = int(res.num_pairs if res.inliers is None else np.count_nonzero(res.inliers))
         return MethodOutput(res.R, res.t, res.status, certified=bool(res.certified),
@@ -100,6 +104,7 @@ def pixel_kwargs(context: dict | None) -> dict:
 
 
 def _is_ours(name: str) -> bool:
+    name = name[:-len(UNREFINED)] if name.endswith(UNREFINED) else name
     base, _, robust = name.rpartition("+")
     if robust in ROBUST_MODES and base in core.METHODS:
         return True

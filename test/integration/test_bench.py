@@ -126,6 +126,21 @@ def test_bags_path(tmp_path):
     assert (out / "real.png").is_file() and "Real data" in (out / "summary.md").read_text()
 
 
+def test_unrefined_suffix_publishes_the_certified_optimum():
+    """'<method>+ransac+unrefined' is refine=None: the published pose is the certified one; without
+    the suffix the published pose is the refinement, which moves on noisy data."""
+    inst = make_instance(4, num_points=80, sigma_px=1.0, fov_deg=60, translation=0.3, outlier_ratio=0.2)
+    ctx = {"focal_px": 800.0, "threshold_px": 1.0}
+    plain, unrefined = M.build([CERTIFIED + "+ransac", CERTIFIED + "+ransac" + M.UNREFINED])
+    assert unrefined.name == CERTIFIED + "+ransac+unrefined" and unrefined.family == "ours"
+    a, b = plain.run(inst.f1, inst.f2, None, ctx), unrefined.run(inst.f1, inst.f2, None, ctx)
+    assert b.certified and b.on_subset
+    assert np.array_equal(b.R, b.info["pose_certified"][0]) and np.array_equal(b.t, b.info["pose_certified"][1])
+    assert metrics.rotation_error_deg(a.R, b.R) > 1e-4  # the default publishes the refined pose
+    with pytest.raises(ValueError):
+        M.build(["nope+unrefined"])
+
+
 def test_cli_rejects_unknown_names(tmp_path, capsys):
     assert cli.main(["--out", str(tmp_path), "--methods", "nope", "--quick"]) == 2
     assert cli.main(["--out", str(tmp_path), "--sweeps", "nope", "--quick"]) == 2
