@@ -21,8 +21,10 @@ against the bag's ground truth (rotation / t-direction medians, pose AUC@5/10/20
 4. Simulation on the sequence's own ground-truth trajectory: 600 random points at 0.8-2.5 m per
    pair, 0.2 px noise, no outliers, projected with a global shutter, a rolling shutter (row time =
    stamp + tau (v - 240)) on the ground-truth motion or on constant-velocity motion between the two
-   stamps, or with a radial term the bearings do not undo; both published poses scored against the
-   ground truth at the stamps.
+   stamps, or with a radial term the bearings do not undo, with the camera as recorded (mostly
+   forward motion) or turned 90 deg on the same body (the same motion sideways in the camera frame);
+   both published poses scored against the ground truth at the stamps, and the median angle of
+   their translation lines to the optical axis.
 """
 from __future__ import annotations
 
@@ -48,6 +50,11 @@ FIXED, GT_START = "support fixed (no re-selection)", "started at ground truth (s
 def errors(R, t, R_gt, t_gt):
     er, et = rotation_error_deg(R, R_gt), direction_error_deg(t, t_gt)
     return er, et, max(er, et)
+
+
+def axis_angle_deg(t) -> float:
+    """Angle of the translation line to the optical axis (0: forward or backward motion)."""
+    return float(np.degrees(np.arccos(min(1.0, abs(t[2]) / np.linalg.norm(t)))))
 
 
 def summary(rows) -> str:
@@ -120,7 +127,7 @@ def part_variants(bags, f):
     print("# 1. the refinement re-run one change at a time (from the default solve's certified optimum)")
     for bag in bags:
         frames = read_matches_bag(bag)
-        per, costs, moved, per_pose = {}, [], {}, []
+        per, costs, moved, per_pose, axis = {}, [], {}, [], {}
         for fr in frames:
             out, cst = variants(fr, c, f)
             costs.append(cst)
@@ -128,12 +135,15 @@ def part_variants(bags, f):
             for name, (R, t) in out.items():
                 per.setdefault(name, []).append(errors(R, t, fr.R, fr.t))
                 moved.setdefault(name, []).append(rotation_error_deg(R, out[REFINED][0]))
+                axis.setdefault(name, []).append(axis_angle_deg(t))
         print(f"\n## {Path(bag).name}: {len(frames)} pairs\n")
+        gt_axis = np.median([axis_angle_deg(fr.t) for fr in frames])
+        print(f"ground truth: t to the optical axis median {gt_axis:.1f} deg\n")
         print("| variant | rot med [deg] | t-dir med [deg] | AUC@5 / 10 / 20 [%] "
-              "| rotation to the default refined pose, med [deg] |")
-        print("|---|---|---|---|---|")
+              "| rotation to the default refined pose, med [deg] | t to the optical axis, med [deg] |")
+        print("|---|---|---|---|---|---|")
         for name, rows in per.items():
-            print(f"| {name} | {summary(rows)} | {np.median(moved[name]):.3f} |")
+            print(f"| {name} | {summary(rows)} | {np.median(moved[name]):.3f} | {np.median(axis[name]):.1f} |")
         ok = [x for x in costs if x]
         ref = np.array([x[FIXED] for x in ok])
         print(f"\nrobust Sampson cost on the certified pose's support, relative to '{FIXED}' (same support and loss):")
@@ -202,14 +212,24 @@ def _step(seq, frames) -> int:
 
 
 # ----------------------------------------------------------------------------------- 4. simulation
-SIMULATIONS = (  # (label, rolling shutter [us per row], motion during the readout, radial error dk1)
-    ("global shutter", 0.0, "ground truth", 0.0),
-    ("rolling shutter 15 us/row", 15.0, "ground truth", 0.0),
-    ("rolling shutter 30 us/row", 30.0, "ground truth", 0.0),
-    ("rolling shutter 60 us/row", 60.0, "ground truth", 0.0),
-    ("rolling shutter 60 us/row, constant velocity", 60.0, "constant velocity", 0.0),
-    ("global shutter, radial error dk1 = 0.01", 0.0, "ground truth", 0.01),
+SIMULATIONS = (  # (label, rolling shutter [us/row], motion during the readout, radial error dk1, camera mount)
+    ("global shutter", 0.0, "ground truth", 0.0, "as recorded"),
+    ("rolling shutter 15 us/row", 15.0, "ground truth", 0.0, "as recorded"),
+    ("rolling shutter 30 us/row", 30.0, "ground truth", 0.0, "as recorded"),
+    ("rolling shutter 60 us/row", 60.0, "ground truth", 0.0, "as recorded"),
+    ("rolling shutter 60 us/row, constant velocity", 60.0, "constant velocity", 0.0, "as recorded"),
+    ("global shutter, radial error dk1 = 0.01", 0.0, "ground truth", 0.01, "as recorded"),
+    ("global shutter, camera turned 90 deg (sideways motion)", 0.0, "ground truth", 0.0, "sideways"),
+    ("rolling shutter 30 us/row, camera turned 90 deg", 30.0, "ground truth", 0.0, "sideways"),
+    ("rolling shutter 60 us/row, camera turned 90 deg", 60.0, "ground truth", 0.0, "sideways"),
 )
+SIDEWAYS = np.array([[0.0, 0, 1, 0], [0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 0, 1]])  # optical axis along body x
+
+
+def mounted(poses_at, mount):
+    """The trajectory of a camera fixed on the same body: as recorded, or turned 90 deg about its y
+    axis (the sequence's mostly forward motion becomes sideways motion in the camera frame)."""
+    return poses_at if mount == "as recorded" else (lambda times: poses_at(times) @ SIDEWAYS)
 
 
 def trajectory(gt, seq, i, j, kind):
@@ -268,16 +288,21 @@ def part_simulation(seq, gt, steps, f, seed=0):
     print("\n# 4. simulation on the sequence's ground-truth motion (600 points at 0.8-2.5 m, 0.2 px noise, "
           "no outliers), scored against the ground truth at the stamps")
     cam, rows = tum.CAMERAS["freiburg1"], {}
-    for label, tau, kind, dk1 in SIMULATIONS:
+    for label, tau, kind, dk1, mount in SIMULATIONS:
         rng = np.random.default_rng(seed)  # the same points and noise in every configuration
         for step in steps:
-            e = {NONE: [], REFINED: []}
+            e, axis = {NONE: [], REFINED: []}, {"ground truth": [], NONE: [], REFINED: []}
             for i, j in tum.frame_pairs(len(seq.stamps), step):
-                f1, f2, X = simulated_pair(trajectory(gt, seq, i, j, kind), seq, i, j, 1e-6 * tau, dk1, cam, rng)
+                poses_at = mounted(trajectory(gt, seq, i, j, kind), mount)
+                f1, f2, X = simulated_pair(poses_at, seq, i, j, 1e-6 * tau, dk1, cam, rng)
+                axis["ground truth"].append(axis_angle_deg(X[:3, 3]))
                 for name, r in zip((NONE, REFINED), published(f1, f2, f)):
                     e[name].append(errors(r.R, r.t, X[:3, :3], X[:3, 3]))
+                    axis[name].append(axis_angle_deg(r.t))
             rows.update({(step, k, label): v for k, v in e.items()})
-            print(f"{label}, step {step}: " + "; ".join(f"{k}: {summary(v)}" for k, v in e.items()), flush=True)
+            print(f"{label}, step {step}: " + "; ".join(f"{k}: {summary(v)}" for k, v in e.items())
+                  + "; t to the optical axis med " + " / ".join(f"{np.median(v):.1f}" for v in axis.values())
+                  + " deg (ground truth / refine=None / refined)", flush=True)
     return rows
 
 
@@ -288,29 +313,29 @@ def plot(path, offsets, simulated, steps):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3, figsize=(16, 4.8))
+    fig, ax = plt.subplots(1, 3, figsize=(17, 5.6))
     style = {NONE: "o-", REFINED: "s--"}
     labels = [s[0] for s in SIMULATIONS]
-    for step in steps:
+    for n_step, step in enumerate(steps):
         for name in (NONE, REFINED):
+            kw = dict(color=f"C{n_step}", label=f"step {step}, {name}")
             x = [o for o in OFFSETS_MS if (step, name, o) in offsets]
             if x:
-                ax[0].plot(x, [np.median(np.array(offsets[(step, name, o)])[:, 0]) for o in x], style[name],
-                           label=f"step {step}, {name}")
+                ax[0].plot(x, [np.median(np.array(offsets[(step, name, o)])[:, 0]) for o in x], style[name], **kw)
             k = [n for n, lab in enumerate(labels) if (step, name, lab) in simulated]
             if k:
                 ax[1].plot(k, [np.median(np.array(simulated[(step, name, labels[n])])[:, 0]) for n in k],
-                           style[name], label=f"step {step}, {name}")
+                           style[name], **kw)
                 ax[2].plot(k, [100 * pose_auc(np.array(simulated[(step, name, labels[n])])[:, 2])[2] for n in k],
-                           style[name], label=f"step {step}, {name}")
+                           style[name], **kw)
     ax[0].set(xlabel="ground truth at image stamp + offset [ms]", ylabel="rotation error median [deg]",
               title="fr1_xyz raw matches against the ground truth")
     ax[1].set(ylabel="rotation error median [deg]", title="simulated on fr1_xyz's motion", yscale="log")
     ax[2].set(ylabel="pose AUC@20 [%]", title="simulated: pose AUC@20")
     for a in ax[1:]:
         a.set_xticks(range(len(labels)))
-        a.set_xticklabels([lab.replace(", ", ",\n").replace("shutter ", "shutter\n") for lab in labels],
-                          fontsize=6, rotation=30, ha="right")
+        a.set_xticklabels([lab.replace(", ", ",\n").replace("shutter ", "shutter\n").replace(" (", "\n(")
+                           for lab in labels], fontsize=6, rotation=35, ha="right")
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(fontsize=6)
