@@ -9,7 +9,8 @@ against the bag's ground truth (rotation / t-direction medians, pose AUC@5/10/20
 
 1. The refinement stage re-run one change at a time from the certified optimum of the default
    solve (local/sampson.py refine_best on a support re-selected like local/refinement.py): starts,
-   support, loss, metric, and started at refine=None's pose and at the ground truth. Also the robust
+   support, loss, metric, the algebraic cost's weighting of pairs near the epipoles (weights D, or
+   those pairs left out), and started at refine=None's pose and at the ground truth. Also the robust
    Sampson cost of each pose on the refinement's support: if the ground-truth-started refinement
    ends where the default one does, the optimizer is not the limit, the geometric optimum of these
    matches is.
@@ -71,17 +72,36 @@ def published(f1, f2, f):
 
 
 # ----------------------------------------------------------------------------------- 1. variants
-def refine_on(f1, f2, starts, c, support, kind="huber", metric="angular", reselect=True, rounds=2):
+def refine_on(f1, f2, starts, c, support, kind="huber", metric="angular", reselect=True, rounds=2,
+              weights=None):
     """refine_best on `support`, re-selected at SUPPORT_FACTOR c from the refined pose while it
     changes (as local/refinement.py) when reselect."""
     fit = None
     for _ in range(rounds + 1):
-        fit = refine_best(f1[support], f2[support], starts, c, None, kind, metric)
+        w = None if weights is None else weights[support]
+        fit = refine_best(f1[support], f2[support], starts, c, w, kind, metric)
         new = np.abs(residuals(f1, f2, fit.R, fit.t, metric)) <= SUPPORT_FACTOR * c
         if not reselect or np.array_equal(new, support):
             break
         support, starts = new, [(fit.R, fit.t)]
     return fit.R, fit.t
+
+
+def algebraic_factor(f1, f2, R, t):
+    """D_i of the angular Sampson error (local/sampson.py): r_i^2 = D_i e_i^2, so weighting the
+    Sampson cost by D (frozen at (R, t)) is the algebraic cost's weighting; D shrinks near the epipoles."""
+    E = np.cross(t, R.T).T  # [t]x R
+    g1, g2 = f2 @ E.T, f1 @ E
+    r = np.einsum("ij,ij->i", f1, g1)
+    D = np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2) - 2.0 * r * r
+    return D / np.mean(D)
+
+
+def epipole_angle_deg(f1, f2, R, t):
+    """Per pair, the smaller angle of f1 to the epipole line +-t (camera 1) and of f2 to +-R^T t."""
+    a1 = np.abs(f1 @ t)
+    a2 = np.abs(f2 @ (R.T @ t))
+    return np.degrees(np.arccos(np.clip(np.maximum(a1, a2), 0.0, 1.0)))
 
 
 def variants(fr, c, f):
@@ -108,10 +128,14 @@ def variants(fr, c, f):
         "pinhole metric": dict(starts=cert, metric="pinhole"),
         "started at refine=None pose": dict(starts=[(r0.R, r0.t)]),
         GT_START: dict(starts=[(fr.R, tg)], reselect=False),
+        "weighted by the algebraic factor D (support fixed)": dict(starts=cert, reselect=False,
+                                                                   weights=algebraic_factor(f1, f2, Rc, tc)),
+        "pairs > 10 deg from the epipoles (support fixed)": dict(
+            starts=cert, reselect=False, support=S & (epipole_angle_deg(f1, f2, Rc, tc) > 10.0)),
     }
     for name, kw in specs.items():
         out[name] = refine_on(f1, f2, kw["starts"], c, kw.get("support", S), kw.get("kind", "huber"),
-                              kw.get("metric", "angular"), kw.get("reselect", True))
+                              kw.get("metric", "angular"), kw.get("reselect", True), weights=kw.get("weights"))
     poses = {k: out[k] for k in (FIXED, "certified start of the refinement", NONE, REFINED, GT_START)}
     poses["ground truth"] = (fr.R, tg)
     costs = {k: geometric_cost(f1[S], f2[S], R, t, c, None, "huber") for k, (R, t) in poses.items()}
