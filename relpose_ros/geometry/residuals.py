@@ -31,17 +31,6 @@ def sampson_angular(f1: np.ndarray, f2: np.ndarray, E: np.ndarray) -> np.ndarray
     return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
 
 
-def sampson_angular_sq_batch(f1T: np.ndarray, f2T: np.ndarray, Es: np.ndarray) -> np.ndarray:
-    """(k, N) squared sampson_angular of k hypotheses Es (k, 3, 3) for unit bearings given
-    transposed (3, N): |P1 E f2|^2 = |E f2|^2 - r^2 when |f1| = 1 (same for the other side)."""
-    Ef2 = Es @ f2T
-    Etf1 = Es.transpose(0, 2, 1) @ f1T
-    r = np.einsum("in,kin->kn", f1T, Ef2)
-    r2 = r * r
-    den = np.einsum("kin,kin->kn", Ef2, Ef2) + np.einsum("kin,kin->kn", Etf1, Etf1) - 2 * r2
-    return r2 / np.maximum(den, 1e-300)
-
-
 def rotation_sq(f1: np.ndarray, f2: np.ndarray, R: np.ndarray) -> np.ndarray:
     """|f1_i - R f2_i|^2, the rotation-only model's residuals."""
     d = f1 - f2 @ R.T

@@ -27,11 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from relpose_ros.compiled import sampson as compiled_sampson
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import reflect_about, symmetric_candidates
-from relpose_ros.geometry.residuals import cross_rows
-from relpose_ros.geometry.so3 import exp_so3, skew, tangent_basis
-from relpose_ros.local.lm import damped_step
+from relpose_ros.geometry.so3 import skew
 
 METRICS = ("angular", "pinhole")
 LOSSES = ("cauchy", "huber", "truncated", "squared")
@@ -54,69 +53,48 @@ class SampsonFit:
 
 
 # ------------------------------------------------------------------------------------ residuals
-def _metric_times(f: np.ndarray, g: np.ndarray, r: np.ndarray, metric: str) -> np.ndarray:
-    """A_k g for camera k (module docstring); f the bearings of that camera, g the gradient."""
-    if metric == "angular":
-        return g - r[:, None] * f
-    z2 = (f[:, 2] ** 2)[:, None]
-    out = g * z2
-    out[:, 2] = 0.0
-    return out
+_METRIC = {"angular": compiled_sampson.ANGULAR, "pinhole": compiled_sampson.PINHOLE}
+_LOSS = {"cauchy": compiled_sampson.CAUCHY, "huber": compiled_sampson.HUBER,
+         "truncated": compiled_sampson.TRUNCATED, "squared": compiled_sampson.SQUARED}
+
+
+def _code(table: dict, name: str, what: str, names) -> int:
+    if name not in table:
+        raise ValueError(f"unknown {what} {name!r}; expected one of {names}")
+    return table[name]
+
+
+def _arrays(f1, f2, R, t):
+    c = np.ascontiguousarray
+    return c(f1, dtype=float), c(f2, dtype=float), c(R, dtype=float), c(t, dtype=float)
 
 
 def residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray,
               metric: str = "angular") -> np.ndarray:
-    """Signed Sampson errors e (N,) of unit bearings for (R, t) (module docstring)."""
-    return _parts(f1, f2, R, t, metric)[0]
-
-
-def _parts(f1, f2, R, t, metric):
-    E = skew(t) @ R
-    g1 = f2 @ E.T  # E f2
-    g2 = f1 @ E  # E^T f1
-    r = np.einsum("ij,ij->i", f1, g1)
-    a1 = _metric_times(f1, g1, r, metric)
-    a2 = _metric_times(f2, g2, r, metric)
-    D = np.maximum(np.einsum("ij,ij->i", g1, a1) + np.einsum("ij,ij->i", g2, a2), 1e-300)
-    return r / np.sqrt(D), r, D, a1, a2
+    """Signed Sampson errors e (N,) of unit bearings for (R, t) (module docstring); compiled."""
+    return compiled_sampson.residuals(*_arrays(f1, f2, R, t), _code(_METRIC, metric, "metric", METRICS))
 
 
 def residuals_and_jacobian(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray,
                            metric: str = "angular") -> tuple[np.ndarray, np.ndarray]:
-    """(e (N,), J (N, 5)) with J over (w: R <- exp([w]x) R, d: t <- normalize(t + B d)).
+    """(e (N,), J (N, 5)) with J over (w: R <- exp([w]x) R, d: t <- normalize(t + B d)), B =
+    tangent_basis(t); compiled.
 
     de = [x1^T dE f2 + x2^T dE a2] / sqrt(D) with x1 = f1 - (r/D) a1, x2 = -(r/D) f1; for
     dE = [t]x [e_k]x R, x^T dE y = e_k . (R y x (x x t)); for dE = [b_j]x R, b_j . (R y x x)."""
-    e, r, D, a1, a2 = _parts(f1, f2, R, t, metric)
-    s = (r / D)[:, None]
-    x1 = f1 - s * a1
-    x2 = -s * f1
-    y1 = f2 @ R.T
-    y2 = a2 @ R.T
-    # y x (x x t) = x (y . t) - t (y . x)
-    j_rot = x1 * (y1 @ t)[:, None] + x2 * (y2 @ t)[:, None] - np.outer(
-        np.einsum("ij,ij->i", y1, x1) + np.einsum("ij,ij->i", y2, x2), t)
-    j_t = (cross_rows(y1, x1) + cross_rows(y2, x2)) @ tangent_basis(t)
-    inv = (1.0 / np.sqrt(D))[:, None]
-    return e, np.hstack([j_rot, j_t]) * inv
+    return compiled_sampson.residuals_and_jacobian(*_arrays(f1, f2, R, t),
+                                                   _code(_METRIC, metric, "metric", METRICS))
 
 
 # ------------------------------------------------------------------------------------ robust loss
 def loss(s: np.ndarray, c: float, kind: str = "cauchy") -> tuple[np.ndarray, np.ndarray]:
-    """(rho(s), rho'(s)) for squared residuals s at scale c (rho(s) ~ s for s << c^2)."""
-    c2 = c * c
-    if kind == "squared":
-        return s, np.ones_like(s)
-    if kind == "cauchy":
-        return c2 * np.log1p(s / c2), 1.0 / (1.0 + s / c2)
-    if kind == "huber":
-        big = s > c2
-        rs = np.sqrt(np.maximum(s, 1e-300))
-        return np.where(big, 2.0 * c * rs - c2, s), np.where(big, c / rs, 1.0)
-    if kind == "truncated":
-        inl = s <= c2
-        return np.where(inl, s, c2), inl.astype(float)
-    raise ValueError(f"unknown loss {kind!r}; expected one of {LOSSES}")
+    """(rho(s), rho'(s)) for squared residuals s at scale c (rho(s) ~ s for s << c^2): cauchy
+    c^2 log(1 + s / c^2); huber s below c^2, 2 c sqrt(s) - c^2 above; truncated min(s, c^2);
+    squared s. Compiled."""
+    s = np.asarray(s, dtype=float)
+    rho, drho = compiled_sampson.loss(np.ascontiguousarray(s.reshape(-1)), float(c),
+                                      _code(_LOSS, kind, "loss", LOSSES))
+    return rho.reshape(s.shape), drho.reshape(s.shape)
 
 
 def influence_slope(s: np.ndarray, c: float, kind: str = "cauchy") -> np.ndarray:
@@ -146,46 +124,13 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
     """Levenberg-Marquardt from (R, t) on sum w rho(e^2). Returns (R, t, cost, e, iterations).
 
     Gauss-Newton with IRLS weights w rho'(e^2) (PoseLib-style), damping mu diag(H); a step is
-    taken only if the robust cost decreases. Stops on a relative decrease below tol."""
-    w = np.ones(len(f1)) if weights is None else np.asarray(weights, float)
-    t = t / np.linalg.norm(t)
-    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
-    rho, drho = loss(e * e, scale, kind)
-    f = float(w @ rho)
-    mu, it = 1e-4, 0
-    while it < max_iter:
-        it += 1
-        wi = w * drho
-        H = J.T @ (wi[:, None] * J)
-        g = J.T @ (wi * e)
-        if not np.all(np.isfinite(H)):
-            break
-        improved = False
-        while mu < 1e10:
-            step, ok = damped_step(H, g, mu)
-            if not ok:
-                mu *= 10.0
-                continue
-            R2 = exp_so3(step[:3]) @ R
-            t2 = t + tangent_basis(t) @ step[3:]
-            t2 /= math.sqrt(t2 @ t2)
-            e2 = residuals(f1, f2, R2, t2, metric)
-            rho2, _ = loss(e2 * e2, scale, kind)
-            f2c = float(w @ rho2)
-            if f2c < f:
-                improved = True
-                break
-            mu *= 10.0
-        if not improved:
-            break
-        rel = (f - f2c) / max(f, 1e-300)
-        R, t, f = R2, t2, f2c
-        mu = max(mu * 0.1, 1e-12)
-        e, J = residuals_and_jacobian(f1, f2, R, t, metric)
-        drho = loss(e * e, scale, kind)[1]
-        if rel < tol:
-            break
-    return R, t, f, e, it
+    taken only if the robust cost decreases. Stops on a relative decrease below tol. Compiled
+    (relpose_ros.compiled.sampson.refine)."""
+    w = np.ones(len(f1)) if weights is None else np.ascontiguousarray(weights, dtype=float)
+    R, t, f, e, it = compiled_sampson.refine(*_arrays(f1, f2, R, t), float(scale), w,
+                                             _code(_LOSS, kind, "loss", LOSSES),
+                                             _code(_METRIC, metric, "metric", METRICS), int(max_iter), float(tol))
+    return R, t, float(f), e, int(it)
 
 
 def _distinct(starts, tol_deg: float = 1e-3):

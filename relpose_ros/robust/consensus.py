@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from relpose_ros.compiled import scoring as compiled_scoring
 from relpose_ros.geometry.essential import essential
 from relpose_ros.geometry.residuals import algebraic, sampson_angular
 from relpose_ros.problem import Problem
@@ -31,6 +32,14 @@ def draw_samples(rng, n: int, b: int, size: int) -> np.ndarray:
 
 def msac(e: np.ndarray, th: float) -> np.ndarray:
     return np.minimum(e * e, th * th).sum(axis=-1)
+
+
+def msac_scores(f1: np.ndarray, f2: np.ndarray, Es: np.ndarray, th: float) -> np.ndarray:
+    """(k,) MSAC scores sum_i min(e_i^2, th^2) of k hypotheses Es (k, 3, 3) on unit bearings,
+    e the angular Sampson error (geometry.residuals.sampson_angular); compiled, one pass."""
+    return compiled_scoring.msac_scores(np.ascontiguousarray(f1, dtype=float),
+                                        np.ascontiguousarray(f2, dtype=float),
+                                        np.ascontiguousarray(Es, dtype=float), float(th) * float(th))
 
 
 def iterations_needed(w: float, sample: int, conf: float) -> float:

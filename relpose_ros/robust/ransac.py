@@ -28,11 +28,11 @@ import time
 
 import numpy as np
 
-from relpose_ros.geometry.residuals import sampson_angular, sampson_angular_sq_batch
+from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.local.linear import essential_from_data
 from relpose_ros.problem import Problem, essential_data_matrix
 from relpose_ros.robust.consensus import (BATCH, PREVIEW, draw_samples, finish, iterations_needed,
-                                          msac, msac_score, residuals, solve_subset)
+                                          msac, msac_score, msac_scores, residuals, solve_subset)
 from relpose_ros.robust.five_point import five_point_batch
 from relpose_ros.robust.options import RobustOptions
 from relpose_ros.robust.rotation_model import rotation_alternative
@@ -65,8 +65,6 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
     on the batch's best root when it beats the best so far. A batch completes even when the
     stopping count is reached inside it, so at least as many samples are tried as sequentially."""
     n, th = problem.num_pairs, opt.threshold
-    th2 = th * th
-    f1T, f2T = problem.f1.T, problem.f2.T
     best = (np.inf, None, None)
     k, it = float(opt.max_iterations), 0
     while it < min(k, opt.max_iterations):
@@ -79,13 +77,13 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
             continue
         if n > 4 * PREVIEW:  # preemptive: rank each sample's roots on one random preview
             pv = rng.choice(n, PREVIEW, replace=False)
-            sp = np.minimum(sampson_angular_sq_batch(f1T[:, pv], f2T[:, pv], Es.reshape(-1, 3, 3)), th2)
-            sp = np.where(valid, sp.sum(axis=1).reshape(b, 10), np.inf)
+            sp = msac_scores(problem.f1[pv], problem.f2[pv], Es.reshape(-1, 3, 3), th)
+            sp = np.where(valid, sp.reshape(b, 10), np.inf)
             keep = np.isfinite(sp.min(axis=1))
             H = Es[np.arange(b), np.argmin(sp, axis=1)][keep]
         else:
             H = Es[valid]
-        scores = np.minimum(sampson_angular_sq_batch(f1T, f2T, H), th2).sum(axis=1)
+        scores = msac_scores(problem.f1, problem.f2, H, th)
         j = int(np.argmin(scores))
         if scores[j] < best[0]:
             E, e, sc = _local_opt(problem, H[j], th, opt.lo_iterations)

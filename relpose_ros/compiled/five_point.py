@@ -1,0 +1,250 @@
+"""The batched 5-point solver of the RANSAC hypotheses (robust.five_point documents the method):
+per sample a Householder null space of the 5x9 epipolar system, the 10 cubic constraints,
+a 10x10 elimination and the real eigenvectors of the 10x10 action matrix (LAPACK dgeev)."""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from numba import types
+from numba.np.linalg import _LAPACK, ensure_lapack
+
+from relpose_ros.compiled.jit import kernel
+
+ensure_lapack()
+_DGEEV = _LAPACK().numba_ez_rgeev(types.float64)  # numba's own binding of scipy's dgeev
+_KIND, _NO, _YES = ord("d"), ord("N"), ord("V")
+
+
+def monomial_tables():
+    """Monomial orders of the solver: linear (x, y, z, 1), quadratic (x^2, xy, xz, y^2, yz, z^2,
+    x, y, z, 1), cubic (the 10 degree-3 monomials, then the quadratic ones). Returns the product
+    tables P11 (16, 10) (linear x linear -> quadratic) and P21 (40, 20) (quadratic x linear ->
+    cubic) as 0/1 matrices, and the action of multiplication by x on the quadratic basis: pairs
+    (k, j) with x b_k = b_j, and pairs (k, i) with x b_k = the eliminated cubic i."""
+    lin = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 0, 0)]
+    quad = [(2, 0, 0), (1, 1, 0), (1, 0, 1), (0, 2, 0), (0, 1, 1), (0, 0, 2)] + lin
+    cub = [m for m in itertools.product(range(4), repeat=3) if sum(m) == 3] + quad
+
+    def prod(a, b, c):
+        T = np.zeros((len(a), len(b), len(c)))
+        ci = {m: k for k, m in enumerate(c)}
+        for i, p in enumerate(a):
+            for j, q in enumerate(b):
+                T[i, j, ci[tuple(np.add(p, q))]] = 1.0
+        return T.reshape(len(a) * len(b), len(c))
+
+    qi, ci = {m: k for k, m in enumerate(quad)}, {m: k for k, m in enumerate(cub[:10])}
+    unit, red = [], []
+    for k, m in enumerate(quad):
+        xm = (m[0] + 1, m[1], m[2])
+        (unit.append((k, qi[xm])) if xm in qi else red.append((k, ci[xm])))
+    return prod(lin, lin, quad), prod(quad, lin, cub), np.array(unit).T, np.array(red).T
+
+
+P11, P21, ACT_UNIT, ACT_RED = monomial_tables()
+_I11 = np.ascontiguousarray(np.argmax(P11, axis=1)).reshape(4, 4)  # a_i b_j -> quadratic monomial
+_I21 = np.ascontiguousarray(np.argmax(P21, axis=1)).reshape(10, 4)  # a_i b_j -> cubic monomial
+
+
+@kernel
+def _mul11(a, b, I11, out, sign):
+    """out += sign * a b for linear polynomials a, b (4,) -> quadratic (10,)."""
+    for i in range(4):
+        for j in range(4):
+            out[I11[i, j]] += sign * a[i] * b[j]
+
+
+@kernel
+def _mul21(a, b, I21, out, sign):
+    """out += sign * a b for a quadratic a (10,) and a linear b (4,) -> cubic (20,)."""
+    for i in range(10):
+        for j in range(4):
+            out[I21[i, j]] += sign * a[i] * b[j]
+
+
+@kernel
+def _null_space(f1, f2):
+    """(3, 3, 4): an orthonormal basis of the null space of the 5x9 system Q vec(E) = 0 (rows
+    f1_i (x) f2_i, row-major vec), the last 4 columns of the complete Householder QR of Q^T
+    (LAPACK's reflector convention)."""
+    A = np.empty((9, 5))
+    for i in range(5):
+        for j in range(3):
+            for k in range(3):
+                A[3 * j + k, i] = f1[i, j] * f2[i, k]
+    V = np.zeros((5, 9))  # reflector k: I - tau_k v_k v_k^T, v_k[k] = 1, zero above k
+    tau = np.zeros(5)
+    for k in range(5):
+        alpha = A[k, k]
+        xn = 0.0
+        for i in range(k + 1, 9):
+            xn += A[i, k] * A[i, k]
+        xn = math.sqrt(xn)
+        V[k, k] = 1.0
+        if xn == 0.0:
+            continue
+        beta = -math.copysign(math.hypot(alpha, xn), alpha)
+        tau[k] = (beta - alpha) / beta
+        s = 1.0 / (alpha - beta)
+        for i in range(k + 1, 9):
+            V[k, i] = A[i, k] * s
+        A[k, k] = beta
+        for c in range(k + 1, 5):
+            d = 0.0
+            for i in range(k, 9):
+                d += V[k, i] * A[i, c]
+            d *= tau[k]
+            for i in range(k, 9):
+                A[i, c] -= d * V[k, i]
+    N = np.zeros((3, 3, 4))
+    x = np.empty(9)
+    for c in range(4):
+        x[:] = 0.0
+        x[5 + c] = 1.0
+        for k in range(4, -1, -1):  # Q e_{5+c} = H_1 ... H_5 e_{5+c}
+            d = 0.0
+            for i in range(k, 9):
+                d += V[k, i] * x[i]
+            d *= tau[k]
+            for i in range(k, 9):
+                x[i] -= d * V[k, i]
+        for p in range(9):
+            N[p // 3, p % 3, c] = x[p]
+    return N
+
+
+@kernel
+def _constraints(E, I11, I21):
+    """(10, 20): det E = 0 and 2 E E^T E - tr(E E^T) E = 0 (row-major) over the cubic monomials."""
+    EEt = np.zeros((3, 3, 10))
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                _mul11(E[i, k], E[j, k], I11, EEt[i, j], 1.0)
+    tr = EEt[0, 0] + EEt[1, 1] + EEt[2, 2]
+    A = np.zeros((10, 20))
+    cross = np.zeros((3, 10))
+    for j in range(3):
+        j1, j2 = (j + 1) % 3, (j + 2) % 3
+        _mul11(E[1, j1], E[2, j2], I11, cross[j], 1.0)
+        _mul11(E[1, j2], E[2, j1], I11, cross[j], -1.0)
+        _mul21(cross[j], E[0, j], I21, A[0], 1.0)
+    for i in range(3):
+        for j in range(3):
+            row = A[1 + 3 * i + j]
+            for k in range(3):
+                _mul21(EEt[i, k], E[k, j], I21, row, 2.0)
+            _mul21(tr, E[i, j], I21, row, -1.0)
+    return A
+
+
+@kernel
+def _lu_solve(A, B):
+    """(A^-1 B, ok) by Gaussian elimination with partial pivoting (in place on copies); ok False
+    when a pivot is exactly zero (LAPACK getrf's singularity test)."""
+    A = A.copy()
+    X = B.copy()
+    n, m = A.shape[0], X.shape[1]
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > abs(A[p, k]):
+                p = i
+        if A[p, k] == 0.0:
+            return X, False
+        if p != k:
+            for c in range(n):
+                A[k, c], A[p, c] = A[p, c], A[k, c]
+            for c in range(m):
+                X[k, c], X[p, c] = X[p, c], X[k, c]
+        for i in range(k + 1, n):
+            r = A[i, k] / A[k, k]
+            if r != 0.0:
+                for c in range(k + 1, n):
+                    A[i, c] -= r * A[k, c]
+                for c in range(m):
+                    X[i, c] -= r * X[k, c]
+    for k in range(n - 1, -1, -1):
+        for c in range(m):
+            s = X[k, c]
+            for j in range(k + 1, n):
+                s -= A[k, j] * X[j, c]
+            X[k, c] = s / A[k, k]
+    return X, True
+
+
+@kernel
+def _eig_real(Mt):
+    """(wr, wi, vr, ok) of dgeev on the matrix whose transpose is the C-ordered Mt (so Mt is the
+    matrix in Fortran order); eigenvector p in row vr[p] (a complex pair: real part in vr[p],
+    imaginary part in vr[p + 1])."""
+    n = Mt.shape[0]
+    a = Mt.copy()
+    wr = np.empty(n)
+    wi = np.empty(n)
+    vl = np.empty((n, 1))
+    vr = np.empty((n, n))
+    r = _DGEEV(_KIND, _NO, _YES, n, a.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
+    return wr, wi, vr, r == 0
+
+
+@kernel
+def _sample_roots(f1, f2, I11, I21, unit, red, Es, valid):
+    """The real roots of one sample into Es (10, 3, 3) (unit Frobenius norm), valid (10,)."""
+    E = _null_space(f1, f2)
+    A = _constraints(E, I11, I21)
+    Cr, ok = _lu_solve(A[:, :10], A[:, 10:])  # eliminated cubic_i = -Cr_i . b
+    Mt = np.zeros((10, 10))  # action matrix, transposed
+    if ok:
+        for q in range(unit.shape[1]):
+            Mt[unit[1, q], unit[0, q]] = 1.0
+        for q in range(red.shape[1]):
+            for c in range(10):
+                Mt[c, red[0, q]] = -Cr[red[1, q], c]
+        for i in range(10):
+            for c in range(10):
+                if not np.isfinite(Mt[i, c]):
+                    ok = False
+    if not ok:
+        return
+    wr, wi, vr, done = _eig_real(Mt)
+    for p in range(10):
+        if not done or abs(wi[p]) > 1e-6 * max(1.0, abs(wr[p])):
+            continue
+        v = vr[p - 1] if wi[p] < 0 else vr[p]  # a conjugate pair's second member: the real part is vr[p - 1]
+        s = 0.0
+        for i in range(3):
+            for j in range(3):
+                e = 0.0
+                for c in range(3):
+                    e += E[i, j, c] * (v[6 + c] / v[9])
+                e += E[i, j, 3]
+                Es[p, i, j] = e
+                s += e * e
+        s = math.sqrt(s)
+        good = True
+        for i in range(3):
+            for j in range(3):
+                Es[p, i, j] /= s
+                good &= np.isfinite(Es[p, i, j])
+        if good:
+            valid[p] = True
+        else:
+            Es[p] = 0.0
+
+
+@kernel
+def five_point_batch(f1, f2, I11, I21, unit, red):
+    """(Es (B, 10, 3, 3), valid (B, 10)) for samples f1, f2 (B, 5, 3) (robust.five_point.five_point_batch);
+    I11, I21, unit, red the monomial index tables of this module."""
+    B = f1.shape[0]
+    Es = np.zeros((B, 10, 3, 3))
+    valid = np.zeros((B, 10), dtype=np.bool_)
+    for b in range(B):
+        _sample_roots(f1[b], f2[b], I11, I21, unit, red, Es[b], valid[b])
+    return Es, valid
+
+
+TABLES = (_I11, _I21, np.ascontiguousarray(ACT_UNIT), np.ascontiguousarray(ACT_RED))
