@@ -1,20 +1,15 @@
 """The batched 5-point solver of the RANSAC hypotheses (robust.five_point documents the method):
 per sample a Householder null space of the 5x9 epipolar system, the 10 cubic constraints,
-a 10x10 elimination and the real eigenvectors of the 10x10 action matrix (LAPACK dgeev)."""
+a 10x10 elimination, the eigenvalues of the 10x10 action matrix (balancing, Hessenberg
+reduction, Francis double-shift QR) and, for each real one, its eigenvector by inverse iteration."""
 from __future__ import annotations
 
 import itertools
 import math
 
 import numpy as np
-from numba import types
-from numba.np.linalg import _LAPACK, ensure_lapack
 
 from relpose_ros.compiled.jit import kernel
-
-ensure_lapack()
-_DGEEV = _LAPACK().numba_ez_rgeev(types.float64)  # numba's own binding of scipy's dgeev
-_KIND, _NO, _YES = ord("d"), ord("N"), ord("V")
 
 
 def monomial_tables():
@@ -176,18 +171,226 @@ def _lu_solve(A, B):
 
 
 @kernel
-def _eig_real(Mt):
-    """(wr, wi, vr, ok) of dgeev on the matrix whose transpose is the C-ordered Mt (so Mt is the
-    matrix in Fortran order); eigenvector p in row vr[p] (a complex pair: real part in vr[p],
-    imaginary part in vr[p + 1])."""
-    n = Mt.shape[0]
-    a = Mt.copy()
-    wr = np.empty(n)
-    wi = np.empty(n)
-    vl = np.empty((n, 1))
-    vr = np.empty((n, n))
-    r = _DGEEV(_KIND, _NO, _YES, n, a.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
-    return wr, wi, vr, r == 0
+def _balance(a):
+    """Diagonal similarity scaling by powers of 2 that equalizes row and column norms (Parlett and
+    Reinsch, as LAPACK gebal without permutations); eigenvalues unchanged."""
+    n = a.shape[0]
+    done = False
+    while not done:
+        done = True
+        for i in range(n):
+            c, r = 0.0, 0.0
+            for j in range(n):
+                if j != i:
+                    c += abs(a[j, i])
+                    r += abs(a[i, j])
+            if c == 0.0 or r == 0.0:
+                continue
+            g, f, s = r / 2.0, 1.0, c + r
+            while c < g:
+                f *= 2.0
+                c *= 4.0
+            g = r * 2.0
+            while c > g:
+                f /= 2.0
+                c /= 4.0
+            if (c + r) / f < 0.95 * s:
+                done = False
+                for j in range(n):
+                    a[i, j] /= f
+                for j in range(n):
+                    a[j, i] *= f
+
+
+@kernel
+def _hessenberg(a):
+    """Reduce a to upper Hessenberg form in place by stabilized elementary similarities
+    (Gaussian elimination with pivoting, EISPACK elmhes); entries below the subdiagonal zeroed."""
+    n = a.shape[0]
+    for m in range(1, n - 1):
+        x, piv = 0.0, m
+        for j in range(m, n):
+            if abs(a[j, m - 1]) > abs(x):
+                x, piv = a[j, m - 1], j
+        if piv != m:
+            for j in range(m - 1, n):
+                a[piv, j], a[m, j] = a[m, j], a[piv, j]
+            for j in range(n):
+                a[j, piv], a[j, m] = a[j, m], a[j, piv]
+        if x != 0.0:
+            for i in range(m + 1, n):
+                y = a[i, m - 1]
+                if y != 0.0:
+                    y /= x
+                    a[i, m - 1] = 0.0
+                    for j in range(m, n):
+                        a[i, j] -= y * a[m, j]
+                    for j in range(n):
+                        a[j, m] += y * a[j, i]
+
+
+@kernel
+def _hqr(a, wr, wi):
+    """Eigenvalues (wr + i wi) of the upper Hessenberg a (destroyed) by the Francis double-shift
+    QR iteration with exceptional shifts (EISPACK hqr); False if an eigenvalue takes > 30 sweeps."""
+    n = a.shape[0]
+    anorm = 0.0
+    for i in range(n):
+        for j in range(max(i - 1, 0), n):
+            anorm += abs(a[i, j])
+    nn, t = n - 1, 0.0
+    x = y = z = p = q = r = s = w = 0.0
+    while nn >= 0:
+        its = 0
+        while True:
+            l = nn
+            while l >= 1:
+                s = abs(a[l - 1, l - 1]) + abs(a[l, l])
+                if s == 0.0:
+                    s = anorm
+                if abs(a[l, l - 1]) + s == s:
+                    a[l, l - 1] = 0.0
+                    break
+                l -= 1
+            x = a[nn, nn]
+            if l == nn:  # one real root
+                wr[nn], wi[nn] = x + t, 0.0
+                nn -= 1
+                break
+            y = a[nn - 1, nn - 1]
+            w = a[nn, nn - 1] * a[nn - 1, nn]
+            if l == nn - 1:  # a 2x2 block: two real roots or a conjugate pair
+                p = 0.5 * (y - x)
+                q = p * p + w
+                z = math.sqrt(abs(q))
+                x += t
+                if q >= 0.0:
+                    z = p + math.copysign(z, p)
+                    wr[nn - 1] = wr[nn] = x + z
+                    if z != 0.0:
+                        wr[nn] = x - w / z
+                    wi[nn - 1] = wi[nn] = 0.0
+                else:
+                    wr[nn - 1] = wr[nn] = x + p
+                    wi[nn - 1], wi[nn] = z, -z
+                nn -= 2
+                break
+            if its == 30:
+                return False
+            if its == 10 or its == 20:  # exceptional shift
+                t += x
+                for i in range(nn + 1):
+                    a[i, i] -= x
+                s = abs(a[nn, nn - 1]) + abs(a[nn - 1, nn - 2])
+                x = y = 0.75 * s
+                w = -0.4375 * s * s
+            its += 1
+            m = nn - 2
+            while m >= l:  # two consecutive small subdiagonal elements
+                z = a[m, m]
+                r = x - z
+                s = y - z
+                p = (r * s - w) / a[m + 1, m] + a[m, m + 1]
+                q = a[m + 1, m + 1] - z - r - s
+                r = a[m + 2, m + 1]
+                s = abs(p) + abs(q) + abs(r)
+                p /= s
+                q /= s
+                r /= s
+                if m == l:
+                    break
+                u = abs(a[m, m - 1]) * (abs(q) + abs(r))
+                v = abs(p) * (abs(a[m - 1, m - 1]) + abs(z) + abs(a[m + 1, m + 1]))
+                if u + v == v:
+                    break
+                m -= 1
+            for i in range(m + 2, nn + 1):
+                a[i, i - 2] = 0.0
+                if i != m + 2:
+                    a[i, i - 3] = 0.0
+            for k in range(m, nn):  # double QR step on rows l..nn, columns m..nn
+                if k != m:
+                    p = a[k, k - 1]
+                    q = a[k + 1, k - 1]
+                    r = a[k + 2, k - 1] if k != nn - 1 else 0.0
+                    x = abs(p) + abs(q) + abs(r)
+                    if x != 0.0:
+                        p /= x
+                        q /= x
+                        r /= x
+                s = math.copysign(math.sqrt(p * p + q * q + r * r), p)
+                if s == 0.0:
+                    continue
+                if k == m:
+                    if l != m:
+                        a[k, k - 1] = -a[k, k - 1]
+                else:
+                    a[k, k - 1] = -s * x
+                p += s
+                x = p / s
+                y = q / s
+                z = r / s
+                q /= p
+                r /= p
+                for j in range(k, nn + 1):
+                    p = a[k, j] + q * a[k + 1, j]
+                    if k != nn - 1:
+                        p += r * a[k + 2, j]
+                        a[k + 2, j] -= p * z
+                    a[k + 1, j] -= p * y
+                    a[k, j] -= p * x
+                for i in range(l, min(nn, k + 3) + 1):
+                    p = x * a[i, k] + y * a[i, k + 1]
+                    if k != nn - 1:
+                        p += z * a[i, k + 2]
+                        a[i, k + 2] -= p * r
+                    a[i, k + 1] -= p * q
+                    a[i, k] -= p
+            if l >= nn - 1:
+                break
+    return True
+
+
+@kernel
+def _eigenvector(M, lam):
+    """Eigenvector of M for the real eigenvalue lam by two steps of inverse iteration (LU of
+    M - lam I with partial pivoting, a zero pivot replaced by eps |M|)."""
+    n = M.shape[0]
+    A = M.copy()
+    nrm = 0.0
+    for i in range(n):
+        A[i, i] -= lam
+        for j in range(n):
+            nrm = max(nrm, abs(M[i, j]))
+    tiny = 2.220446049250313e-16 * max(nrm, 1e-300)
+    perm = np.arange(n)
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > abs(A[p, k]):
+                p = i
+        if p != k:
+            for c in range(n):
+                A[k, c], A[p, c] = A[p, c], A[k, c]
+            perm[k], perm[p] = perm[p], perm[k]
+        if abs(A[k, k]) < tiny:
+            A[k, k] = tiny
+        for i in range(k + 1, n):
+            A[i, k] /= A[k, k]
+            for c in range(k + 1, n):
+                A[i, c] -= A[i, k] * A[k, c]
+    v = np.ones(n)
+    for _ in range(2):
+        b = v[perm]
+        for i in range(n):
+            for j in range(i):
+                b[i] -= A[i, j] * b[j]
+        for i in range(n - 1, -1, -1):
+            for j in range(i + 1, n):
+                b[i] -= A[i, j] * b[j]
+            b[i] /= A[i, i]
+        v = b / math.sqrt(b @ b)
+    return v
 
 
 @kernel
@@ -196,24 +399,29 @@ def _sample_roots(f1, f2, I11, I21, unit, red, Es, valid):
     E = _null_space(f1, f2)
     A = _constraints(E, I11, I21)
     Cr, ok = _lu_solve(A[:, :10], A[:, 10:])  # eliminated cubic_i = -Cr_i . b
-    Mt = np.zeros((10, 10))  # action matrix, transposed
+    M = np.zeros((10, 10))  # action matrix of multiplication by x
     if ok:
         for q in range(unit.shape[1]):
-            Mt[unit[1, q], unit[0, q]] = 1.0
+            M[unit[0, q], unit[1, q]] = 1.0
         for q in range(red.shape[1]):
             for c in range(10):
-                Mt[c, red[0, q]] = -Cr[red[1, q], c]
+                M[red[0, q], c] = -Cr[red[1, q], c]
         for i in range(10):
             for c in range(10):
-                if not np.isfinite(Mt[i, c]):
+                if not np.isfinite(M[i, c]):
                     ok = False
     if not ok:
         return
-    wr, wi, vr, done = _eig_real(Mt)
+    H = M.copy()
+    _balance(H)
+    _hessenberg(H)
+    wr, wi = np.zeros(10), np.zeros(10)
+    if not _hqr(H, wr, wi):
+        return
     for p in range(10):
-        if not done or abs(wi[p]) > 1e-6 * max(1.0, abs(wr[p])):
+        if abs(wi[p]) > 1e-6 * max(1.0, abs(wr[p])):
             continue
-        v = vr[p - 1] if wi[p] < 0 else vr[p]  # a conjugate pair's second member: the real part is vr[p - 1]
+        v = _eigenvector(M, wr[p])
         s = 0.0
         for i in range(3):
             for j in range(3):
