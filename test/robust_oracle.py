@@ -79,8 +79,8 @@ def sampson_angular_sq_batch(f1T, f2T, Es):
     return r2 / np.maximum(den, 1e-300)
 
 
-def msac_scores(f1, f2, Es, th2):
-    return np.minimum(sampson_angular_sq_batch(f1.T, f2.T, Es), th2).sum(axis=1)
+def msac_scores(f1, f2, Es, th):
+    return np.minimum(sampson_angular_sq_batch(f1.T, f2.T, Es), th * th).sum(axis=1)
 
 
 # ------------------------------------------------------------------ local.sampson

@@ -1,15 +1,14 @@
-"""The batched pieces of the LO-MSAC loop (relpose_ros.robust.ransac): numpy 5-point solver, batched
-scoring, sampling and 2-point Kabsch agree with their per-sample references. Seeded; no timing."""
+"""The batched pieces of the LO-MSAC loop (relpose_ros.robust.ransac): the compiled 5-point solver,
+MSAC scoring, sampling and 2-point Kabsch agree with their per-sample references. Seeded; no timing."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from relpose_ros.core import solve_relative_pose
-from relpose_ros.geometry.residuals import sampson_angular_sq_batch
 from relpose_ros.geometry.so3 import kabsch, project_so3_batch, rotation_angle_deg
 from relpose_ros.robust.five_point import five_point, five_point_batch
-from relpose_ros.robust.consensus import PREVIEW, draw_samples
+from relpose_ros.robust.consensus import PREVIEW, draw_samples, msac_scores
 from relpose_ros.robust.options import RobustOptions
 from relpose_ros.data.synthetic import make_instance
 from oracles import sampson_many
@@ -78,11 +77,12 @@ def test_draw_samples_rows_are_distinct_indices(n):
         assert len(np.unique(idx)) > 0.9 * n
 
 
-def test_sampson_sq_unit_matches_sampson_many():
+def test_msac_scores_match_sampson_many():
     inst = make_instance(8, 60, outlier_ratio=0.3)
     Es = np.random.default_rng(0).normal(size=(7, 3, 3))
-    e2 = sampson_angular_sq_batch(inst.f1.T, inst.f2.T, Es)
-    assert np.allclose(e2, sampson_many(inst.f1, inst.f2, Es) ** 2, rtol=1e-8, atol=1e-14)
+    for th in (1e-3, 0.05, 10.0):  # mostly truncated / mixed / nothing truncated
+        ref = np.minimum(sampson_many(inst.f1, inst.f2, Es) ** 2, th * th).sum(axis=1)
+        assert np.allclose(msac_scores(inst.f1, inst.f2, Es, th), ref, rtol=1e-8, atol=1e-14)
 
 
 def test_kabsch_batch_matches_kabsch():
