@@ -243,23 +243,23 @@ def _hqr(a, wr, wi):
     while nn >= 0:
         its = 0
         while True:
-            l = nn
-            while l >= 1:
-                s = abs(a[l - 1, l - 1]) + abs(a[l, l])
+            lo = nn
+            while lo >= 1:
+                s = abs(a[lo - 1, lo - 1]) + abs(a[lo, lo])
                 if s == 0.0:
                     s = anorm
-                if abs(a[l, l - 1]) + s == s:
-                    a[l, l - 1] = 0.0
+                if abs(a[lo, lo - 1]) + s == s:
+                    a[lo, lo - 1] = 0.0
                     break
-                l -= 1
+                lo -= 1
             x = a[nn, nn]
-            if l == nn:  # one real root
+            if lo == nn:  # one real root
                 wr[nn], wi[nn] = x + t, 0.0
                 nn -= 1
                 break
             y = a[nn - 1, nn - 1]
             w = a[nn, nn - 1] * a[nn - 1, nn]
-            if l == nn - 1:  # a 2x2 block: two real roots or a conjugate pair
+            if lo == nn - 1:  # a 2x2 block: two real roots or a conjugate pair
                 p = 0.5 * (y - x)
                 q = p * p + w
                 z = math.sqrt(abs(q))
@@ -286,7 +286,7 @@ def _hqr(a, wr, wi):
                 w = -0.4375 * s * s
             its += 1
             m = nn - 2
-            while m >= l:  # two consecutive small subdiagonal elements
+            while m >= lo:  # two consecutive small subdiagonal elements
                 z = a[m, m]
                 r = x - z
                 s = y - z
@@ -297,7 +297,7 @@ def _hqr(a, wr, wi):
                 p /= s
                 q /= s
                 r /= s
-                if m == l:
+                if m == lo:
                     break
                 u = abs(a[m, m - 1]) * (abs(q) + abs(r))
                 v = abs(p) * (abs(a[m - 1, m - 1]) + abs(z) + abs(a[m + 1, m + 1]))
@@ -308,7 +308,7 @@ def _hqr(a, wr, wi):
                 a[i, i - 2] = 0.0
                 if i != m + 2:
                     a[i, i - 3] = 0.0
-            for k in range(m, nn):  # double QR step on rows l..nn, columns m..nn
+            for k in range(m, nn):  # double QR step on rows lo..nn, columns m..nn
                 if k != m:
                     p = a[k, k - 1]
                     q = a[k + 1, k - 1]
@@ -322,7 +322,7 @@ def _hqr(a, wr, wi):
                 if s == 0.0:
                     continue
                 if k == m:
-                    if l != m:
+                    if lo != m:
                         a[k, k - 1] = -a[k, k - 1]
                 else:
                     a[k, k - 1] = -s * x
@@ -339,14 +339,14 @@ def _hqr(a, wr, wi):
                         a[k + 2, j] -= p * z
                     a[k + 1, j] -= p * y
                     a[k, j] -= p * x
-                for i in range(l, min(nn, k + 3) + 1):
+                for i in range(lo, min(nn, k + 3) + 1):
                     p = x * a[i, k] + y * a[i, k + 1]
                     if k != nn - 1:
                         p += z * a[i, k + 2]
                         a[i, k + 2] -= p * r
                     a[i, k + 1] -= p * q
                     a[i, k] -= p
-            if l >= nn - 1:
+            if lo >= nn - 1:
                 break
     return True
 

@@ -8,13 +8,13 @@ Residual: the angular Sampson error e_i (rad) of geometry.residuals.sampson_angu
 both bearings to the epipolar constraint; e ~ N(0, sigma^2) for tangent-plane noise sigma per axis).
 Default threshold 2.5e-3 rad (~2 px at f = 800 px, ~4 sigma at sigma = 0.5 px).
 
-ransac: 5-point hypotheses from five_point.five_point_batch (Stewenius' action-matrix form of Nister's solver,
-compiled, on the bearings themselves, batched: the first min_iterations samples in one call, then
+ransac: 5-point hypotheses from five_point.five_point_batch (Stewenius' action-matrix form of Nister's
+solver, compiled, on the bearings themselves, batched: the first min_iterations samples in one call, then
 up to BATCH per call; five_point, OpenCV's solver on one sample, is kept as a reference), MSAC
 scoring sum min(e^2, th^2) of all roots of a batch at once (consensus.msac_scores, compiled; the
-best of each sample's roots picked on a random 50-pair preview when N > 200), local optimization (linear non-minimal refit on the
-consensus set, iterated) on a batch's best when it beats the best so far, adaptive stopping
-k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG. A rotation-only model (2-point Kabsch,
+best of each sample's roots picked on a random 50-pair preview when N > 200), local optimization
+(linear non-minimal refit on the consensus set, iterated) on a batch's best when it beats the best
+so far, adaptive stopping k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG. A rotation-only model (2-point Kabsch,
 batched likewise, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
 competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
 E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
