@@ -1,0 +1,127 @@
+"""Robust path, compiled: this checkout against a base commit and PoseLib, side by side in one run.
+
+    .venv/bin/python experiments/robust_compiled.py --base 2e9d33f [--instances 20] [--rounds 4] \
+        [--bags BAG ...] [--bag-focal-px 517]
+
+Synthetic: `--instances` seeded scenes of 500 matches with 30% outliers (sigma 1 px at f = 800 px,
+FOV 60 deg, baseline 0.5 m, depths 1-4 m). Real: every pair of the bags (relpose_record_tum), focal
+`--bag-focal-px`. Each estimator solves all pairs in its own child process, alternating in rounds
+so machine load hits all alike: ours = solve_relative_pose(f1, f2, robust="ransac", focal_px=f,
+threshold_px=1) (certified solve on the consensus, Sampson refinement; the published pose) with
+PYTHONPATH at the base tree or this checkout, PoseLib = poselib.estimate_relative_pose at 1 px
+(relpose_ros.bench.methods.make_poselib). Prints per estimator the median time per solve and the
+median rotation / translation-direction error against ground truth (a missing pose counts 180 deg).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from trees import base_and_this, run_in_tree
+
+CHILD = r'''
+import inspect, json, sys, time
+import numpy as np
+import relpose_ros
+from relpose_ros import single_threaded_blas
+single_threaded_blas()
+data = np.load(sys.argv[1])
+mode, focal = sys.argv[2], json.loads(sys.argv[3])
+if mode == "poselib":
+    from relpose_ros.bench.methods import make_poselib
+    run = make_poselib().run
+    def solve(f1, f2, f):
+        out = run(f1, f2, context={"focal_px": f, "threshold_px": 1.0})
+        return out.R, out.t
+else:
+    from relpose_ros.core import solve_relative_pose
+    def solve(f1, f2, f):
+        res = solve_relative_pose(f1, f2, robust="ransac", focal_px=f, threshold_px=1.0)
+        return res.R, res.t
+solve(data["f1_0"], data["f2_0"], focal[0])  # warm-up (imports, cached kernels)
+ts, poses = [], []
+for k in range(int(data["count"])):
+    f1, f2 = data[f"f1_{k}"], data[f"f2_{k}"]
+    t0 = time.perf_counter(); R, t = solve(f1, f2, focal[k]); ts.append(time.perf_counter() - t0)
+    poses.append(None if R is None else [np.asarray(R).tolist(), np.asarray(t).tolist()])
+print(json.dumps({"file": relpose_ros.__file__, "times": ts, "poses": poses}))
+'''
+
+
+def synthetic_pairs(n: int):
+    from relpose_ros.data.synthetic import make_instance
+
+    insts = [make_instance(s, num_points=500, sigma_px=1.0, fov_deg=60.0, translation=0.5, min_depth=1.0,
+                           max_depth=4.0, outlier_ratio=0.3) for s in range(n)]
+    return [(i.f1, i.f2, i.R, i.t, 800.0) for i in insts]
+
+
+def bag_pairs(bags, focal: float):
+    from relpose_ros.data.bags import read_matches_bag
+
+    return [(f.f1, f.f2, f.R, f.t, focal) for bag in bags for f in read_matches_bag(bag) if f.R is not None]
+
+
+def errors(poses, pairs):
+    from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
+
+    rot, tdir = [], []
+    for pose, (_, _, R, t, _) in zip(poses, pairs):
+        if pose is None:
+            rot.append(180.0)
+            tdir.append(180.0)
+            continue
+        rot.append(rotation_angle_deg(np.asarray(pose[0]), R))
+        tdir.append(direction_angle_deg(np.asarray(pose[1]), t))
+    return float(np.median(rot)), float(np.median(tdir)), sum(p is None for p in poses)
+
+
+def measure(label: str, pairs, trees: dict, rounds: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        npz = os.path.join(tmp, "pairs.npz")
+        arrays = {f"f{v}_{k}": p[v - 1] for k, p in enumerate(pairs) for v in (1, 2)}
+        np.savez(npz, count=len(pairs), **arrays)
+        focal = json.dumps([p[4] for p in pairs])
+        runs = list(trees.items()) + [("poselib", trees["this checkout"])]
+        times, poses = {k: [] for k, _ in runs}, {}
+        for r in range(rounds):
+            for k, tree in (runs if r % 2 == 0 else runs[::-1]):
+                out = run_in_tree(tree, CHILD, npz, "poselib" if k == "poselib" else "ours", focal)
+                times[k] += out["times"]
+                poses[k] = out["poses"]
+            print(f"{label}: round {r + 1}/{rounds}", file=sys.stderr)
+    print(f"\n{label}: {len(pairs)} pairs, {rounds} rounds")
+    print("| estimator | median time [ms] | rotation error median [deg] | t-direction error median [deg] | no pose |")
+    print("|---|---|---|---|---|")
+    for k in times:
+        rot, tdir, missing = errors(poses[k], pairs)
+        print(f"| {k} | {1e3 * np.median(times[k]):.1f} | {rot:.3f} | {tdir:.2f} | {missing} |")
+    base = next(k for k in times if k.startswith("base"))
+    this, pl = np.median(times["this checkout"]), np.median(times["poselib"])
+    print(f"time ratio this/base {this / np.median(times[base]):.3f}, this/poselib {this / pl:.3f}")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--base", required=True, help="commit to compare against")
+    p.add_argument("--instances", type=int, default=20, help="synthetic scenes (0: none)")
+    p.add_argument("--rounds", type=int, default=4, help="rounds, alternating the estimators")
+    p.add_argument("--bags", nargs="*", default=[], help="bags recorded by relpose_record_tum")
+    p.add_argument("--bag-focal-px", type=float, default=517.0, help="focal length of the bags' camera")
+    args = p.parse_args(argv)
+    with base_and_this(args.base) as trees:
+        if args.instances:
+            measure("synthetic, 500 matches, 30% outliers", synthetic_pairs(args.instances), trees, args.rounds)
+        if args.bags:
+            measure(f"real pairs of {' '.join(args.bags)}", bag_pairs(args.bags, args.bag_focal_px), trees,
+                    args.rounds)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
