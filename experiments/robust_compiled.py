@@ -10,7 +10,8 @@ so machine load hits all alike: ours = solve_relative_pose(f1, f2, robust="ransa
 threshold_px=1) (certified solve on the consensus, Sampson refinement; the published pose) with
 PYTHONPATH at the base tree or this checkout, PoseLib = poselib.estimate_relative_pose at 1 px
 (relpose_ros.bench.methods.make_poselib). Prints per estimator the median time per solve and the
-median rotation / translation-direction error against ground truth (a missing pose counts 180 deg).
+median rotation / translation-direction error against ground truth (a missing pose counts 180 deg)
+and the minimal samples drawn (ours: res.info["ransac_iterations"]; PoseLib: info["iterations"]).
 """
 from __future__ import annotations
 
@@ -33,23 +34,27 @@ single_threaded_blas()
 data = np.load(sys.argv[1])
 mode, focal = sys.argv[2], json.loads(sys.argv[3])
 if mode == "poselib":
-    from relpose_ros.bench.methods import make_poselib
-    run = make_poselib().run
-    def solve(f1, f2, f):
-        out = run(f1, f2, context={"focal_px": f, "threshold_px": 1.0})
-        return out.R, out.t
+    import poselib
+    from relpose_ros.bench.methods import opencv_to_ours
+    cam = {"model": "PINHOLE", "width": 2, "height": 2, "params": [1.0, 1.0, 0.0, 0.0]}
+    def solve(f1, f2, f):  # every bearing of these pairs is in front of both cameras
+        p1, p2 = f1[:, :2] / f1[:, 2:], f2[:, :2] / f2[:, 2:]
+        pose, info = poselib.estimate_relative_pose(p1, p2, cam, cam, {"max_epipolar_error": 1.0 / f}, {})
+        R, t = opencv_to_ours(np.asarray(pose.R), np.asarray(pose.t))
+        return (R, t, info["iterations"]) if info["num_inliers"] >= 5 else (None, None, info["iterations"])
 else:
     from relpose_ros.core import solve_relative_pose
     def solve(f1, f2, f):
         res = solve_relative_pose(f1, f2, robust="ransac", focal_px=f, threshold_px=1.0)
-        return res.R, res.t
+        return res.R, res.t, res.info.get("ransac_iterations", 0)
 solve(data["f1_0"], data["f2_0"], focal[0])  # warm-up (imports, cached kernels)
-ts, poses = [], []
+ts, poses, samples = [], [], []
 for k in range(int(data["count"])):
     f1, f2 = data[f"f1_{k}"], data[f"f2_{k}"]
-    t0 = time.perf_counter(); R, t = solve(f1, f2, focal[k]); ts.append(time.perf_counter() - t0)
+    t0 = time.perf_counter(); R, t, n = solve(f1, f2, focal[k]); ts.append(time.perf_counter() - t0)
     poses.append(None if R is None else [np.asarray(R).tolist(), np.asarray(t).tolist()])
-print(json.dumps({"file": relpose_ros.__file__, "times": ts, "poses": poses}))
+    samples.append(int(n))
+print(json.dumps({"file": relpose_ros.__file__, "times": ts, "poses": poses, "samples": samples}))
 '''
 
 
@@ -88,19 +93,22 @@ def measure(label: str, pairs, trees: dict, rounds: int) -> None:
         np.savez(npz, count=len(pairs), **arrays)
         focal = json.dumps([p[4] for p in pairs])
         runs = list(trees.items()) + [("poselib", trees["this checkout"])]
-        times, poses = {k: [] for k, _ in runs}, {}
+        times, poses, samples = {k: [] for k, _ in runs}, {}, {}
         for r in range(rounds):
             for k, tree in (runs if r % 2 == 0 else runs[::-1]):
                 out = run_in_tree(tree, CHILD, npz, "poselib" if k == "poselib" else "ours", focal)
                 times[k] += out["times"]
-                poses[k] = out["poses"]
+                poses[k], samples[k] = out["poses"], out["samples"]
             print(f"{label}: round {r + 1}/{rounds}", file=sys.stderr)
     print(f"\n{label}: {len(pairs)} pairs, {rounds} rounds")
-    print("| estimator | median time [ms] | rotation error median [deg] | t-direction error median [deg] | no pose |")
-    print("|---|---|---|---|---|")
+    print("| estimator | median time [ms] | rotation error median [deg] | t-direction error median [deg] | "
+          "no pose | minimal samples median (range) |")
+    print("|---|---|---|---|---|---|")
     for k in times:
         rot, tdir, missing = errors(poses[k], pairs)
-        print(f"| {k} | {1e3 * np.median(times[k]):.1f} | {rot:.3f} | {tdir:.2f} | {missing} |")
+        n = samples[k]
+        print(f"| {k} | {1e3 * np.median(times[k]):.1f} | {rot:.3f} | {tdir:.2f} | {missing} | "
+              f"{int(np.median(n))} ({min(n)}-{max(n)}) |")
     base = next(k for k in times if k.startswith("base"))
     this, pl = np.median(times["this checkout"]), np.median(times["poselib"])
     print(f"time ratio this/base {this / np.median(times[base]):.3f}, this/poselib {this / pl:.3f}")
