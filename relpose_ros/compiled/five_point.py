@@ -352,18 +352,19 @@ def _hqr(a, wr, wi):
 
 
 @kernel
-def _eigenvector(M, lam):
-    """Eigenvector of M for the real eigenvalue lam by two steps of inverse iteration (LU of
-    M - lam I with partial pivoting, a zero pivot replaced by eps |M|)."""
+def _eigenvector(M, lam, A, perm, v, b):
+    """Eigenvector v of M for the real eigenvalue lam by two steps of inverse iteration (LU of
+    M - lam I with partial pivoting, a zero pivot replaced by eps |M|); A, perm, b: workspaces."""
     n = M.shape[0]
-    A = M.copy()
     nrm = 0.0
     for i in range(n):
-        A[i, i] -= lam
+        perm[i] = i
+        v[i] = 1.0
         for j in range(n):
+            A[i, j] = M[i, j]
             nrm = max(nrm, abs(M[i, j]))
+        A[i, i] -= lam
     tiny = 2.220446049250313e-16 * max(nrm, 1e-300)
-    perm = np.arange(n)
     for k in range(n):
         p = k
         for i in range(k + 1, n):
@@ -375,22 +376,29 @@ def _eigenvector(M, lam):
             perm[k], perm[p] = perm[p], perm[k]
         if abs(A[k, k]) < tiny:
             A[k, k] = tiny
+        d = A[k, k]
         for i in range(k + 1, n):
-            A[i, k] /= A[k, k]
+            f = A[i, k] / d
+            A[i, k] = f
             for c in range(k + 1, n):
-                A[i, c] -= A[i, k] * A[k, c]
-    v = np.ones(n)
+                A[i, c] -= f * A[k, c]
     for _ in range(2):
-        b = v[perm]
         for i in range(n):
+            x = v[perm[i]]
             for j in range(i):
-                b[i] -= A[i, j] * b[j]
+                x -= A[i, j] * b[j]
+            b[i] = x
         for i in range(n - 1, -1, -1):
+            x = b[i]
             for j in range(i + 1, n):
-                b[i] -= A[i, j] * b[j]
-            b[i] /= A[i, i]
-        v = b / math.sqrt(b @ b)
-    return v
+                x -= A[i, j] * b[j]
+            b[i] = x / A[i, i]
+        s = 0.0
+        for i in range(n):
+            s += b[i] * b[i]
+        s = 1.0 / math.sqrt(s)
+        for i in range(n):
+            v[i] = b[i] * s
 
 
 @kernel
@@ -418,10 +426,11 @@ def _sample_roots(f1, f2, I11, I21, unit, red, Es, valid):
     wr, wi = np.zeros(10), np.zeros(10)
     if not _hqr(H, wr, wi):
         return
+    perm, v, w = np.empty(10, dtype=np.int64), np.empty(10), np.empty(10)
     for p in range(10):
         if abs(wi[p]) > 1e-6 * max(1.0, abs(wr[p])):
             continue
-        v = _eigenvector(M, wr[p])
+        _eigenvector(M, wr[p], H, perm, v, w)
         s = 0.0
         for i in range(3):
             for j in range(3):

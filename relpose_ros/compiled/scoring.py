@@ -14,22 +14,24 @@ def msac_scores(f1, f2, Es, th2):
     e^2 = r^2 / (|E f2|^2 + |E^T f1|^2 - 2 r^2), r = f1^T E f2 (geometry.residuals.sampson_angular
     with |P1 E f2|^2 = |E f2|^2 - r^2 for a unit f1, likewise for f2)."""
     k, n = Es.shape[0], f1.shape[0]
-    out = np.zeros(k)
+    E9 = np.empty((9, k))  # hypotheses in the inner loop: independent sums, SIMD over hypotheses
     for h in range(k):
-        E = Es[h]
-        s = 0.0
-        for i in range(n):
-            a0, a1, a2 = f1[i, 0], f1[i, 1], f1[i, 2]
-            b0, b1, b2 = f2[i, 0], f2[i, 1], f2[i, 2]
-            g0 = E[0, 0] * b0 + E[0, 1] * b1 + E[0, 2] * b2
-            g1 = E[1, 0] * b0 + E[1, 1] * b1 + E[1, 2] * b2
-            g2 = E[2, 0] * b0 + E[2, 1] * b1 + E[2, 2] * b2
-            h0 = E[0, 0] * a0 + E[1, 0] * a1 + E[2, 0] * a2
-            h1 = E[0, 1] * a0 + E[1, 1] * a1 + E[2, 1] * a2
-            h2 = E[0, 2] * a0 + E[1, 2] * a1 + E[2, 2] * a2
+        for a in range(3):
+            for b in range(3):
+                E9[3 * a + b, h] = Es[h, a, b]
+    out = np.zeros(k)
+    for i in range(n):
+        a0, a1, a2 = f1[i, 0], f1[i, 1], f1[i, 2]
+        b0, b1, b2 = f2[i, 0], f2[i, 1], f2[i, 2]
+        for h in range(k):
+            g0 = E9[0, h] * b0 + E9[1, h] * b1 + E9[2, h] * b2
+            g1 = E9[3, h] * b0 + E9[4, h] * b1 + E9[5, h] * b2
+            g2 = E9[6, h] * b0 + E9[7, h] * b1 + E9[8, h] * b2
+            h0 = E9[0, h] * a0 + E9[3, h] * a1 + E9[6, h] * a2
+            h1 = E9[1, h] * a0 + E9[4, h] * a1 + E9[7, h] * a2
+            h2 = E9[2, h] * a0 + E9[5, h] * a1 + E9[8, h] * a2
             r = a0 * g0 + a1 * g1 + a2 * g2
             r2 = r * r
             den = g0 * g0 + g1 * g1 + g2 * g2 + h0 * h0 + h1 * h1 + h2 * h2 - 2.0 * r2
-            s += min(r2 / max(den, 1e-300), th2)
-        out[h] = s
+            out[h] += min(r2 / max(den, 1e-300), th2)
     return out

@@ -78,8 +78,8 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
             continue
         if n > 4 * PREVIEW:  # preemptive: rank each sample's roots on one random preview
             pv = rng.choice(n, PREVIEW, replace=False)
-            sp = msac_scores(problem.f1[pv], problem.f2[pv], Es.reshape(-1, 3, 3), th)
-            sp = np.where(valid, sp.reshape(b, 10), np.inf)
+            sp = np.full((b, 10), np.inf)
+            sp[valid] = msac_scores(problem.f1[pv], problem.f2[pv], Es[valid], th)
             keep = np.isfinite(sp.min(axis=1))
             H = Es[np.arange(b), np.argmin(sp, axis=1)][keep]
         else:
