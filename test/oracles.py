@@ -1,7 +1,7 @@
 """Independent reference computations the tests compare the package against."""
 import numpy as np
 
-from relpose_ros.geometry.residuals import sampson_angular
+from robust_oracle import sampson_angular
 
 
 def seed_form_cost(C, R, t) -> float:

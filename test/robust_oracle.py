@@ -69,7 +69,17 @@ def five_point_batch(f1, f2):
     return Es, valid
 
 
-# ------------------------------------------------------------------ MSAC scores of many hypotheses
+# ------------------------------------------------------------------ angular Sampson errors, MSAC scores
+def sampson_angular(f1, f2, E):
+    Ef2 = f2 @ E.T
+    Etf1 = f1 @ E
+    r = np.einsum("ij,ij->i", f1, Ef2)
+    g1 = Ef2 - r[:, None] * f1
+    g2 = Etf1 - r[:, None] * f2
+    den = np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)
+    return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
+
+
 def sampson_angular_sq_batch(f1T, f2T, Es):
     Ef2 = Es @ f2T
     Etf1 = Es.transpose(0, 2, 1) @ f1T

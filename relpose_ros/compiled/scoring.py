@@ -1,6 +1,6 @@
-"""MSAC scores of many essential-matrix hypotheses in one pass over the pairs (robust.consensus
-documents the score): the angular Sampson error of each pair is formed and truncated on the fly,
-so no (hypotheses x pairs) array exists."""
+"""Angular Sampson errors (geometry.residuals.sampson_angular) and the MSAC scores of many
+essential-matrix hypotheses in one pass over the pairs (robust.consensus documents the score): the
+error of each pair is formed and truncated on the fly, so no (hypotheses x pairs) array exists."""
 from __future__ import annotations
 
 import numpy as np
@@ -34,4 +34,27 @@ def msac_scores(f1, f2, Es, th2):
             r2 = r * r
             den = g0 * g0 + g1 * g1 + g2 * g2 + h0 * h0 + h1 * h1 + h2 * h2 - 2.0 * r2
             out[h] += min(r2 / max(den, 1e-300), th2)
+    return out
+
+
+@kernel
+def sampson_angular(f1, f2, E):
+    """(N,) angular Sampson errors |r| / sqrt(|E f2 - r f1|^2 + |E^T f1 - r f2|^2), r = f1^T E f2
+    (geometry.residuals.sampson_angular)."""
+    n = f1.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        a0, a1, a2 = f1[i, 0], f1[i, 1], f1[i, 2]
+        b0, b1, b2 = f2[i, 0], f2[i, 1], f2[i, 2]
+        g0 = E[0, 0] * b0 + E[0, 1] * b1 + E[0, 2] * b2
+        g1 = E[1, 0] * b0 + E[1, 1] * b1 + E[1, 2] * b2
+        g2 = E[2, 0] * b0 + E[2, 1] * b1 + E[2, 2] * b2
+        h0 = E[0, 0] * a0 + E[1, 0] * a1 + E[2, 0] * a2
+        h1 = E[0, 1] * a0 + E[1, 1] * a1 + E[2, 1] * a2
+        h2 = E[0, 2] * a0 + E[1, 2] * a1 + E[2, 2] * a2
+        r = a0 * g0 + a1 * g1 + a2 * g2
+        g0, g1, g2 = g0 - r * a0, g1 - r * a1, g2 - r * a2
+        h0, h1, h2 = h0 - r * b0, h1 - r * b1, h2 - r * b2
+        den = (g0 * g0 + g1 * g1 + g2 * g2) + (h0 * h0 + h1 * h1 + h2 * h2)
+        out[i] = abs(r) / np.sqrt(max(den, 1e-300))
     return out

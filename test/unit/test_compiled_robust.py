@@ -1,7 +1,7 @@
 """The robust path's compiled kernels (relpose_ros/compiled/five_point.py, scoring.py, sampson.py)
 against their pure-numpy oracle (test/robust_oracle.py) on seeded instances, to 1e-9 relative:
-5-point roots, MSAC scores, Sampson residuals / Jacobian / loss / LM, and the whole LO-MSAC search
-and robust solve with the oracle swapped in (same samples -> same hypotheses, scores and result)."""
+5-point roots, angular Sampson errors, MSAC scores, Sampson residuals / Jacobian / loss / LM, and
+the whole LO-MSAC search and robust solve with the oracle swapped in (same samples -> same hypotheses, scores and result)."""
 import numpy as np
 import pytest
 
@@ -11,10 +11,11 @@ from relpose_ros.compiled import sampson as compiled_sampson
 from relpose_ros.compiled import scoring as compiled_scoring
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.geometry.so3 import exp_so3
 from relpose_ros.local import covariance, refinement, sampson
 from relpose_ros.problem import validate_bearings
-from relpose_ros.robust import ransac
+from relpose_ros.robust import consensus, ransac, support
 from relpose_ros.robust.consensus import draw_samples, msac_scores
 from relpose_ros.robust.five_point import five_point_batch
 from relpose_ros.robust.options import RobustOptions
@@ -74,10 +75,13 @@ def test_five_point_degenerate_samples_have_no_roots():
 
 
 @pytest.mark.parametrize("cfg", SETTINGS)
-def test_msac_scores_match_oracle(cfg):
+def test_msac_scores_and_sampson_errors_match_oracle(cfg):
     inst = make_instance(7, 300, **cfg)
     Es = np.random.default_rng(0).normal(size=(25, 3, 3))
     Es[:5] = five_point_batch(*_samples(cfg, 7, k=1))[0][0, :5]
+    for E in Es[:8]:
+        ours, theirs = sampson_angular(inst.f1, inst.f2, E), oracle.sampson_angular(inst.f1, inst.f2, E)
+        assert np.abs(ours - theirs).max() <= REL * np.abs(theirs).max()
     for th in (1e-3, 2.5e-3, 1.0):
         ours = msac_scores(inst.f1, inst.f2, Es, th)
         theirs = oracle.msac_scores(inst.f1, inst.f2, Es, th)
@@ -125,6 +129,8 @@ def test_sampson_lm_matches_oracle(kind, metric):
 def _use_oracle(monkeypatch):
     """Swap every robust-path kernel for its numpy oracle at the call sites."""
     monkeypatch.setattr(ransac, "five_point_batch", oracle.five_point_batch)
+    for module in (ransac, consensus, support):
+        monkeypatch.setattr(module, "sampson_angular", oracle.sampson_angular)
     monkeypatch.setattr(ransac, "msac_scores", oracle.msac_scores)
     monkeypatch.setattr(sampson, "refine", oracle.refine)
     monkeypatch.setattr(sampson, "residuals", oracle.residuals)
