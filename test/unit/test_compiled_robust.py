@@ -1,7 +1,8 @@
 """The robust path's compiled kernels (relpose_ros/compiled/five_point.py, scoring.py, sampson.py)
 against their pure-numpy oracle (test/robust_oracle.py) on seeded instances, to 1e-9 relative:
 5-point roots, angular Sampson errors, MSAC scores, Sampson residuals / Jacobian / loss / LM, and
-the whole LO-MSAC search and robust solve with the oracle swapped in (same samples -> same hypotheses, scores and result)."""
+the whole LO-MSAC search and robust solve with the oracle swapped in (same samples -> same
+hypotheses, scores and result)."""
 import numpy as np
 import pytest
 
