@@ -18,7 +18,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install -q -e . 2>/dev/null
   echo "$want" > "$stamp"
 fi
-# compile the numba kernels (relpose_ros/compiled/) into their on-disk cache now, so that no solve,
-# test or node start pays the compilation; a no-op load (~2 s) when the cache is current
+# compile the numba kernels (relpose_ros/compiled/, the robust path's too) into their on-disk cache now, so
+# that no solve, test or node start pays the compilation; a no-op load (~2 s) when the cache is current
 .venv/bin/python -c "from relpose_ros.core import solve_relative_pose as s; from relpose_ros.data.synthetic \
-import make_instance as m; i = m(seed=0, num_points=50); [s(i.f1, i.f2, method=x) for x in ('fast', 'auto')]"
+import make_instance as m; i = m(seed=0, num_points=50); [s(i.f1, i.f2, method=x) for x in ('fast', 'auto')]; \
+j = m(seed=0, num_points=300, outlier_ratio=0.3); s(j.f1, j.f2, robust='ransac', focal_px=500.0)"
