@@ -7,7 +7,8 @@
    residual |2 E E^T E - tr(E E^T) E|_max + |det E| of both (median, worst).
 2. With --bags: every pair solved by solve_relative_pose(robust="ransac", focal_px) with the
    kernels, then with the oracle's scoring / Sampson functions swapped in, then with the oracle's
-   5-point solver swapped in: pairs whose published (R, t) differs by more than 1e-9.
+   5-point solver swapped in: pairs whose published (R, t) differs by more than 1e-9, and for pairs
+   whose inliers differ the t-direction error against ground truth of both runs.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ import robust_oracle as oracle  # noqa: E402
 from relpose_ros import single_threaded_blas  # noqa: E402
 from relpose_ros.core import solve_relative_pose  # noqa: E402
 from relpose_ros.data.synthetic import make_instance  # noqa: E402
+from relpose_ros.geometry.so3 import direction_angle_deg  # noqa: E402
 from relpose_ros.local import covariance, refinement, sampson  # noqa: E402
 from relpose_ros.robust import consensus, ransac, support  # noqa: E402
 from relpose_ros.robust.consensus import draw_samples  # noqa: E402
@@ -82,8 +84,11 @@ def real_pairs(bags, focal: float) -> None:
                 for a, b in zip(ref, out)]
         bad = [d for d in diff if max(d[:2]) > 1e-9]
         worst = max((d[1] for d in bad), default=0.0)
+        other = [k for k, d in enumerate(diff) if d[2] > 0]
+        gt = "; ".join(f"pair {k}: t-direction error {direction_angle_deg(ref[k].t, frames[k].t):.1f} vs "
+                       f"{direction_angle_deg(out[k].t, frames[k].t):.1f} deg" for k in other)
         print(f"| oracle {which} swapped in | {len(bad)}/{len(frames)} | "
-              f"{sum(d[2] > 0 for d in bad)} | {worst:.2g} |")
+              f"{len(other)} | {worst:.2g} | {gt or '-'} |")
 
 
 def main(argv=None) -> int:
@@ -98,8 +103,8 @@ def main(argv=None) -> int:
     roots({"sigma_px": 1.0, "outlier_ratio": 0.3}, "sigma 1 px, 30% outliers")
     if args.bags:
         print("\n| fr1_xyz pairs, robust='ransac' | pairs with (R, t) differing > 1e-9 | of them with other "
-              "inliers | largest t difference |")
-        print("|---|---|---|---|")
+              "inliers | largest t difference | ground truth: kernels vs oracle |")
+        print("|---|---|---|---|---|")
         real_pairs(args.bags, args.focal_px)
     return 0
 
