@@ -1,4 +1,4 @@
-"""Compiled inner loops of the fast certifiable path (numba, nopython).
+"""Compiled inner loops of the fast certifiable path and of the robust path (numba, nopython).
 
 Every kernel is compiled with nogil=True (the node's worker thread can solve while the executor
 runs) and cache=True: the machine code is written next to the sources (or, when the package is
@@ -8,6 +8,8 @@ first call on a machine pays the compilation; later processes load it (docs/benc
 
 The Python wrappers that the rest of the package calls keep their names and signatures
 (problem.essential_data_matrix, local.lm.refine_lm_essential, certificate.essential16.dual,
-degeneracy.pure_rotation.parallax_test, degeneracy.planar.planar_test); the former pure-numpy
-versions live on only as the test oracle (test/fast_path_oracle.py).
+degeneracy.pure_rotation.parallax_test, degeneracy.planar.planar_test; robust.five_point.five_point_batch,
+robust.consensus.msac_scores, geometry.residuals.sampson_angular, local.sampson's residuals, loss and
+refine); the former pure-numpy versions live on only as the test oracles (test/fast_path_oracle.py,
+test/robust_oracle.py).
 """
