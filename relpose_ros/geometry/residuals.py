@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from relpose_ros.compiled import scoring as compiled_scoring
+
 _P1, _P2 = [1, 2, 0], [2, 0, 1]
 
 
@@ -21,25 +23,10 @@ def sampson_angular(f1: np.ndarray, f2: np.ndarray, E: np.ndarray) -> np.ndarray
 
     e_i = |r_i| / sqrt(|P1 E f2|^2 + |P2 E^T f1|^2), r_i = f1^T E f2, P = I - f f^T. With
     tangent-plane noise sigma per axis on each bearing, e_i ~ N(0, sigma^2) to first order.
+    Compiled (relpose_ros.compiled.scoring.sampson_angular).
     """
-    Ef2 = f2 @ E.T
-    Etf1 = f1 @ E
-    r = np.einsum("ij,ij->i", f1, Ef2)
-    g1 = Ef2 - r[:, None] * f1
-    g2 = Etf1 - r[:, None] * f2
-    den = np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)
-    return np.abs(r) / np.sqrt(np.maximum(den, 1e-300))
-
-
-def sampson_angular_sq_batch(f1T: np.ndarray, f2T: np.ndarray, Es: np.ndarray) -> np.ndarray:
-    """(k, N) squared sampson_angular of k hypotheses Es (k, 3, 3) for unit bearings given
-    transposed (3, N): |P1 E f2|^2 = |E f2|^2 - r^2 when |f1| = 1 (same for the other side)."""
-    Ef2 = Es @ f2T
-    Etf1 = Es.transpose(0, 2, 1) @ f1T
-    r = np.einsum("in,kin->kn", f1T, Ef2)
-    r2 = r * r
-    den = np.einsum("kin,kin->kn", Ef2, Ef2) + np.einsum("kin,kin->kn", Etf1, Etf1) - 2 * r2
-    return r2 / np.maximum(den, 1e-300)
+    c = np.ascontiguousarray
+    return compiled_scoring.sampson_angular(c(f1, dtype=float), c(f2, dtype=float), c(E, dtype=float))
 
 
 def rotation_sq(f1: np.ndarray, f2: np.ndarray, R: np.ndarray) -> np.ndarray:
