@@ -8,10 +8,12 @@
    relpose_ros.data.tum, principal point shifted by +0.5 px to COLMAP's pixel convention), then
    exhaustive matching, which runs COLMAP's geometric verification (two_view_geometries);
 2. COLMAP's verification alone timed again on a copy (pycolmap.verify_matches);
-3. relpose_batch on the same raw matches (node defaults), and --write-two-view-geometries into a
-   copy on which pycolmap.incremental_mapping runs, as on COLMAP's own verification;
+3. relpose_batch on the same raw matches (node defaults), with --write-two-view-geometries into a
+   copy of the database;
 4. both against the TUM ground truth: rotation and translation-direction errors, AUC, certified
-   fraction, our labels vs COLMAP's configurations, time per pair.
+   fraction, our labels vs COLMAP's configurations, time per pair;
+5. COLMAP's incremental mapper on each database with the same options, as is and seeded by the
+   stored initial-pair pose (experiments/colmap_mapping.py), scored against the ground truth.
 """
 from __future__ import annotations
 
@@ -25,6 +27,9 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from colmap_mapping import map_both
+from colmap_mapping import markdown as mapping_markdown
+from colmap_mapping import plot_axes as mapping_plot
 
 import relpose_ros  # noqa: F401 - one BLAS thread before numpy work
 from relpose_ros.batch import colmap_db as cdb
@@ -63,8 +68,9 @@ def main(argv=None) -> int:
     rows = read_results(out / "batch").to_pylist()
     colmap = cdb.read_two_view_geometries(db)
     cmp = compare(rows, colmap, seq, names, ours_db)
-    mapping = {"colmap": _map(pycolmap, db, out / "sparse_colmap", out / "images"),
-               "relpose": _map(pycolmap, ours_db, out / "sparse_relpose", out / "images")}
+    with cdb.ColmapDatabase(db) as d:
+        cam_params = next(iter(d.cameras.values())).params
+    mapping = map_both(pycolmap, out, seq, names, cam_params)
     report = {"images": len(pick), "pairs": len(rows), "verified_pairs_timed": n_pairs, "timings": timings,
               "summary": summary, "comparison": cmp, "mapping": mapping, "command": " ".join(sys.argv)}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
@@ -73,7 +79,7 @@ def main(argv=None) -> int:
     if a.md:
         Path(a.md).write_text(md + "\n")
     if a.plot:
-        plot(cmp, a.plot)
+        plot(cmp, a.plot, mapping)
     return 0
 
 
@@ -138,25 +144,6 @@ def _verify_again(pycolmap, db, out: Path):
     t0 = time.perf_counter()
     pycolmap.verify_matches(copy, out / "pairs.txt", options=_verification_options(pycolmap))
     return time.perf_counter() - t0, len(pairs)
-
-
-def _map(pycolmap, db, folder: Path, images) -> dict:
-    """pycolmap.incremental_mapping on a database (known intrinsics; the initial pair may have a
-    1 deg triangulation angle, the default 16 deg is more than these baselines give); registered
-    images of the largest model."""
-    folder.mkdir(parents=True, exist_ok=True)
-    opts = pycolmap.IncrementalPipelineOptions()
-    opts.mapper.init_min_tri_angle = 1.0
-    opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
-    opts.random_seed = 0
-    t0 = time.perf_counter()
-    try:
-        recs = pycolmap.incremental_mapping(db, images, folder, options=opts)
-    except Exception as exc:  # noqa: BLE001 - reported, the comparison stands without it
-        return {"error": repr(exc)}
-    best = max(recs.values(), key=lambda r: r.num_reg_images(), default=None)
-    return {"models": len(recs), "registered": 0 if best is None else best.num_reg_images(),
-            "points": 0 if best is None else best.num_points3D(), "wall_s": time.perf_counter() - t0}
 
 
 # ------------------------------------------------------------------------------------- comparison
@@ -262,17 +249,14 @@ def markdown(rep: dict) -> str:
              f"Our status counts: {', '.join(f'{k} {v}' for k, v in s['by_status'].items())}.", "",
              "| our status / COLMAP config | pairs |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in sorted(c["labels"].items(), key=lambda kv: -kv[1])]
-    m = rep["mapping"]
-    lines += ["", "Mapper (`pycolmap.incremental_mapping`) on each verification: "
-              + "; ".join(f"{k}: " + (f"{v['registered']}/{rep['images']} images registered, {v['points']} points"
-                                       if "registered" in v else v["error"]) for k, v in m.items()) + ".",
+    lines += ["", *mapping_markdown(rep["mapping"]),
               "", f"Timings: SIFT extraction {t['extract_s']:.1f} s, exhaustive matching + COLMAP verification "
               f"{t['match_and_verify_s']:.1f} s, COLMAP verification alone {t['colmap_verify_s']:.2f} s, "
               f"relpose_batch {t['relpose_batch_wall_s']:.1f} s wall (process start and pool start-up included)."]
     return "\n".join(lines)
 
 
-def plot(cmp: dict, path) -> None:
+def plot(cmp: dict, path, mapping: dict | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -281,7 +265,7 @@ def plot(cmp: dict, path) -> None:
     pp = [e for e in cmp["per_pair"] if "ours_rot" in e and "colmap_rot" in e]
     if not pp:
         return
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, ax = plt.subplots(1, 3 if mapping else 2, figsize=(16.5 if mapping else 11, 4.5))
     for cert, mk, lab in ((True, "o", "certified"), (False, "x", "not certified")):
         sel = [e for e in pp if e["certified"] == cert]
         ax[0].scatter([e["colmap_rot"] for e in sel], [e["ours_rot"] for e in sel], marker=mk, label=lab, s=18)
@@ -297,6 +281,8 @@ def plot(cmp: dict, path) -> None:
     ax[1].set(yscale="log", xlabel="ground-truth baseline (m)", ylabel="rotation error (deg)",
               title="error vs baseline")
     ax[1].legend()
+    if mapping:
+        mapping_plot(mapping, ax[2])
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
