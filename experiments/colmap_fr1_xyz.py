@@ -41,6 +41,8 @@ MIN_BASELINE_M = 0.02  # translation-direction errors only where the baseline is
 
 def main(argv=None) -> int:
     a = _parser().parse_args(argv)
+    if a.from_report:
+        return _render(json.loads(Path(a.from_report).read_text()), a)
     import pycolmap
 
     out = Path(a.out)
@@ -72,15 +74,27 @@ def main(argv=None) -> int:
         cam_params = next(iter(d.cameras.values())).params
     mapping = map_both(pycolmap, out, seq, names, cam_params)
     report = {"images": len(pick), "pairs": len(rows), "verified_pairs_timed": n_pairs, "timings": timings,
-              "summary": summary, "comparison": cmp, "mapping": mapping, "command": " ".join(sys.argv)}
+              "summary": summary, "comparison": cmp, "mapping": mapping, "command": _command(a), "plot": a.plot}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
+    return _render(report, a)
+
+
+def _render(report: dict, a) -> int:
     md = markdown(report)
     print(md)
     if a.md:
         Path(a.md).write_text(md + "\n")
     if a.plot:
-        plot(cmp, a.plot, mapping)
+        plot(report["comparison"], a.plot, report["mapping"])
     return 0
+
+
+def _command(a) -> str:
+    """The command line, with the sequence folder as SEQ."""
+    args = [f"--images {a.images}", f"--out {a.out}"] + [f"--{k} {v}" for k, v in (("md", a.md), ("plot", a.plot)) if v]
+    args += [f"--max-features {a.max_features}"] if a.max_features != 2048 else []
+    args += [f"--workers {a.workers}"] if a.workers else []
+    return ".venv/bin/python experiments/colmap_fr1_xyz.py SEQ " + " ".join(args)
 
 
 def _parser():
@@ -92,6 +106,8 @@ def _parser():
     p.add_argument("--out", default="/tmp/fr1_colmap", help="work folder (replaced)")
     p.add_argument("--md", default=None, help="write the markdown report here")
     p.add_argument("--plot", default=None, help="write the PNG here")
+    p.add_argument("--from-report", default=None, metavar="REPORT_JSON",
+                   help="only re-render --md / --plot from an earlier run's OUT/report.json")
     return p
 
 
@@ -237,7 +253,12 @@ def markdown(rep: dict) -> str:
 
     ours_pp = np.median([e["task_time_s"] for e in c["per_pair"]])
     colmap_pp = t["colmap_verify_s"] / max(1, rep["verified_pairs_timed"])
-    lines = [f"{rep['images']} images, {n} matched pairs; ground truth: TUM (translation direction only where "
+    lines = ["# relpose_batch and COLMAP on TUM freiburg1_xyz (written by experiments/colmap_fr1_xyz.py)", "",
+             f"`{rep['command']}` (SEQ: the TUM `rgbd_dataset_freiburg1_xyz` folder; discussion in "
+             "[batch.md](batch.md))", ""]
+    if rep.get("plot"):
+        lines += [f"![fr1_xyz]({Path(rep['plot']).name})", ""]
+    lines += [f"{rep['images']} images, {n} matched pairs; ground truth: TUM (translation direction only where "
              f"the baseline is >= {100 * MIN_BASELINE_M:.0f} cm).", "",
              "| on the pairs both posed | pairs | rot. err. median (deg) | p90 | t-dir. err. median (deg) | "
              "AUC@5 (%) | AUC@10 (%) | time per pair |", "|---|---|---|---|---|---|---|---|",

@@ -17,6 +17,8 @@ from relpose_ros.batch.tasks import solve_chunk
 
 ENGINES = ("local", "ray")
 IN_FLIGHT_PER_WORKER = 2
+# Ray workers are new processes: the variables take effect before numpy loads BLAS (pool workers are
+# forked after it loaded, so they get worker_setup's runtime limit instead).
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
@@ -31,7 +33,6 @@ def default_workers() -> int:
 def _init_worker(parent: int) -> None:
     """Pool workers: Ctrl-C is the parent's to handle; exit when the parent is gone (kill -9)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.update(SINGLE_THREAD_ENV)
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
@@ -53,9 +54,10 @@ def _alive(pid: int) -> bool:
 
 def _pool_context():
     """forkserver: workers do not inherit the driver's open files (the store's lock) or threads;
-    the solver modules are imported once in the server, not per worker."""
+    the solver modules are imported, BLAS limited to one thread and the compiled kernels loaded
+    once in the server (relpose_ros.batch.preload), not per worker."""
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["relpose_ros.batch.tasks"])
+    ctx.set_forkserver_preload(["relpose_ros.batch.tasks", "relpose_ros.batch.preload"])
     return ctx
 
 

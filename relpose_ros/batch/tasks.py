@@ -14,6 +14,7 @@ import numpy as np
 
 from relpose_ros import __version__
 from relpose_ros.batch.config import SolveParams, accepts_focal_px
+from relpose_ros.batch.worker_setup import prepare_process
 from relpose_ros.problem import subsample_indices
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem import validate_bearings
@@ -76,6 +77,7 @@ def solve_pair(task: PairTask, params: SolveParams) -> dict:
 
 def solve_chunk(chunk: int, tasks, params: SolveParams) -> tuple[int, list[dict]]:
     """Rows of one chunk of tasks, in task order."""
+    prepare_process()
     rows = [solve_pair(t, params) for t in tasks]
     for r in rows:
         r["chunk"] = chunk

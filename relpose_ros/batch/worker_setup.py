@@ -1,0 +1,29 @@
+"""Once per worker process: one BLAS thread, and the solver's compiled kernels loaded by one
+solve of a small synthetic pair (numba loads each kernel from its on-disk cache on its first call).
+
+The local engine's forkserver runs `prepare_process` once (module `relpose_ros.batch.preload`), so
+every worker forked from it starts with both done; a Ray worker does it in its first task.
+"""
+from __future__ import annotations
+
+from relpose_ros import single_threaded_blas
+
+_prepared = False
+
+
+def prepare_process() -> None:
+    """Idempotent per process."""
+    global _prepared
+    if _prepared:
+        return
+    single_threaded_blas()
+    _warm_up()
+    _prepared = True
+
+
+def _warm_up() -> None:
+    from relpose_ros.core import solve_relative_pose
+    from relpose_ros.data.synthetic import FOCAL_PX, make_instance
+
+    inst = make_instance(0, num_points=60, outlier_ratio=0.2, translation=1.0)
+    solve_relative_pose(inst.f1, inst.f2, method="auto", robust="ransac", focal_px=FOCAL_PX)
