@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -45,6 +46,7 @@ def main(argv=None) -> int:
         return _render(json.loads(Path(a.from_report).read_text()), a)
     import pycolmap
 
+    load0 = os.getloadavg()[0]
     out = Path(a.out)
     if out.exists():
         shutil.rmtree(out)
@@ -74,7 +76,8 @@ def main(argv=None) -> int:
         cam_params = next(iter(d.cameras.values())).params
     mapping = map_both(pycolmap, out, seq, names, cam_params)
     report = {"images": len(pick), "pairs": len(rows), "verified_pairs_timed": n_pairs, "timings": timings,
-              "summary": summary, "comparison": cmp, "mapping": mapping, "command": _command(a), "plot": a.plot}
+              "summary": summary, "comparison": cmp, "mapping": mapping, "command": _command(a), "plot": a.plot,
+              "load_average": [load0, os.getloadavg()[0]]}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
     return _render(report, a)
 
@@ -274,6 +277,9 @@ def markdown(rep: dict) -> str:
               "", f"Timings: SIFT extraction {t['extract_s']:.1f} s, exhaustive matching + COLMAP verification "
               f"{t['match_and_verify_s']:.1f} s, COLMAP verification alone {t['colmap_verify_s']:.2f} s, "
               f"relpose_batch {t['relpose_batch_wall_s']:.1f} s wall (process start and pool start-up included)."]
+    if "load_average" in rep:
+        lines += ["", f"Load average of the machine (2 cores, shared) at the start / end of the run: "
+                  f"{rep['load_average'][0]:.1f} / {rep['load_average'][1]:.1f}; times scale with it."]
     return "\n".join(lines)
 
 

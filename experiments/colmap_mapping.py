@@ -230,15 +230,16 @@ def _apart(deg) -> str:
 
 def plot_axes(m: dict, ax) -> None:
     """Per-image absolute rotation error (after the alignment) of every reconstruction, by frame."""
-    for (key, name, how), mk in zip(RUNS, ("o", "x", "s", "^")):
+    for (key, name, how), mk, ls, ms in zip(RUNS, ("o", "x", "s", "^"), ("-", "--", ":", "-"), (7, 7, 4, 4)):
         r = m.get(key, {})
         if "abs_rot_deg" in r:
             order = np.argsort(r["frames"])
-            ax.plot(np.asarray(r["frames"])[order], np.asarray(r["abs_rot_deg"])[order], marker=mk, ms=4, lw=0.8,
-                    label=f"{name}, {how} ({r['registered']}/{m['images']})")
+            ax.plot(np.asarray(r["frames"])[order], np.asarray(r["abs_rot_deg"])[order], marker=mk, ms=ms, ls=ls,
+                    lw=1, mfc="none", label=f"{name}, {how} ({r['registered']}/{m['images']} registered)")
     ax.set(yscale="log", xlabel="TUM frame index", ylabel="camera rotation error (deg)",
            title="mapper vs ground truth (similarity-aligned)")
-    ax.legend(fontsize=8)
+    ax.set_ylim(min(ax.get_ylim()[0], 0.1) / 10, None)  # room for the legend below the curves
+    ax.legend(fontsize=7, loc="lower left", framealpha=0.7)
 
 
 def main(argv=None) -> int:

@@ -9,6 +9,7 @@ larger of the two.
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -52,9 +53,12 @@ def main(a) -> int:
         runs = {w: [] for w in a.workers_list}
         for r in range(a.repeats):
             for w in a.workers_list:
+                load = os.getloadavg()[0]
                 s = _timed_run(source, Path(tmp) / f"local{w}", LocalEngine(w), params, a)
+                s["load_average_before"] = load
                 runs[w].append(s)
-                print(f"round {r + 1}, local, {w} worker(s): {s['pairs_per_s']:.1f} pairs/s "
+                print(f"round {r + 1}, local, {w} worker(s) (load average {load:.1f} before): "
+                      f"{s['pairs_per_s']:.1f} pairs/s "
                       f"({s['pairs_per_s_per_core']:.1f} per core), worker time per pair mean "
                       f"{1e3 * s['mean_time_per_pair_s']:.2f} ms (CPU {1e3 * s['mean_cpu_per_pair_s']:.2f} ms); "
                       f"by status {s['by_status']}", flush=True)
