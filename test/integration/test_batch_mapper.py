@@ -129,3 +129,11 @@ def test_mapper_has_nothing_without_two_view_rows(scene_db):
     root, _, bare, _, _ = scene_db
     recs = pycolmap.incremental_mapping(str(bare), str(root), str(root / "sparse_bare"), options=_options())
     assert sum(r.num_reg_images() for r in recs.values()) == 0
+
+
+def test_config_codes_are_colmaps():
+    enum = pycolmap.TwoViewGeometryConfiguration
+    assert {name: int(getattr(enum, name)) for name in cdb.CONFIGS} == cdb.CONFIGS
+    assert {cdb.config_for_status(s) for s in ("certified", "uncertified")} == {int(enum.CALIBRATED)}
+    assert cdb.config_for_status("ambiguous") == int(enum.PLANAR_OR_PANORAMIC)
+    assert cdb.config_for_status("no_consensus") == int(enum.DEGENERATE)
