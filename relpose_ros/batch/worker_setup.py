@@ -17,7 +17,10 @@ def prepare_process() -> None:
     if _prepared:
         return
     single_threaded_blas()
-    _warm_up()
+    try:
+        _warm_up()
+    except Exception:  # noqa: BLE001 - only a head start: the first real solve loads what it did not
+        pass
     _prepared = True
 
 
