@@ -8,15 +8,18 @@
    relpose_ros.data.tum, principal point shifted by +0.5 px to COLMAP's pixel convention), then
    exhaustive matching, which runs COLMAP's geometric verification (two_view_geometries);
 2. COLMAP's verification alone timed again on a copy (pycolmap.verify_matches);
-3. relpose_batch on the same raw matches (node defaults), and --write-two-view-geometries into a
-   copy on which pycolmap.incremental_mapping runs, as on COLMAP's own verification;
+3. relpose_batch on the same raw matches (node defaults), with --write-two-view-geometries into a
+   copy of the database;
 4. both against the TUM ground truth: rotation and translation-direction errors, AUC, certified
-   fraction, our labels vs COLMAP's configurations, time per pair.
+   fraction, our labels vs COLMAP's configurations, time per pair;
+5. COLMAP's incremental mapper on each database with the same options, as is and seeded by the
+   stored initial-pair pose (experiments/colmap_mapping.py), scored against the ground truth.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -25,6 +28,9 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from colmap_mapping import map_both
+from colmap_mapping import markdown as mapping_markdown
+from colmap_mapping import plot_axes as mapping_plot
 
 import relpose_ros  # noqa: F401 - one BLAS thread before numpy work
 from relpose_ros.batch import colmap_db as cdb
@@ -36,8 +42,11 @@ MIN_BASELINE_M = 0.02  # translation-direction errors only where the baseline is
 
 def main(argv=None) -> int:
     a = _parser().parse_args(argv)
+    if a.from_report:
+        return _render(json.loads(Path(a.from_report).read_text()), a)
     import pycolmap
 
+    load0 = os.getloadavg()[0]
     out = Path(a.out)
     if out.exists():
         shutil.rmtree(out)
@@ -63,18 +72,32 @@ def main(argv=None) -> int:
     rows = read_results(out / "batch").to_pylist()
     colmap = cdb.read_two_view_geometries(db)
     cmp = compare(rows, colmap, seq, names, ours_db)
-    mapping = {"colmap": _map(pycolmap, db, out / "sparse_colmap", out / "images"),
-               "relpose": _map(pycolmap, ours_db, out / "sparse_relpose", out / "images")}
+    with cdb.ColmapDatabase(db) as d:
+        cam_params = next(iter(d.cameras.values())).params
+    mapping = map_both(pycolmap, out, seq, names, cam_params)
     report = {"images": len(pick), "pairs": len(rows), "verified_pairs_timed": n_pairs, "timings": timings,
-              "summary": summary, "comparison": cmp, "mapping": mapping, "command": " ".join(sys.argv)}
+              "summary": summary, "comparison": cmp, "mapping": mapping, "command": _command(a), "plot": a.plot,
+              "load_average": [load0, os.getloadavg()[0]]}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
+    return _render(report, a)
+
+
+def _render(report: dict, a) -> int:
     md = markdown(report)
     print(md)
     if a.md:
         Path(a.md).write_text(md + "\n")
     if a.plot:
-        plot(cmp, a.plot)
+        plot(report["comparison"], a.plot, report["mapping"])
     return 0
+
+
+def _command(a) -> str:
+    """The command line, with the sequence folder as SEQ."""
+    args = [f"--images {a.images}", f"--out {a.out}"] + [f"--{k} {v}" for k, v in (("md", a.md), ("plot", a.plot)) if v]
+    args += [f"--max-features {a.max_features}"] if a.max_features != 2048 else []
+    args += [f"--workers {a.workers}"] if a.workers else []
+    return ".venv/bin/python experiments/colmap_fr1_xyz.py SEQ " + " ".join(args)
 
 
 def _parser():
@@ -86,6 +109,8 @@ def _parser():
     p.add_argument("--out", default="/tmp/fr1_colmap", help="work folder (replaced)")
     p.add_argument("--md", default=None, help="write the markdown report here")
     p.add_argument("--plot", default=None, help="write the PNG here")
+    p.add_argument("--from-report", default=None, metavar="REPORT_JSON",
+                   help="only re-render --md / --plot from an earlier run's OUT/report.json")
     return p
 
 
@@ -138,25 +163,6 @@ def _verify_again(pycolmap, db, out: Path):
     t0 = time.perf_counter()
     pycolmap.verify_matches(copy, out / "pairs.txt", options=_verification_options(pycolmap))
     return time.perf_counter() - t0, len(pairs)
-
-
-def _map(pycolmap, db, folder: Path, images) -> dict:
-    """pycolmap.incremental_mapping on a database (known intrinsics; the initial pair may have a
-    1 deg triangulation angle, the default 16 deg is more than these baselines give); registered
-    images of the largest model."""
-    folder.mkdir(parents=True, exist_ok=True)
-    opts = pycolmap.IncrementalPipelineOptions()
-    opts.mapper.init_min_tri_angle = 1.0
-    opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
-    opts.random_seed = 0
-    t0 = time.perf_counter()
-    try:
-        recs = pycolmap.incremental_mapping(db, images, folder, options=opts)
-    except Exception as exc:  # noqa: BLE001 - reported, the comparison stands without it
-        return {"error": repr(exc)}
-    best = max(recs.values(), key=lambda r: r.num_reg_images(), default=None)
-    return {"models": len(recs), "registered": 0 if best is None else best.num_reg_images(),
-            "points": 0 if best is None else best.num_points3D(), "wall_s": time.perf_counter() - t0}
 
 
 # ------------------------------------------------------------------------------------- comparison
@@ -250,7 +256,12 @@ def markdown(rep: dict) -> str:
 
     ours_pp = np.median([e["task_time_s"] for e in c["per_pair"]])
     colmap_pp = t["colmap_verify_s"] / max(1, rep["verified_pairs_timed"])
-    lines = [f"{rep['images']} images, {n} matched pairs; ground truth: TUM (translation direction only where "
+    lines = ["# relpose_batch and COLMAP on TUM freiburg1_xyz (written by experiments/colmap_fr1_xyz.py)", "",
+             f"`{rep['command']}` (SEQ: the TUM `rgbd_dataset_freiburg1_xyz` folder; discussion in "
+             "[batch.md](batch.md))", ""]
+    if rep.get("plot"):
+        lines += [f"![fr1_xyz]({Path(rep['plot']).name})", ""]
+    lines += [f"{rep['images']} images, {n} matched pairs; ground truth: TUM (translation direction only where "
              f"the baseline is >= {100 * MIN_BASELINE_M:.0f} cm).", "",
              "| on the pairs both posed | pairs | rot. err. median (deg) | p90 | t-dir. err. median (deg) | "
              "AUC@5 (%) | AUC@10 (%) | time per pair |", "|---|---|---|---|---|---|---|---|",
@@ -262,17 +273,17 @@ def markdown(rep: dict) -> str:
              f"Our status counts: {', '.join(f'{k} {v}' for k, v in s['by_status'].items())}.", "",
              "| our status / COLMAP config | pairs |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in sorted(c["labels"].items(), key=lambda kv: -kv[1])]
-    m = rep["mapping"]
-    lines += ["", "Mapper (`pycolmap.incremental_mapping`) on each verification: "
-              + "; ".join(f"{k}: " + (f"{v['registered']}/{rep['images']} images registered, {v['points']} points"
-                                       if "registered" in v else v["error"]) for k, v in m.items()) + ".",
+    lines += ["", *mapping_markdown(rep["mapping"]),
               "", f"Timings: SIFT extraction {t['extract_s']:.1f} s, exhaustive matching + COLMAP verification "
               f"{t['match_and_verify_s']:.1f} s, COLMAP verification alone {t['colmap_verify_s']:.2f} s, "
               f"relpose_batch {t['relpose_batch_wall_s']:.1f} s wall (process start and pool start-up included)."]
+    if "load_average" in rep:
+        lines += ["", f"Load average of the machine (2 cores, shared) at the start / end of the run: "
+                  f"{rep['load_average'][0]:.1f} / {rep['load_average'][1]:.1f}; times scale with it."]
     return "\n".join(lines)
 
 
-def plot(cmp: dict, path) -> None:
+def plot(cmp: dict, path, mapping: dict | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -281,7 +292,7 @@ def plot(cmp: dict, path) -> None:
     pp = [e for e in cmp["per_pair"] if "ours_rot" in e and "colmap_rot" in e]
     if not pp:
         return
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, ax = plt.subplots(1, 3 if mapping else 2, figsize=(16.5 if mapping else 11, 4.5))
     for cert, mk, lab in ((True, "o", "certified"), (False, "x", "not certified")):
         sel = [e for e in pp if e["certified"] == cert]
         ax[0].scatter([e["colmap_rot"] for e in sel], [e["ours_rot"] for e in sel], marker=mk, label=lab, s=18)
@@ -297,6 +308,8 @@ def plot(cmp: dict, path) -> None:
     ax[1].set(yscale="log", xlabel="ground-truth baseline (m)", ylabel="rotation error (deg)",
               title="error vs baseline")
     ax[1].legend()
+    if mapping:
+        mapping_plot(mapping, ax[2])
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
