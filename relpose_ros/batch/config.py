@@ -6,7 +6,6 @@ unknown key is an error, so a typo never silently falls back to a default.
 """
 from __future__ import annotations
 
-import inspect
 import json
 import sys
 from dataclasses import asdict, dataclass
@@ -107,18 +106,3 @@ def _ros_parameters(doc, path) -> dict:
         if isinstance(node, dict) and isinstance(node.get("ros__parameters"), dict):
             return node["ros__parameters"]
     raise ValueError(f"{path}: no 'ros__parameters' section")
-
-
-
-
-def accepts_focal_px() -> bool:
-    """Whether solve_relative_pose takes focal_px (pixel-aware thresholds), checked once per process."""
-    global _FOCAL
-    if _FOCAL is None:
-        from relpose_ros.core import solve_relative_pose
-
-        _FOCAL = "focal_px" in inspect.signature(solve_relative_pose).parameters
-    return _FOCAL
-
-
-_FOCAL: bool | None = None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from relpose_ros import __version__
-from relpose_ros.batch.config import SolveParams, accepts_focal_px
+from relpose_ros.batch.config import SolveParams
 from relpose_ros.batch.worker_setup import prepare_process
 from relpose_ros.problem import subsample_indices
 from relpose_ros.core import solve_relative_pose
@@ -94,7 +94,7 @@ def _solve(f1, f2, w, focal, params: SolveParams, rows: np.ndarray, num_matches:
     if idx is not None:
         f1, f2, w = f1[idx], f2[idx], None if w is None else w[idx]
     kw = params.solve_kwargs()
-    if focal is not None and accepts_focal_px():
+    if focal is not None:
         kw["focal_px"] = focal
     res = solve_relative_pose(f1, f2, weights=w, **kw)
     used = rows if idx is None else rows[idx]
