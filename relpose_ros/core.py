@@ -22,11 +22,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from relpose_ros.certificate.bound import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, check_tolerances, is_certified
-from relpose_ros.certificate.essential16.pipeline import solve_fast
+from relpose_ros.certificate.essential16.pipeline import solve_fast, solve_fast_fused
 from relpose_ros.certificate.outcome import Certified
 from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
-from relpose_ros.degeneracy.classify import relabel
+from relpose_ros.degeneracy.classify import relabelled
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import decompose_essential, reflect_about, symmetric_candidates
 from relpose_ros.geometry.so3 import rotation_angle_deg
@@ -75,10 +75,15 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     t0 = time.perf_counter()
     _check_arguments(method, robust, abs_tol, rel_tol, min_pairs)
     opt = _options(robust_options, refine, focal_px, threshold_px)
-    problem = validate_bearings(f1, f2, weights)
-    if robust is None:
+    if robust is None and method in ("fast", "auto"):  # validation and first start in one kernel
+        problem, res = _solve_fused(f1, f2, method, weights, abs_tol, rel_tol, min_pairs, t0)
+        if refine is None:
+            return res
+    elif robust is None:
+        problem = validate_bearings(f1, f2, weights)
         res = _solve(problem, method, weights, abs_tol, rel_tol, min_pairs, t0)
     else:
+        problem = validate_bearings(f1, f2, weights)
         inner = partial(solve_relative_pose, method=method, abs_tol=abs_tol, rel_tol=rel_tol,
                         min_pairs=min_pairs, refine=None)
         res = robust_dispatch.run(problem, robust, inner, weights, opt)
@@ -93,10 +98,9 @@ def _solve(problem: Problem, method: str, weights, abs_tol, rel_tol, min_pairs, 
     """The certified (or baseline) solve of all pairs of the problem."""
     user_weights = weights is not None
     n_eff = problem.num_effective
-    need = max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5)
+    need = _needed(method, min_pairs)
     if n_eff < need:
-        return _empty(problem, method, "insufficient_data", t0,
-                      f"{n_eff} pairs with positive weight < minimum {need}")
+        return _too_few(problem, method, need, t0)
     tol = (abs_tol * problem.weight_unit, rel_tol)  # abs_tol in the cost's units
     if method in ("fast", "auto"):
         return _solve_fast_or_fallback(problem, method, t0, tol, user_weights)
@@ -114,6 +118,34 @@ def _solve(problem: Problem, method: str, weights, abs_tol, rel_tol, min_pairs, 
         res = _result(problem, R8, t8, None, method, t0, tol)
         return dataclasses.replace(res, status="solver_failure", info={"error": repr(exc)})
     return _result(problem, out.R, out.t, out, "sdp", t0, tol)
+
+
+def _solve_fused(f1, f2, method: str, weights, abs_tol, rel_tol, min_pairs, t0) -> tuple[Problem, RelPoseResult]:
+    """fast / auto without robust mode: validation, the first start, the cheirality vote and the
+    degeneracy statistics in one compiled call (solve_fast_fused); the result when that start
+    certifies, else the Python path from the validated problem (more starts, the SDP for auto)."""
+    user_weights = weights is not None
+    need = _needed(method, min_pairs)
+    fs = solve_fast_fused(f1, f2, weights, need, abs_tol, rel_tol)
+    problem = fs.problem
+    if fs.too_few:
+        return problem, _too_few(problem, method, need, t0)
+    tol = (abs_tol * problem.weight_unit, rel_tol)
+    first = None
+    if fs.out is not None:
+        R, t = fs.candidates[fs.choice]
+        first = fs.out, _assemble(problem, fs.candidates, R, t, fs.n_front, fs.cost, fs.out, "fast", t0, tol,
+                                  (fs.parallax, fs.homography))
+    return problem, _solve_fast_or_fallback(problem, method, t0, tol, user_weights, first)
+
+
+def _needed(method: str, min_pairs: int) -> int:
+    return max(min_pairs, MIN_PAIRS if method.startswith("8pt") else 5)
+
+
+def _too_few(problem: Problem, method: str, need: int, t0: float) -> RelPoseResult:
+    return _empty(problem, method, "insufficient_data", t0,
+                  f"{problem.num_effective} pairs with positive weight < minimum {need}")
 
 
 def verify_certificate(f1, f2, res: RelPoseResult) -> float:
@@ -205,13 +237,17 @@ def _check_arguments(method, robust, abs_tol, rel_tol, min_pairs) -> None:
         raise ValueError(f"min_pairs must be a positive integer, got {min_pairs!r}")
 
 
-def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_weights: bool):
+def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_weights: bool, first=None):
     """fast: one local solve + certificate. auto: that, then extra starts (8pt, its reflection,
-    random rotations), then the seed's SDP; res.method says which path produced the result."""
+    random rotations), then the seed's SDP; res.method says which path produced the result.
+    first: (solve_fast's outcome, its result) when already computed."""
     CE = problem.essential_data
     w = _certificate_weights(problem, user_weights)
-    out = solve_fast(CE, abs_tol=tol[0], rel_tol=tol[1], weights=w)
-    res = _result(problem, out.R, out.t, out, "fast", t0, tol)
+    if first is None:
+        out = solve_fast(CE, abs_tol=tol[0], rel_tol=tol[1], weights=w)
+        res = _result(problem, out.R, out.t, out, "fast", t0, tol)
+    else:
+        out, res = first
     tight = (min(tol[0], DEFAULT_ABS_TOL * problem.weight_unit), min(tol[1], DEFAULT_REL_TOL))
     if method == "fast" or _settled(res, tight):
         return res
@@ -254,22 +290,27 @@ def _disambiguate(problem: Problem, R, t):
 
 
 def _result(problem: Problem, R, t, out: Certified | None, method: str, t0: float, tol) -> RelPoseResult:
-    """The result of one solve: cheirality choice, cost from the bearings, the certificate's
-    verdict (gap within tol), then the degeneracy relabelling."""
+    """The result of one solve: cheirality choice, cost from the bearings, then _assemble."""
     cands, (R, t), n_front = _disambiguate(problem, R, t)
     f = epipolar_cost(problem, R, t)  # from the bearings: no cancellation in a quadratic form
+    return _assemble(problem, cands, R, t, n_front, f, out, method, t0, tol)
+
+
+def _assemble(problem: Problem, cands, R, t, n_front: int, f: float, out: Certified | None, method: str,
+              t0: float, tol, stats=None) -> RelPoseResult:
+    """The result at the cheirality-chosen (R, t) with cost f: the certificate's verdict (gap
+    within tol), then the degeneracy relabelling (stats: relabelled()'s, if already computed)."""
     info = {"cheirality_inliers": n_front}
     common = dict(R=R, t=t, cost=f, method=method, candidates=cands, num_pairs=problem.num_pairs,
                   inliers=np.ones(problem.num_pairs, bool), R_certified=R, t_certified=t)
     if out is None:
-        res = RelPoseResult(status="uncertified", info=info, **common)
+        fields = dict(status="uncertified", info=info, **common)
     else:
         ok = is_certified(f, out.lower_bound, *tol)
-        res = RelPoseResult(status="certified" if ok else "uncertified", lower_bound=out.lower_bound,
-                            gap=f - out.lower_bound, certified=ok, optimum_certified=ok,
-                            certificate=out.certificate, info={**info, **out.info}, **common)
-    res = relabel(problem, res)
-    return dataclasses.replace(res, solve_time_s=time.perf_counter() - t0)
+        fields = dict(status="certified" if ok else "uncertified", lower_bound=out.lower_bound,
+                      gap=f - out.lower_bound, certified=ok, optimum_certified=ok, certificate=out.certificate,
+                      info={**info, **out.info}, **common)
+    return RelPoseResult(**relabelled(problem, fields, stats), solve_time_s=time.perf_counter() - t0)
 
 
 def _empty(problem: Problem, method: str, status: str, t0: float, reason: str) -> RelPoseResult:

@@ -12,6 +12,7 @@ from functools import cached_property
 import numpy as np
 
 from relpose_ros.compiled import data as compiled_data
+from relpose_ros.compiled.fast_solve import BAD_WEIGHTS, NON_FINITE, WEIGHTS_OUT_OF_RANGE, ZERO_ROW
 from relpose_ros.geometry.essential import essential
 
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
@@ -47,6 +48,14 @@ class Problem:
         """C_E (9x9), built once per problem (O(N))."""
         return essential_data_matrix(self.f1, self.f2, self.weights)
 
+    @classmethod
+    def from_pass(cls, f1: np.ndarray, f2: np.ndarray, weights: np.ndarray, essential_data: np.ndarray,
+                  num_effective: int, weight_unit: float) -> Problem:
+        """A problem validated by a compiled pass that also computed its cached quantities."""
+        p = cls(f1, f2, weights)
+        p.__dict__.update(essential_data=essential_data, num_effective=num_effective, weight_unit=weight_unit)
+        return p
+
     def subset(self, mask: np.ndarray, weights: np.ndarray | None = None) -> Problem:
         """The pairs selected by mask (with other weights if given); already validated."""
         w = self.weights[mask] if weights is None else np.asarray(weights, float)[mask]
@@ -62,6 +71,19 @@ def essential_data_matrix(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.n
 
 def validate_bearings(f1, f2, weights=None) -> Problem:
     """Check shapes and values, normalize rows; raise ValueError with the reason."""
+    f1, f2, w = checked_arrays(f1, f2, weights)
+    (u1, s1), (u2, s2) = (compiled_data.unit_rows(np.ascontiguousarray(f)) for f in (f1, f2))
+    raise_if_invalid(NON_FINITE if NON_FINITE in (s1, s2) else max(s1, s2))
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise_if_invalid(BAD_WEIGHTS)
+    pos = w[w > 0]
+    if pos.size and (pos.min() < WEIGHT_RANGE[0] or pos.max() > WEIGHT_RANGE[1]):
+        raise_if_invalid(WEIGHTS_OUT_OF_RANGE, pos.min(), pos.max())
+    return Problem(u1, u2, w)
+
+
+def checked_arrays(f1, f2, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(f1, f2, w) as float arrays with checked shapes (w all ones when None); values unchecked."""
     if any(np.iscomplexobj(a) for a in (f1, f2, weights) if a is not None):
         raise ValueError("bearing vectors and weights must be real (got complex values)")
     f1 = np.asarray(f1, dtype=float)
@@ -72,27 +94,26 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
         raise ValueError(f"f2 must have shape (N, 3), got {f2.shape}")
     if f1.shape[0] != f2.shape[0]:
         raise ValueError(f"f1 and f2 have different lengths ({f1.shape[0]} vs {f2.shape[0]})")
-    (u1, s1), (u2, s2) = (compiled_data.unit_rows(np.ascontiguousarray(f)) for f in (f1, f2))
-    if s1 == 1 or s2 == 1:
-        raise ValueError("bearing vectors contain NaN or inf")
-    if s1 or s2:
-        raise ValueError("bearing vectors contain zero vectors")
-    return Problem(u1, u2, _weights(weights, f1.shape[0]))
-
-
-def _weights(weights, n: int) -> np.ndarray:
+    n = f1.shape[0]
     if weights is None:
-        return np.ones(n)
+        return f1, f2, np.ones(n)
     w = np.asarray(weights, dtype=float).reshape(-1)
     if w.shape[0] != n:
         raise ValueError(f"weights has length {w.shape[0]}, expected {n}")
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
+    return f1, f2, w
+
+
+def raise_if_invalid(reason: int, w_min: float = 0.0, w_max: float = 0.0) -> None:
+    """ValueError for a validation verdict (0: valid, nothing raised); bearings before weights."""
+    if reason == NON_FINITE:
+        raise ValueError("bearing vectors contain NaN or inf")
+    if reason == ZERO_ROW:
+        raise ValueError("bearing vectors contain zero vectors")
+    if reason == BAD_WEIGHTS:
         raise ValueError("weights must be finite and non-negative")
-    pos = w[w > 0]
-    if pos.size and (pos.min() < WEIGHT_RANGE[0] or pos.max() > WEIGHT_RANGE[1]):
+    if reason == WEIGHTS_OUT_OF_RANGE:
         raise ValueError(f"positive weights must lie in [{WEIGHT_RANGE[0]:g}, {WEIGHT_RANGE[1]:g}] "
-                         f"(got {pos.min():.3g} .. {pos.max():.3g}; rescale them)")
-    return w
+                         f"(got {w_min:.3g} .. {w_max:.3g}; rescale them)")
 
 
 def epipolar_cost(problem: Problem, R: np.ndarray, t: np.ndarray) -> float:

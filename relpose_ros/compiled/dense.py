@@ -158,3 +158,15 @@ def spd_inverse(A):
         e[j] = 1.0
         X[:, j] = cholesky_solve(L, e)
     return X, True
+
+
+@kernel
+def trace_scale(C):
+    """1 / trace(C) (1 below 1e-300) for a 9x9 C, the diagonal summed in numpy's order (pairwise:
+    eight partial sums, combined as a tree, then the ninth), so the scaled data matrix is bit for
+    bit linalg.trace_scale's."""
+    d = np.empty(9)
+    for i in range(9):
+        d[i] = C[i, i]
+    tr = ((d[0] + d[1]) + (d[2] + d[3])) + ((d[4] + d[5]) + (d[6] + d[7])) + d[8]
+    return 1.0 / tr if tr > 1e-300 else 1.0

@@ -5,6 +5,7 @@ import numpy as np
 
 from relpose_ros.compiled.dense import det3
 from relpose_ros.compiled.jit import kernel
+from relpose_ros.compiled.pairs import cheirality_sign, rotate
 
 
 @kernel
@@ -27,25 +28,15 @@ def linear_start(CE, W):
 @kernel
 def cheirality_counts(f1, f2, R, t):
     """Pairs in front of both cameras for (R, t) and for (R, -t) (geometry.cheirality): midpoint
-    depths d1 f1 ~= R (d2 f2) + t from the 2x2 normal equations, both positive / both negative."""
+    depths d1 f1 ~= R (d2 f2) + t from the 2x2 normal equations, both positive / both negative
+    (pairs.cheirality_sign; parallel rays are counted nowhere)."""
     n_pos = 0
     n_neg = 0
     for i in range(f1.shape[0]):
-        g0 = R[0, 0] * f2[i, 0] + R[0, 1] * f2[i, 1] + R[0, 2] * f2[i, 2]
-        g1 = R[1, 0] * f2[i, 0] + R[1, 1] * f2[i, 1] + R[1, 2] * f2[i, 2]
-        g2 = R[2, 0] * f2[i, 0] + R[2, 1] * f2[i, 1] + R[2, 2] * f2[i, 2]
-        a = f1[i, 0] * f1[i, 0] + f1[i, 1] * f1[i, 1] + f1[i, 2] * f1[i, 2]
-        b = -(f1[i, 0] * g0 + f1[i, 1] * g1 + f1[i, 2] * g2)
-        c = g0 * g0 + g1 * g1 + g2 * g2
-        p = f1[i, 0] * t[0] + f1[i, 1] * t[1] + f1[i, 2] * t[2]
-        q = -(g0 * t[0] + g1 * t[1] + g2 * t[2])
-        det = a * c - b * b
-        if abs(det) < 1e-15:
-            continue  # parallel rays: depth undefined (NaN in the numpy version), counted nowhere
-        d1 = (c * p - b * q) / det
-        d2 = (a * q - b * p) / det
-        if d1 > 0 and d2 > 0:
+        g0, g1, g2 = rotate(R, f2, i)
+        sg = cheirality_sign(f1, i, g0, g1, g2, t)
+        if sg > 0:
             n_pos += 1
-        elif d1 < 0 and d2 < 0:
+        elif sg < 0:
             n_neg += 1
     return n_pos, n_neg

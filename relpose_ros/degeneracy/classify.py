@@ -35,12 +35,15 @@ class Degeneracy:
 
 
 def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int | None = None,
-             alpha: float = ALPHA) -> Degeneracy:
-    """Pure rotation first (its rotation is well determined), then ambiguity; else generic."""
+             alpha: float = ALPHA, stats: tuple | None = None) -> Degeneracy:
+    """Pure rotation first (its rotation is well determined), then ambiguity; else generic.
+    stats: (parallax sums, homography) already computed at (R, t) by a fused solve
+    (certificate.essential16.pipeline.FusedSolve), else computed here."""
+    sums, homography = stats or (None, None)
     n = problem.num_effective
     if n <= 5:
         return Degeneracy("ambiguous", info={"degeneracy": f"{n} pairs <= 5: up to 10 exact solutions"})
-    par = parallax_test(problem, R, t, alpha)
+    par = parallax_test(problem, R, t, alpha, sums)
     info = {k: v for k, v in par.items() if k != "R_rot"}
     if par["pure_rotation"]:
         R_o = par["R_rot"]
@@ -51,7 +54,7 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     if solution_rank is not None and solution_rank > MAX_SOLUTION_RANK:
         info["degeneracy"] = f"certified optimal face of rank {solution_rank} > {MAX_SOLUTION_RANK}"
         return Degeneracy("ambiguous", info=info)
-    pl = planar_test(problem, par["epipolar_sampson_cost"], alpha)
+    pl = planar_test(problem, par["epipolar_sampson_cost"], alpha, homography)
     info.update({k: v for k, v in pl.items() if k != "H"})
     if pl["planar"]:
         sm = second_minimum(problem, R, t, pl["H"])
@@ -63,25 +66,30 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     return Degeneracy(None, info=info)
 
 
-def relabel(problem: Problem, res: RelPoseResult) -> RelPoseResult:
-    """Apply classify() to a solver result: never certified when degenerate.
+def relabel(problem: Problem, res: RelPoseResult, stats: tuple | None = None) -> RelPoseResult:
+    """Apply classify() to a solver result (relabelled())."""
+    fields = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)}
+    return RelPoseResult(**relabelled(problem, fields, stats))
+
+
+def relabelled(problem: Problem, fields: dict, stats: tuple | None = None) -> dict:
+    """classify() applied to the fields (RelPoseResult keywords) of a solver result: never
+    certified when degenerate. stats: as classify()'s, at (fields["R"], fields["t"]).
 
     pure_rotation: R is replaced by the Kabsch rotation, t (unobservable) by the least-squares unit
     vector for it; the certificate is kept (it still bounds the epipolar cost) but certified=False.
-    ambiguous: (R, t) kept, the other candidate poses in res.alternatives, certified=False.
+    ambiguous: (R, t) kept, the other candidate poses in alternatives, certified=False.
     """
-    if res.R is None or res.status in ("insufficient_data", "invalid_input", "solver_failure"):
-        return res
-    rank = res.certificate.solution_rank(problem) if res.certified else None
-    d = classify(problem, res.R, res.t, rank)
-    info = dict(res.info, **d.info)
+    if fields["R"] is None or fields["status"] in ("insufficient_data", "invalid_input", "solver_failure"):
+        return fields
+    rank = fields["certificate"].solution_rank(problem) if fields.get("certified") else None
+    d = classify(problem, fields["R"], fields["t"], rank, stats=stats)
+    info = dict(fields.get("info", {}), **d.info)
     if d.status is None:
-        return dataclasses.replace(res, info=info)
+        return {**fields, "info": info}
     if d.status == "ambiguous":
-        return dataclasses.replace(res, certified=False, status="ambiguous", alternatives=d.alternatives,
-                                   info=info)
+        return {**fields, "certified": False, "status": "ambiguous", "alternatives": d.alternatives, "info": info}
     f = epipolar_cost(problem, d.R, d.t)
-    gap = None if res.lower_bound is None else f - res.lower_bound
-    return dataclasses.replace(res, R=d.R, t=d.t, cost=f, gap=gap, certified=False,
-                               status="pure_rotation", candidates=tuple(symmetric_candidates(d.R, d.t)),
-                               info=info)
+    lb = fields.get("lower_bound")
+    return {**fields, "R": d.R, "t": d.t, "cost": f, "gap": None if lb is None else f - lb, "certified": False,
+            "status": "pure_rotation", "candidates": tuple(symmetric_candidates(d.R, d.t)), "info": info}

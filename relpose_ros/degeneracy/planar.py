@@ -26,14 +26,17 @@ def homography_dlt(CE: np.ndarray) -> np.ndarray:
     return compiled_degeneracy.homography_dlt(np.ascontiguousarray(CE, dtype=float))
 
 
-def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA) -> dict:
-    """Same F test with a homography (8 fitted dof)."""
-    f1, f2, w = positive_pairs(problem)
-    n = w.shape[0]
+def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA, homography: tuple | None = None) -> dict:
+    """Same F test with a homography (8 fitted dof); homography: (H, its cost) if already computed."""
+    n = problem.num_effective
     if n < 9:
         return {"planar": False}
-    H = homography_dlt(problem.essential_data)
-    s_h = compiled_degeneracy.homography_cost(f1, f2, w, H)  # sum w |f1 - normalize(H f2)|^2
+    if homography is None:
+        f1, f2, w = positive_pairs(problem)
+        H = homography_dlt(problem.essential_data)
+        s_h = compiled_degeneracy.homography_cost(f1, f2, w, H)  # sum w |f1 - normalize(H f2)|^2
+    else:
+        H, s_h = homography
     F = f_ratio(s_h, 2.0 * (2 * n - 8), s_epi, n - 5, problem.weight_unit)
     q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
     return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}

@@ -38,14 +38,16 @@ EPIPOLE_EXCLUSION_DEG = 10.0  # pairs this close to an epipole are left out of t
 OVERFIT_ALLOWANCE = 1.5  # confirmation threshold x (1 + this / sqrt(m)): measured in docs/accuracy.md
 
 
-def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA) -> dict:
+def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA,
+                  sums: tuple | None = None) -> dict:
     """F statistic of the rotation-only model against the epipolar fit (module docstring); the
-    sums over the pairs run in compiled.degeneracy.parallax_stats."""
+    sums over the pairs (Kabsch R_o, its cost, the Sampson cost, eig ratio) run in
+    compiled.degeneracy.parallax_stats unless given (a fused solve computed them at (R, t))."""
     f1, f2, w = positive_pairs(problem)
     n = w.shape[0]
-    R_o, s_rot, s_epi, ratio = compiled_degeneracy.parallax_stats(
+    R_o, s_rot, s_epi, ratio = sums or compiled_degeneracy.parallax_stats(
         f1, f2, w, problem.essential_data, np.ascontiguousarray(R, dtype=float),
-        np.ascontiguousarray(t, dtype=float))  # Kabsch R_o, its cost, the Sampson cost, eig ratio
+        np.ascontiguousarray(t, dtype=float))
     F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes; a
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging

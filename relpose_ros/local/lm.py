@@ -9,8 +9,12 @@ from relpose_ros.compiled import lm as compiled_lm
 from relpose_ros.geometry.canonical import E0, J0, T2
 
 
-def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = 50,
-                        grad_tol: float = 1e-13):
+LM_MAX_ITER = 50
+LM_GRAD_TOL = 1e-13  # trace-normalized units
+
+
+def refine_lm_essential(CE: np.ndarray, R: np.ndarray, t: np.ndarray, max_iter: int = LM_MAX_ITER,
+                        grad_tol: float = LM_GRAD_TOL):
     """Levenberg-Marquardt on SO(3) x S^2 for e^T C_E e, e = vec([t]x R), on the 9x9 essential data
     matrix, stepping in the canonical frame (canonical.py): there the Jacobian and the second
     derivatives of e are constants, so each step is one 9x9 congruence and a 5x5 system (exact

@@ -31,6 +31,9 @@ from relpose_ros.compiled import dual as compiled_dual
 from relpose_ros.geometry.canonical import E0
 
 
+MAX_NEWTON_STEPS = 60  # phase-I steps before giving up (a failed start: not certified)
+
+
 @dataclass(frozen=True)
 class FastCertificate:
     rho: float
@@ -117,13 +120,22 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
 
 
 def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
-                  max_iter: int = 60) -> FastCertificate:
+                  max_iter: int = MAX_NEWTON_STEPS) -> FastCertificate:
     """Dual certificate for (R, t) on the scaled essential-form objective (see module doc)."""
-    k = _canonical()
     rho, lam, ev, iters = compiled_dual.certify(
         np.ascontiguousarray(CE_scaled, dtype=float), np.ascontiguousarray(R, dtype=float),
-        np.ascontiguousarray(t, dtype=float), float(target), int(max_iter), E0, k.P, k.N, k.W_E,
-        k.A0_lin, k.dirs, k.B, k.coef, k.nu_iso, ef.constraints())
+        np.ascontiguousarray(t, dtype=float), float(target), int(max_iter), *kernel_constants())
+    return fast_certificate(rho, lam, ev, iters)
+
+
+def fast_certificate(rho: float, lam: np.ndarray, ev: np.ndarray, iters: int) -> FastCertificate:
+    """The bound and null dimension of multipliers (rho, lam) with eigenvalues ev of S (ascending)."""
     lb = bound.lower_bound(rho, ev, ef.NORM_SQ)
     null_dim = int(np.sum(ev <= NULL_TOL * ev[-1]))
     return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
+
+
+def kernel_constants() -> tuple:
+    """The canonical-frame constants in compiled.dual.certify's argument order (after max_iter)."""
+    k = _canonical()
+    return E0, k.P, k.N, k.W_E, k.A0_lin, k.dirs, k.B, k.coef, k.nu_iso, ef.constraints()

@@ -6,17 +6,23 @@ local.starts) -> Riemannian LM on SO(3) x S^2 (O(1) per step) -> certificate of 
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from relpose_ros import linalg
 from relpose_ros.certificate.bound import is_certified
 from relpose_ros.certificate.certificate import Certificate, Formulation
-from relpose_ros.certificate.essential16.dual import certify_local
+from relpose_ros.certificate.essential16.dual import (MAX_NEWTON_STEPS, FastCertificate, certify_local,
+                                                      fast_certificate, kernel_constants)
 from relpose_ros.certificate.outcome import Certified
+from relpose_ros.compiled import fast_solve as compiled_fast
+from relpose_ros.geometry.canonical import E0, J0, T2
+from relpose_ros.geometry.essential import W
 from relpose_ros.local.linear import linear_start
-from relpose_ros.local.lm import refine_lm_essential
+from relpose_ros.local.lm import LM_GRAD_TOL, LM_MAX_ITER, refine_lm_essential
 from relpose_ros.local.starts import essential_starts
-from relpose_ros.problem import essential_cost
+from relpose_ros.problem import WEIGHT_RANGE, Problem, checked_arrays, essential_cost, raise_if_invalid
 
 # The multiplier search continues until S is positive by this margin on the complement of the
 # symmetric solutions (scaled units, trace(C_E) = 1), not merely certifying: a strictly complementary
@@ -50,7 +56,63 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
         if is_certified(f_s, fc.lower_bound, abs_tol * s, rel_tol):  # in the scaled units of f_s
             break
     _, R, t, f_s, fc, iters = best
+    return _outcome(R, t, f_s, fc, s, weights, iters, tried)
+
+
+def _outcome(R, t, f_s: float, fc: FastCertificate, s: float, weights, iters: int, tried: int) -> Certified:
+    """The solve in the data's units (f_s, fc on C_E scaled by s)."""
     cert = Certificate(Formulation.ESSENTIAL16, fc.rho / s, fc.lam / s, fc.min_eigenvalue / s, weights,
                        null_dim=fc.null_dim)
     info = {"lm_iterations": iters, "newton_iterations": fc.newton_iterations, "local_starts": tried}
     return Certified(R, t, f_s / s, fc.lower_bound / s, cert, info)
+
+
+class FusedSolve(NamedTuple):
+    """solve_fast_fused's answer. out: the first start's solve (as solve_fast returns it) when that
+    start certified, else None (the caller runs solve_fast with the other starts, or the problem
+    has fewer pairs than asked for: too_few). The rest refers to out's pose: candidates its 4
+    symmetric copies (seed eq. 21), choice the cheirality vote's index into them, n_front its
+    pairs in front of both cameras, cost the epipolar cost from the bearings there, parallax
+    (R_o, S_rot, S_epi, lambda_2 / lambda_1 of M) and homography (H, S_hom; None below 9 pairs)
+    the degeneracy statistics at the chosen candidate (degeneracy.classify)."""
+
+    problem: Problem
+    too_few: bool
+    out: Certified | None = None
+    candidates: tuple = ()
+    choice: int = 0
+    n_front: int = 0
+    cost: float = float("nan")
+    parallax: tuple | None = None
+    homography: tuple | None = None
+
+
+def solve_fast_fused(f1, f2, weights, need: int, abs_tol: float, rel_tol: float) -> FusedSolve:
+    """validate_bearings, the first start of solve_fast, the cheirality vote and the degeneracy
+    statistics in one compiled call (compiled.fast_solve). abs_tol per unit weight (core's
+    convention); ValueError on invalid input as validate_bearings. need: the fewest pairs with
+    positive weight to solve at all."""
+    f1, f2, w = checked_arrays(f1, f2, weights)
+    sc, u1, u2, C, Rs, ts, lam, ev, Ro, H = compiled_fast.fast_solve(
+        np.ascontiguousarray(f1), np.ascontiguousarray(f2), np.ascontiguousarray(w), need, *WEIGHT_RANGE, W,
+        E0, J0, T2, LM_MAX_ITER, LM_GRAD_TOL, -STRICT_MARGIN, MAX_NEWTON_STEPS, *kernel_constants()[1:])
+    v = sc.tolist()
+    status = int(v[compiled_fast.STATUS])
+    raise_if_invalid(status if status != compiled_fast.TOO_FEW else 0, v[compiled_fast.W_MIN],
+                     v[compiled_fast.W_MAX])
+    n_eff = int(v[compiled_fast.N_EFF])
+    problem = Problem.from_pass(u1, u2, w, C, n_eff, v[compiled_fast.W_MIN] if n_eff else 1.0)
+    if status == compiled_fast.TOO_FEW:
+        return FusedSolve(problem, True)
+    s = v[compiled_fast.SCALE]
+    f_s = v[compiled_fast.COST_SCALED]
+    fc = fast_certificate(v[compiled_fast.RHO], lam, ev, int(v[compiled_fast.NEWTON_ITERS]))
+    if not is_certified(f_s, fc.lower_bound, abs_tol * problem.weight_unit * s, rel_tol):
+        return FusedSolve(problem, False)
+    cands = ((Rs[0], ts[0]), (Rs[1], ts[1]), (Rs[2], ts[2]), (Rs[3], ts[3]))
+    out = _outcome(Rs[0], ts[0], f_s, fc, s, None if weights is None else w.copy(),
+                   int(v[compiled_fast.LM_ITERS]), 1)
+    homography = (H, v[compiled_fast.S_HOM]) if n_eff >= 9 else None
+    return FusedSolve(problem, False, out, cands, int(v[compiled_fast.CHOICE]), int(v[compiled_fast.N_FRONT]),
+                      v[compiled_fast.COST], (Ro, v[compiled_fast.S_ROT], v[compiled_fast.S_EPI],
+                                              v[compiled_fast.EIG_RATIO]), homography)

@@ -1,0 +1,131 @@
+"""The whole `fast` solve of one pair set in one kernel: validation and the data pass, linear
+start, LM, dual certificate, then one pass for the cheirality vote, the epipolar cost and the
+degeneracy statistics (the caller, certificate.essential16.fused, documents the contract).
+
+Two passes over the pairs: (1) unit rows of both bearing sets, the weight checks, C_E and the
+Kabsch cross-covariance; (2) for R and its reflection P_t R (seed eq. 21): the cheirality counts,
+the epipolar cost and the squared Sampson cost, plus the rotation-only and the homography costs.
+Scalars come back in one float array, indexed by the constants below."""
+from __future__ import annotations
+
+import numpy as np
+
+from relpose_ros.compiled.dense import trace_scale
+from relpose_ros.compiled.degeneracy import homography_dlt, kabsch, m_eig_ratio, skew_times
+from relpose_ros.compiled.dual import certify
+from relpose_ros.compiled.geometry import linear_start
+from relpose_ros.compiled.jit import kernel
+from relpose_ros.compiled.lm import refine_lm
+from relpose_ros.compiled.pairs import (add_cross, add_data, cheirality_sign, epipolar_residual, homography_sq,
+                                        mirror_upper, rotate, rotation_sq, sampson_sq, unit_row)
+
+# status codes
+OK, NON_FINITE, ZERO_ROW, BAD_WEIGHTS, WEIGHTS_OUT_OF_RANGE, TOO_FEW = 0, 1, 2, 3, 4, 5
+# indices into the scalar output
+(STATUS, N_EFF, W_MIN, W_MAX, SCALE, COST_SCALED, RHO, LM_ITERS, NEWTON_ITERS, CHOICE, N_FRONT, COST,
+ S_ROT, S_EPI, EIG_RATIO, S_HOM, N_SCALARS) = range(17)
+
+
+@kernel
+def _pass_data(f1, f2, w, w_lo, w_hi, sc):
+    """Pass 1: (u1, u2, C_E, Kabsch cross-covariance); validation verdict and weight range in sc."""
+    n = f1.shape[0]
+    u1, u2 = np.empty((n, 3)), np.empty((n, 3))
+    C, a, Cr = np.zeros((9, 9)), np.empty(9), np.zeros((3, 3))
+    zero, bad, n_eff, wmin, wmax = False, False, 0, np.inf, -np.inf
+    for i in range(n):
+        s1, s2 = unit_row(f1, i, u1), unit_row(f2, i, u2)
+        if s1 == 1 or s2 == 1:
+            sc[STATUS] = NON_FINITE
+            return u1, u2, C, Cr
+        zero = zero or s1 == 2 or s2 == 2
+        wi = w[i]
+        if not (np.isfinite(wi) and wi >= 0.0):
+            bad = True
+        elif wi > 0.0:
+            n_eff += 1
+            wmin, wmax = min(wmin, wi), max(wmax, wi)
+        add_data(C, a, u1, u2, i, wi)
+        add_cross(Cr, u1, u2, i, wi)
+    mirror_upper(C)
+    sc[N_EFF], sc[W_MIN], sc[W_MAX] = n_eff, wmin, wmax
+    if zero:
+        sc[STATUS] = ZERO_ROW
+    elif bad:
+        sc[STATUS] = BAD_WEIGHTS
+    elif n_eff > 0 and (wmin < w_lo or wmax > w_hi):
+        sc[STATUS] = WEIGHTS_OUT_OF_RANGE
+    else:
+        sc[STATUS] = OK
+    return u1, u2, C, Cr
+
+
+@kernel
+def _pass_statistics(f1, f2, w, R, PR, t, Ro, H, planar, sc):
+    """Pass 2: cheirality counts of (R, +-t) and (P_t R, +-t), the epipolar and Sampson costs of R
+    and P_t R (equal to those of -t bit for bit: the residuals only change sign), S_rot, S_hom."""
+    ER, EP = skew_times(t, R), skew_times(t, PR)
+    counts = np.zeros(4, np.int64)
+    cost, sam = np.zeros(2), np.zeros(2)
+    s_rot, s_hom = 0.0, 0.0
+    for i in range(f1.shape[0]):
+        wi = w[i]
+        g0, g1, g2 = rotate(R, f2, i)
+        p0, p1, p2 = rotate(PR, f2, i)
+        sg, sp = cheirality_sign(f1, i, g0, g1, g2, t), cheirality_sign(f1, i, p0, p1, p2, t)
+        if sg != 0:
+            counts[0 if sg > 0 else 1] += 1
+        if sp != 0:
+            counts[2 if sp > 0 else 3] += 1
+        r, rp = epipolar_residual(f1, i, g0, g1, g2, t), epipolar_residual(f1, i, p0, p1, p2, t)
+        cost[0] += wi * r * r
+        cost[1] += wi * rp * rp
+        sam[0] += wi * sampson_sq(f1, f2, i, ER)
+        sam[1] += wi * sampson_sq(f1, f2, i, EP)
+        s_rot += wi * rotation_sq(f1, f2, i, Ro)
+        if planar:
+            s_hom += wi * homography_sq(f1, f2, i, H)
+    k = int(np.argmax(counts))  # first maximum, as the Python vote
+    sc[CHOICE], sc[N_FRONT] = k, counts[k]
+    sc[COST], sc[S_EPI] = cost[k // 2], sam[k // 2]
+    sc[S_ROT], sc[S_HOM] = s_rot, s_hom
+
+
+@kernel
+def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol, target, cert_max_iter,
+               P, N, W_E, A0_lin, dirs, B, coef, nu_iso, A):
+    """(scalars, u1, u2, C_E, candidates R (4, 3, 3), candidates t (4, 3), lam, eigenvalues of S,
+    R_o, H): the first start of certificate.essential16.pipeline.solve_fast with the cheirality vote
+    and the degeneracy statistics at its chosen candidate; stops after pass 1 unless status is OK
+    and at least `need` pairs have positive weight (status TOO_FEW)."""
+    sc = np.full(N_SCALARS, np.nan)
+    Rs, ts = np.zeros((4, 3, 3)), np.zeros((4, 3))
+    lam, ev, H = np.zeros(A.shape[0]), np.zeros(16), np.zeros((3, 3))
+    u1, u2, C, Cr = _pass_data(f1, f2, w, w_lo, w_hi, sc)
+    Ro = np.eye(3)
+    if sc[STATUS] != OK:
+        return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H
+    if sc[N_EFF] < need:
+        sc[STATUS] = TOO_FEW
+        return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H
+    s = trace_scale(C)
+    CEs = C * s
+    R0, t0 = linear_start(C, W)
+    R, t, lm_iters = refine_lm(CEs, R0, t0, E0, J0, T2, lm_max_iter, grad_tol)
+    e = skew_times(t, R).T.copy().reshape(9)  # vec([t]x R), column-major
+    rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, E0, P, N, W_E, A0_lin, dirs, B, coef,
+                                   nu_iso, A)
+    Pt = 2.0 * np.outer(t, t) - np.eye(3)
+    PR = Pt @ R
+    for k in range(4):
+        Rs[k] = R if k < 2 else PR
+        ts[k] = t if k % 2 == 0 else -t
+    Ro = kabsch(Cr)
+    planar = sc[N_EFF] >= 9
+    if planar:
+        H = homography_dlt(C)
+    _pass_statistics(u1, u2, w, R, PR, t, Ro, H, planar, sc)
+    sc[SCALE], sc[COST_SCALED], sc[RHO] = s, (e @ CEs) @ e, rho
+    sc[LM_ITERS], sc[NEWTON_ITERS] = lm_iters, newton
+    sc[EIG_RATIO] = m_eig_ratio(C, Rs[int(sc[CHOICE])])
+    return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H

@@ -1,0 +1,130 @@
+"""Per-pair terms of the O(N) passes, shared by the single-purpose kernels (data, geometry,
+degeneracy) and the fused fast solve (fast_solve), so each formula exists once."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from relpose_ros.compiled.jit import kernel
+
+
+@kernel
+def unit_row(f, i, out):
+    """out[i] = f[i] / |f[i]|; 0 ok, 1 a non-finite entry, 2 norm < 1e-12 (out[i] untouched). The
+    row is first divided by its largest |component| (norms of ~1e154 and above would overflow)."""
+    a, b, c = f[i, 0], f[i, 1], f[i, 2]
+    if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
+        return 1
+    s = max(abs(a), abs(b), abs(c))
+    if s == 0.0:
+        return 2
+    a, b, c = a / s, b / s, c / s
+    r = np.sqrt(a * a + b * b + c * c)
+    if r * s < 1e-12:
+        return 2
+    out[i, 0], out[i, 1], out[i, 2] = a / r, b / r, c / r
+    return 0
+
+
+@kernel
+def add_data(C, a, f1, f2, i, wi):
+    """C += w_i a_i a_i^T (upper triangle), a_i = f2_i (x) f1_i; a is scratch (9,)."""
+    for j in range(3):
+        for k in range(3):
+            a[3 * j + k] = f2[i, j] * f1[i, k]
+    for p in range(9):
+        wp = wi * a[p]
+        for q in range(p, 9):
+            C[p, q] += wp * a[q]
+
+
+@kernel
+def mirror_upper(C):
+    """Copy the upper triangle of the square C into its lower triangle."""
+    for p in range(C.shape[0]):
+        for q in range(p):
+            C[p, q] = C[q, p]
+
+
+@kernel
+def add_cross(Cr, f1, f2, i, wi):
+    """Cr += w_i f1_i f2_i^T (the Kabsch cross-covariance)."""
+    for a in range(3):
+        wa = wi * f1[i, a]
+        for b in range(3):
+            Cr[a, b] += wa * f2[i, b]
+
+
+@kernel
+def rotate(R, f, i):
+    """R f_i as three scalars."""
+    return (R[0, 0] * f[i, 0] + R[0, 1] * f[i, 1] + R[0, 2] * f[i, 2],
+            R[1, 0] * f[i, 0] + R[1, 1] * f[i, 1] + R[1, 2] * f[i, 2],
+            R[2, 0] * f[i, 0] + R[2, 1] * f[i, 1] + R[2, 2] * f[i, 2])
+
+
+@kernel
+def epipolar_residual(f1, i, g0, g1, g2, t):
+    """t . (f1_i x g), g = R f2_i (seed eq. 3)."""
+    return (t[0] * (f1[i, 1] * g2 - f1[i, 2] * g1) + t[1] * (f1[i, 2] * g0 - f1[i, 0] * g2)
+            + t[2] * (f1[i, 0] * g1 - f1[i, 1] * g0))
+
+
+@kernel
+def cheirality_sign(f1, i, g0, g1, g2, t):
+    """1 if the pair's midpoint depths (d1 f1_i ~= d2 g + t, g = R f2_i) are both positive, -1 if
+    both negative, 0 otherwise or for parallel rays (depth undefined)."""
+    a = f1[i, 0] * f1[i, 0] + f1[i, 1] * f1[i, 1] + f1[i, 2] * f1[i, 2]
+    b = -(f1[i, 0] * g0 + f1[i, 1] * g1 + f1[i, 2] * g2)
+    c = g0 * g0 + g1 * g1 + g2 * g2
+    p = f1[i, 0] * t[0] + f1[i, 1] * t[1] + f1[i, 2] * t[2]
+    q = -(g0 * t[0] + g1 * t[1] + g2 * t[2])
+    det = a * c - b * b
+    if abs(det) < 1e-15:
+        return 0
+    d1 = (c * p - b * q) / det
+    d2 = (a * q - b * p) / det
+    if d1 > 0 and d2 > 0:
+        return 1
+    if d1 < 0 and d2 < 0:
+        return -1
+    return 0
+
+
+@kernel
+def sampson_sq(f1, f2, i, E):
+    """Squared angular Sampson error of f1_i^T E f2_i = 0 (geometry.residuals.sampson_angular)."""
+    ef0 = E[0, 0] * f2[i, 0] + E[0, 1] * f2[i, 1] + E[0, 2] * f2[i, 2]
+    ef1 = E[1, 0] * f2[i, 0] + E[1, 1] * f2[i, 1] + E[1, 2] * f2[i, 2]
+    ef2 = E[2, 0] * f2[i, 0] + E[2, 1] * f2[i, 1] + E[2, 2] * f2[i, 2]
+    et0 = E[0, 0] * f1[i, 0] + E[1, 0] * f1[i, 1] + E[2, 0] * f1[i, 2]
+    et1 = E[0, 1] * f1[i, 0] + E[1, 1] * f1[i, 1] + E[2, 1] * f1[i, 2]
+    et2 = E[0, 2] * f1[i, 0] + E[1, 2] * f1[i, 1] + E[2, 2] * f1[i, 2]
+    r = f1[i, 0] * ef0 + f1[i, 1] * ef1 + f1[i, 2] * ef2
+    g0, g1, g2 = ef0 - r * f1[i, 0], ef1 - r * f1[i, 1], ef2 - r * f1[i, 2]
+    h0, h1, h2 = et0 - r * f2[i, 0], et1 - r * f2[i, 1], et2 - r * f2[i, 2]
+    den = g0 * g0 + g1 * g1 + g2 * g2 + h0 * h0 + h1 * h1 + h2 * h2
+    return r * r / max(den, 1e-300)
+
+
+@kernel
+def rotation_sq(f1, f2, i, Ro):
+    """|f1_i - Ro f2_i|^2 (the rotation-only model)."""
+    d2 = 0.0
+    for a in range(3):
+        d = f1[i, a] - (Ro[a, 0] * f2[i, 0] + Ro[a, 1] * f2[i, 1] + Ro[a, 2] * f2[i, 2])
+        d2 += d * d
+    return d2
+
+
+@kernel
+def homography_sq(f1, f2, i, H):
+    """|f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
+    g0, g1, g2 = rotate(H, f2, i)
+    ng = max(math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-300)
+    g0, g1, g2 = g0 / ng, g1 / ng, g2 / ng
+    dot = g0 * f1[i, 0] + g1 * f1[i, 1] + g2 * f1[i, 2]
+    sg = 1.0 if dot > 0 else (-1.0 if dot < 0 else 0.0)
+    d0, d1, d2 = f1[i, 0] - sg * g0, f1[i, 1] - sg * g1, f1[i, 2] - sg * g2
+    return d0 * d0 + d1 * d1 + d2 * d2
