@@ -15,12 +15,13 @@ DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10), per unit weight
 DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
 MAX_ABS_TOL = 1e-6  # per unit weight; looser would certify poses far above the optimum at low cost
 MAX_REL_TOL = 1e-3
+_EPS = float(np.finfo(float).eps)
 
 
 def lower_bound(rho: float, eigenvalues: np.ndarray, norm_sq: float) -> float:
     """rho + norm_sq (min(0, lambda_min(S)) - margin), eigenvalues ascending."""
     ev0, evn = float(eigenvalues[0]), float(eigenvalues[-1])
-    margin = len(eigenvalues) * np.finfo(float).eps * max(abs(ev0), abs(evn))
+    margin = len(eigenvalues) * _EPS * max(abs(ev0), abs(evn))
     return float(rho + norm_sq * (min(0.0, ev0) - margin))
 
 

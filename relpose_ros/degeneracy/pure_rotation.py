@@ -43,17 +43,18 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     """F statistic of the rotation-only model against the epipolar fit (module docstring); the
     sums over the pairs (Kabsch R_o, its cost, the Sampson cost, eig ratio) run in
     compiled.degeneracy.parallax_stats unless given (a fused solve computed them at (R, t))."""
-    f1, f2, w = positive_pairs(problem)
-    n = w.shape[0]
-    R_o, s_rot, s_epi, ratio = sums or compiled_degeneracy.parallax_stats(
-        f1, f2, w, problem.essential_data, np.ascontiguousarray(R, dtype=float),
-        np.ascontiguousarray(t, dtype=float))
+    n = problem.num_effective
+    if sums is None:
+        sums = compiled_degeneracy.parallax_stats(*positive_pairs(problem), problem.essential_data,
+                                                  np.ascontiguousarray(R, dtype=float),
+                                                  np.ascontiguousarray(t, dtype=float))
+    R_o, s_rot, s_epi, ratio = sums
     F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes; a
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
     if F <= q and n >= MIN_PAIRS:  # confirm on the epipolar model's own (Sampson) optimum
-        F, q = sampson_confirmation(f1, f2, w, R, t, R_o, problem.weight_unit, alpha, (F, q))
+        F, q = sampson_confirmation(*positive_pairs(problem), R, t, R_o, problem.weight_unit, alpha, (F, q))
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
             "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
             "pure_rotation": bool(F <= q)}
