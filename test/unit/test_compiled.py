@@ -1,7 +1,8 @@
 """The compiled kernels (relpose_ros/compiled/) against their pure-numpy oracle
 (test/fast_path_oracle.py) on seeded instances: data matrix, LM, dual certificate, degeneracy
-statistics, and the whole fast solve (R, t, cost, bound to 1e-9 relative). Also: the kernels
-release the GIL and are cached on disk."""
+statistics, and the whole fast solve, stage by stage and as the one fused kernel (R, t, cost,
+bound and the degeneracy statistics to 1e-9 relative); the fused solve is bit for bit the
+stage-by-stage Python path. Also: the kernels release the GIL and are cached on disk."""
 import threading
 
 import numpy as np
@@ -145,11 +146,29 @@ def test_kernels_release_the_gil():
     assert free > 3 * held, (free, held)
 
 
-@pytest.mark.parametrize("kernel", ["essential_data_matrix"])
+@pytest.mark.parametrize("kernel", ["data.essential_data_matrix", "fast_solve.fast_solve"])
 def test_kernels_are_cached_on_disk(kernel):
-    disp = getattr(compiled_data, kernel)
+    import importlib
+
+    module, name = kernel.split(".")
+    disp = getattr(importlib.import_module(f"relpose_ros.compiled.{module}"), name)
+    disp(*_FIRST_CALL[kernel]())  # the counters below are per process
     assert disp._cache.cache_path, "cache=True: compiled code is stored on disk"
     assert disp.stats.cache_hits or disp.stats.cache_misses
+
+
+def _fast_solve_args():
+    from relpose_ros.certificate.essential16.dual import kernel_constants
+    from relpose_ros.geometry.canonical import E0, J0, T2
+    from relpose_ros.geometry.essential import W
+
+    p = next(_instances())
+    return (p.f1, p.f2, p.weights, 5, 1e-100, 1e100, W, E0, J0, T2, 50, 1e-13, -STRICT_MARGIN, 60,
+            *kernel_constants()[1:])
+
+
+_FIRST_CALL = {"data.essential_data_matrix": lambda: (lambda p: (p.f1, p.f2, p.weights))(next(_instances())),
+               "fast_solve.fast_solve": _fast_solve_args}
 
 
 def test_linear_start_and_cheirality_match_oracle():
@@ -189,3 +208,153 @@ def test_validation_and_cost_passes_match_oracle():
         assert unit_rows(f)[1] == oracle.unit_rows(f)[1] == code
         with pytest.raises(ValueError, match="NaN or inf" if code == 1 else "zero vectors"):
             validate_bearings(f, rng.normal(size=(10, 3)))
+
+
+# ------------------------------------------------------------------ the fused fast solve
+DEGENERATE = [{"planar": True, "num_points": 40}, {"translation": 0.0, "num_points": 30},
+              {"translation": 0.02, "num_points": 12}, {"planar": True, "num_points": 12, "sigma_px": 0.0}]
+
+
+def _raw_instances(settings, k):
+    """(f1 with non-unit rows, f2, weights or None, some zero weights) per seed."""
+    for j, cfg in enumerate(settings):
+        for s in range(k):
+            inst = make_instance(seed=500 + 100 * j + s, **cfg)
+            n = inst.f1.shape[0]
+            rng = np.random.default_rng(s)
+            w = None if s % 3 == 0 else rng.uniform(0.2, 3.0, n)
+            if s % 3 == 2:
+                w[rng.integers(0, n, 2)] = 0.0
+            yield inst.f1 * rng.uniform(0.5, 2.0, (n, 1)), inst.f2, w
+
+
+def _oracle_solve(f1, f2, w):
+    """The numpy oracle of the fused kernel: unit rows, C_E, linear start, LM, certificate,
+    cheirality vote over the 4 symmetric copies, epipolar cost, homography."""
+    from relpose_ros.geometry.essential import symmetric_candidates
+
+    u1, u2 = oracle.unit_rows(f1)[0], oracle.unit_rows(f2)[0]
+    w = np.ones(len(u1)) if w is None else w
+    CE = oracle.essential_data_matrix(u1, u2, w)
+    s = trace_scale(CE)
+    R, t, _ = oracle.refine_lm_essential(CE * s, *oracle.linear_start(CE))
+    _, _, lb, _ = oracle.certify_local(CE * s, R, t, target=-STRICT_MARGIN)
+    cands = symmetric_candidates(R, t)
+    counts = [c for Rk, tk in cands[::2] for c in oracle.cheirality_counts(u1, u2, Rk, tk)]
+    Rc, tc = cands[int(np.argmax(counts))]
+    keep = w > 0
+    H = oracle.homography_dlt(CE)
+    return dict(R=R, t=t, Rc=Rc, tc=tc, n_front=max(counts), cost=oracle.epipolar_cost(u1, u2, w, Rc, tc),
+                lb=lb / s, s=s, H=H, s_h=oracle.homography_cost(u1[keep], u2[keep], w[keep], H), u1=u1, CE=CE)
+
+
+def test_fused_solve_matches_oracle():
+    """The one-kernel fast solve against the numpy oracle on seeded instances (generic and
+    degenerate, weighted, zero weights): unit rows, C_E, R, t, cost and bound to 1e-9 relative,
+    the cheirality vote, and the degeneracy statistics (Kabsch rotation, rotation-only, Sampson
+    and homography costs, the M(R) eigenvalue ratio)."""
+    from relpose_ros.certificate.essential16.pipeline import solve_fast_fused
+
+    n_compared = 0
+    # not the noise-free plane: C_E has a 3-dimensional null space there, and which of its global
+    # minima the linear start reaches is the eigensolver's arbitrary choice
+    for f1, f2, w in _raw_instances(SETTINGS + DEGENERATE[:3], 4):
+        fs = solve_fast_fused(f1, f2, w, 5, 1e-9, 1e-6)
+        want = _oracle_solve(f1, f2, w)
+        assert np.array_equal(fs.problem.f1, want["u1"])
+        assert _close(fs.problem.essential_data, want["CE"])
+        if fs.out is None:  # first start not certified: the Python path takes over
+            continue
+        n_compared += 1
+        assert min(np.abs(fs.out.R - Rk).max() for Rk, _ in fs.candidates) <= REL
+        assert abs(abs(fs.out.t @ want["t"]) - 1.0) <= REL
+        R, t = fs.candidates[fs.choice]
+        assert np.abs(R - want["Rc"]).max() <= REL and np.abs(t - want["tc"]).max() <= REL
+        assert fs.n_front == want["n_front"]
+        assert _close(fs.cost, want["cost"])
+        assert abs(fs.out.lower_bound - want["lb"]) * want["s"] <= REL * abs(want["lb"] * want["s"]) + 1e-14
+        R_o, s_rot, s_epi, ratio = fs.parallax
+        keep = fs.problem.weights > 0  # the statistics at the kernel's pose (itself compared above)
+        u1, u2, wk = fs.problem.f1[keep], fs.problem.f2[keep], fs.problem.weights[keep]
+        Ro_o, s_rot_o, s_epi_o, ratio_o = oracle.parallax_stats(u1, u2, wk, want["CE"], R, t)
+        assert _close(R_o, Ro_o, 1.0) and _close(s_rot, s_rot_o) and _close(s_epi, s_epi_o)
+        assert _close(1.0 / ratio, 1.0 / ratio_o, 1.0)
+        if fs.problem.num_effective < 9:  # no plane test below 9 pairs
+            assert fs.homography is None
+            continue
+        H, s_h = fs.homography
+        assert _close(H * np.sign(np.vdot(H, want["H"])), want["H"], 1.0) and _close(s_h, want["s_h"])
+    assert n_compared >= 25
+
+
+def _fields(res):
+    import dataclasses
+
+    out = {f.name: getattr(res, f.name) for f in dataclasses.fields(res) if f.name not in ("solve_time_s",
+                                                                                           "certificate")}
+    if res.certificate is not None:
+        c = res.certificate
+        out["certificate"] = (c.formulation, c.rho, c.multipliers, c.min_eigenvalue, c.weights, c.null_dim)
+    return out
+
+
+def _same(x, y) -> bool:
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+    if isinstance(y, (tuple, list)):
+        return len(x) == len(y) and all(_same(a, b) for a, b in zip(x, y))
+    if isinstance(y, dict):
+        return set(x) == set(y) and all(_same(x[k], y[k]) for k in y)
+    if isinstance(y, float) and np.isnan(y):
+        return isinstance(x, float) and np.isnan(x)
+    return x == y
+
+
+def test_fused_solve_equals_the_python_path():
+    """solve_relative_pose (fast, auto; no robust mode, no refinement) through the fused kernel
+    gives bit for bit the result of the stage-by-stage Python path (validate_bearings, then
+    core._solve) on seeded instances: statuses certified, pure_rotation, ambiguous and
+    insufficient_data, every field (pose, cost, bound, labels, alternatives, info, multipliers)."""
+    import time
+
+    from relpose_ros import core
+
+    seen = set()
+    settings = SETTINGS[:3] + DEGENERATE + [{"num_points": 6}]
+    for k, (f1, f2, w) in enumerate(_raw_instances(settings, 3)):
+        # auto differs from fast only after the first start (the same Python path in both): on
+        # the seed default and N = 100, where it rarely needs the SDP
+        for method in ("fast", "auto") if k // 3 in (0, 2) else ("fast",):
+            for min_pairs in (8, 5):
+                got = solve_relative_pose(f1, f2, method=method, weights=w, refine=None, min_pairs=min_pairs)
+                want = core._solve(validate_bearings(f1, f2, w), method, w, 1e-9, 1e-6, min_pairs,
+                                   time.perf_counter())
+                a, b = _fields(got), _fields(want)
+                assert [k for k in b if not _same(a[k], b[k])] == [], (method, min_pairs, got.status)
+                seen.add(got.status)
+    assert {"certified", "pure_rotation", "ambiguous", "insufficient_data"} <= seen, seen
+
+
+@pytest.mark.parametrize("case", ["nan", "zero", "negative weight", "weight range", "too few"])
+def test_fused_solve_validates_like_validate_bearings(case):
+    rng = np.random.default_rng(3)
+    f1, f2, w = rng.normal(size=(12, 3)), rng.normal(size=(12, 3)), rng.uniform(1, 2, 12)
+    if case == "nan":
+        f2[3, 1] = np.nan
+    elif case == "zero":
+        f1[5] = 0.0
+    elif case == "negative weight":
+        w[2] = -1.0
+    elif case == "weight range":
+        w[2] = 1e-120
+    else:
+        w[:6] = 0.0
+    if case == "too few":
+        res = solve_relative_pose(f1, f2, method="fast", weights=w)
+        assert res.status == "insufficient_data" and res.info["reason"].startswith("6 pairs")
+        return
+    with pytest.raises(ValueError) as fused:
+        solve_relative_pose(f1, f2, method="fast", weights=w)
+    with pytest.raises(ValueError) as python:
+        validate_bearings(f1, f2, w)
+    assert str(fused.value) == str(python.value)
