@@ -9,6 +9,8 @@ in floating point.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10), per unit weight
@@ -28,7 +30,7 @@ def lower_bound(rho: float, eigenvalues: np.ndarray, norm_sq: float) -> float:
 def is_certified(cost: float, lower_bound: float | None, abs_tol: float = DEFAULT_ABS_TOL,
                  rel_tol: float = DEFAULT_REL_TOL) -> bool:
     """gap = cost - lower_bound <= max(abs_tol, rel_tol * cost) (abs_tol in the cost's units)."""
-    if lower_bound is None or not np.isfinite(lower_bound) or not np.isfinite(cost):
+    if lower_bound is None or not math.isfinite(lower_bound) or not math.isfinite(cost):
         return False
     return bool(cost - lower_bound <= max(abs_tol, rel_tol * abs(cost)))
 

@@ -131,7 +131,7 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
 def fast_certificate(rho: float, lam: np.ndarray, ev: np.ndarray, iters: int) -> FastCertificate:
     """The bound and null dimension of multipliers (rho, lam) with eigenvalues ev of S (ascending)."""
     lb = bound.lower_bound(rho, ev, ef.NORM_SQ)
-    null_dim = int(np.sum(ev <= NULL_TOL * ev[-1]))
+    null_dim = int(np.count_nonzero(ev <= NULL_TOL * ev[-1]))
     return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
 
 
