@@ -2,9 +2,10 @@
 start, LM, dual certificate, then one pass for the cheirality vote, the epipolar cost and the
 degeneracy statistics (the caller, certificate.essential16.fused, documents the contract).
 
-Two passes over the pairs: (1) unit rows of both bearing sets, the weight checks, C_E and the
-Kabsch cross-covariance; (2) for R and its reflection P_t R (seed eq. 21): the cheirality counts,
-the epipolar cost and the squared Sampson cost, plus the rotation-only and the homography costs.
+Two passes over the pairs, then a short one: (1) unit rows of both bearing sets, the weight
+checks, C_E and the Kabsch cross-covariance; (2) for R and its reflection P_t R (seed eq. 21): the
+cheirality counts and the epipolar cost, plus the rotation-only and the homography costs; (3) the
+squared Sampson cost of the candidate the cheirality vote chose.
 Scalars come back in one float array, indexed by the constants below."""
 from __future__ import annotations
 
@@ -62,11 +63,11 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
 
 @kernel
 def _pass_statistics(f1, f2, w, R, PR, t, Ro, H, planar, sc):
-    """Pass 2: cheirality counts of (R, +-t) and (P_t R, +-t), the epipolar and Sampson costs of R
-    and P_t R (equal to those of -t bit for bit: the residuals only change sign), S_rot, S_hom."""
-    ER, EP = skew_times(t, R), skew_times(t, PR)
+    """Pass 2: cheirality counts of (R, +-t) and (P_t R, +-t), the epipolar costs of R and P_t R
+    (equal to those of -t bit for bit: the residuals only change sign), S_rot, S_hom; then the
+    Sampson cost of the chosen candidate."""
     counts = np.zeros(4, np.int64)
-    cost, sam = np.zeros(2), np.zeros(2)
+    cost = np.zeros(2)
     s_rot, s_hom = 0.0, 0.0
     for i in range(f1.shape[0]):
         wi = w[i]
@@ -80,14 +81,16 @@ def _pass_statistics(f1, f2, w, R, PR, t, Ro, H, planar, sc):
         r, rp = epipolar_residual(f1, i, g0, g1, g2, t), epipolar_residual(f1, i, p0, p1, p2, t)
         cost[0] += wi * r * r
         cost[1] += wi * rp * rp
-        sam[0] += wi * sampson_sq(f1, f2, i, ER)
-        sam[1] += wi * sampson_sq(f1, f2, i, EP)
         s_rot += wi * rotation_sq(f1, f2, i, Ro)
         if planar:
             s_hom += wi * homography_sq(f1, f2, i, H)
     k = int(np.argmax(counts))  # first maximum, as the Python vote
+    E = skew_times(t, R if k < 2 else PR)  # [-t]x R = -[t]x R: the same Sampson errors bit for bit
+    s_epi = 0.0
+    for i in range(f1.shape[0]):
+        s_epi += w[i] * sampson_sq(f1, f2, i, E)
     sc[CHOICE], sc[N_FRONT] = k, counts[k]
-    sc[COST], sc[S_EPI] = cost[k // 2], sam[k // 2]
+    sc[COST], sc[S_EPI] = cost[k // 2], s_epi
     sc[S_ROT], sc[S_HOM] = s_rot, s_hom
 
 

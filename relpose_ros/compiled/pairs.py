@@ -83,11 +83,14 @@ def cheirality_sign(f1, i, g0, g1, g2, t):
     det = a * c - b * b
     if abs(det) < 1e-15:
         return 0
-    d1 = (c * p - b * q) / det
-    d2 = (a * q - b * p) / det
-    if d1 > 0 and d2 > 0:
+    # depths d1 = n1 / det, d2 = n2 / det: only their signs are needed (no division; |det| <= ~1,
+    # so the quotient cannot underflow to zero and the signs are those of the quotients)
+    n1, n2 = c * p - b * q, a * q - b * p
+    if det < 0.0:
+        n1, n2 = -n1, -n2
+    if n1 > 0 and n2 > 0:
         return 1
-    if d1 < 0 and d2 < 0:
+    if n1 < 0 and n2 < 0:
         return -1
     return 0
 

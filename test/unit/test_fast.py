@@ -95,7 +95,15 @@ def test_auto_falls_back_to_sdp_when_fast_cannot_certify(monkeypatch):
 
     import relpose_ros.core as core
 
+    real_fused = core.solve_fast_fused
+
+    def refuse_fused(*a, **k):  # the first start of the one-kernel path: the same
+        fs = real_fused(*a, **k)
+        assert fs.out is not None
+        return fs._replace(out=dataclasses.replace(fs.out, lower_bound=-1.0))
+
     monkeypatch.setattr(core, "solve_fast", refuse)
+    monkeypatch.setattr(core, "solve_fast_fused", refuse_fused)
     res = solve_relative_pose(inst.f1, inst.f2, method="auto")
     assert res.method == "sdp" and res.certified
     assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, abs=1e-12)
@@ -144,6 +152,8 @@ def test_auto_does_not_stop_at_a_flagged_local_minimum(monkeypatch):
     real_fast = fast.solve_fast
     monkeypatch.setattr(core, "solve_fast", lambda *a, **k: dataclasses.replace(real_fast(*a, **k), lower_bound=-1.0))
     monkeypatch.setattr(core, "_result", flag_uncertified)
+    real_fused = core.solve_fast_fused  # its first start is handed to the Python path (patched above)
+    monkeypatch.setattr(core, "solve_fast_fused", lambda *a, **k: real_fused(*a, **k)._replace(out=None))
     res = solve_relative_pose(inst.f1, inst.f2, method="auto")
     assert res.method == "sdp" and res.certified
 
