@@ -34,7 +34,7 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
     u1, u2 = np.empty((n, 3)), np.empty((n, 3))
     C, a, Cr = np.zeros((9, 9)), np.empty(9), np.zeros((3, 3))
     zero, bad, n_eff, wmin, wmax = False, False, 0, np.inf, -np.inf
-    for i in range(n):
+    for i in range(n):  # validation first, the sums after: no stores into C_E between the loads
         s1, s2 = unit_row(f1, i, u1), unit_row(f2, i, u2)
         if s1 == 1 or s2 == 1:
             sc[STATUS] = NON_FINITE
@@ -46,15 +46,15 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
         elif wi > 0.0:
             n_eff += 1
             wmin, wmax = min(wmin, wi), max(wmax, wi)
-        add_data(C, a, u1, u2, i, wi)
-        add_cross(Cr, u1, u2, i, wi)
+    if zero or bad:
+        sc[STATUS] = ZERO_ROW if zero else BAD_WEIGHTS
+        return u1, u2, C, Cr
+    for i in range(n):
+        add_data(C, a, u1, u2, i, w[i])
+        add_cross(Cr, u1, u2, i, w[i])
     mirror_upper(C)
     sc[N_EFF], sc[W_MIN], sc[W_MAX] = n_eff, wmin, wmax
-    if zero:
-        sc[STATUS] = ZERO_ROW
-    elif bad:
-        sc[STATUS] = BAD_WEIGHTS
-    elif n_eff > 0 and (wmin < w_lo or wmax > w_hi):
+    if n_eff > 0 and (wmin < w_lo or wmax > w_hi):
         sc[STATUS] = WEIGHTS_OUT_OF_RANGE
     else:
         sc[STATUS] = OK
@@ -66,31 +66,31 @@ def _pass_statistics(f1, f2, w, R, PR, t, Ro, H, planar, sc):
     """Pass 2: cheirality counts of (R, +-t) and (P_t R, +-t), the epipolar costs of R and P_t R
     (equal to those of -t bit for bit: the residuals only change sign), S_rot, S_hom; then the
     Sampson cost of the chosen candidate."""
-    counts = np.zeros(4, np.int64)
-    cost = np.zeros(2)
-    s_rot, s_hom = 0.0, 0.0
+    n_rp, n_rn, n_pp, n_pn = 0, 0, 0, 0  # scalar sums: no stores in the loop, the matrices stay in registers
+    cost_r, cost_p, s_rot, s_hom = 0.0, 0.0, 0.0, 0.0
     for i in range(f1.shape[0]):
         wi = w[i]
         g0, g1, g2 = rotate(R, f2, i)
         p0, p1, p2 = rotate(PR, f2, i)
         sg, sp = cheirality_sign(f1, i, g0, g1, g2, t), cheirality_sign(f1, i, p0, p1, p2, t)
-        if sg != 0:
-            counts[0 if sg > 0 else 1] += 1
-        if sp != 0:
-            counts[2 if sp > 0 else 3] += 1
+        n_rp += sg > 0
+        n_rn += sg < 0
+        n_pp += sp > 0
+        n_pn += sp < 0
         r, rp = epipolar_residual(f1, i, g0, g1, g2, t), epipolar_residual(f1, i, p0, p1, p2, t)
-        cost[0] += wi * r * r
-        cost[1] += wi * rp * rp
+        cost_r += wi * r * r
+        cost_p += wi * rp * rp
         s_rot += wi * rotation_sq(f1, f2, i, Ro)
         if planar:
             s_hom += wi * homography_sq(f1, f2, i, H)
+    counts = np.array([n_rp, n_rn, n_pp, n_pn])
     k = int(np.argmax(counts))  # first maximum, as the Python vote
     E = skew_times(t, R if k < 2 else PR)  # [-t]x R = -[t]x R: the same Sampson errors bit for bit
     s_epi = 0.0
     for i in range(f1.shape[0]):
         s_epi += w[i] * sampson_sq(f1, f2, i, E)
     sc[CHOICE], sc[N_FRONT] = k, counts[k]
-    sc[COST], sc[S_EPI] = cost[k // 2], s_epi
+    sc[COST], sc[S_EPI] = cost_r if k < 2 else cost_p, s_epi
     sc[S_ROT], sc[S_HOM] = s_rot, s_hom
 
 

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.jit import kernel
+from relpose_ros.compiled.jit import inline
 
 
-@kernel
+@inline
 def unit_row(f, i, out):
     """out[i] = f[i] / |f[i]|; 0 ok, 1 a non-finite entry, 2 norm < 1e-12 (out[i] untouched). The
     row is first divided by its largest |component| (norms of ~1e154 and above would overflow)."""
@@ -27,7 +27,7 @@ def unit_row(f, i, out):
     return 0
 
 
-@kernel
+@inline
 def add_data(C, a, f1, f2, i, wi):
     """C += w_i a_i a_i^T (upper triangle), a_i = f2_i (x) f1_i; a is scratch (9,)."""
     for j in range(3):
@@ -39,7 +39,7 @@ def add_data(C, a, f1, f2, i, wi):
             C[p, q] += wp * a[q]
 
 
-@kernel
+@inline
 def mirror_upper(C):
     """Copy the upper triangle of the square C into its lower triangle."""
     for p in range(C.shape[0]):
@@ -47,7 +47,7 @@ def mirror_upper(C):
             C[p, q] = C[q, p]
 
 
-@kernel
+@inline
 def add_cross(Cr, f1, f2, i, wi):
     """Cr += w_i f1_i f2_i^T (the Kabsch cross-covariance)."""
     for a in range(3):
@@ -56,7 +56,7 @@ def add_cross(Cr, f1, f2, i, wi):
             Cr[a, b] += wa * f2[i, b]
 
 
-@kernel
+@inline
 def rotate(R, f, i):
     """R f_i as three scalars."""
     return (R[0, 0] * f[i, 0] + R[0, 1] * f[i, 1] + R[0, 2] * f[i, 2],
@@ -64,14 +64,14 @@ def rotate(R, f, i):
             R[2, 0] * f[i, 0] + R[2, 1] * f[i, 1] + R[2, 2] * f[i, 2])
 
 
-@kernel
+@inline
 def epipolar_residual(f1, i, g0, g1, g2, t):
     """t . (f1_i x g), g = R f2_i (seed eq. 3)."""
     return (t[0] * (f1[i, 1] * g2 - f1[i, 2] * g1) + t[1] * (f1[i, 2] * g0 - f1[i, 0] * g2)
             + t[2] * (f1[i, 0] * g1 - f1[i, 1] * g0))
 
 
-@kernel
+@inline
 def cheirality_sign(f1, i, g0, g1, g2, t):
     """1 if the pair's midpoint depths (d1 f1_i ~= d2 g + t, g = R f2_i) are both positive, -1 if
     both negative, 0 otherwise or for parallel rays (depth undefined)."""
@@ -95,7 +95,7 @@ def cheirality_sign(f1, i, g0, g1, g2, t):
     return 0
 
 
-@kernel
+@inline
 def sampson_sq(f1, f2, i, E):
     """Squared angular Sampson error of f1_i^T E f2_i = 0 (geometry.residuals.sampson_angular)."""
     ef0 = E[0, 0] * f2[i, 0] + E[0, 1] * f2[i, 1] + E[0, 2] * f2[i, 2]
@@ -111,7 +111,7 @@ def sampson_sq(f1, f2, i, E):
     return r * r / max(den, 1e-300)
 
 
-@kernel
+@inline
 def rotation_sq(f1, f2, i, Ro):
     """|f1_i - Ro f2_i|^2 (the rotation-only model)."""
     d2 = 0.0
@@ -121,7 +121,7 @@ def rotation_sq(f1, f2, i, Ro):
     return d2
 
 
-@kernel
+@inline
 def homography_sq(f1, f2, i, H):
     """|f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
     g0, g1, g2 = rotate(H, f2, i)
