@@ -9,5 +9,7 @@ first call on a machine pays the compilation; later processes load it (docs/benc
 The Python wrappers that the rest of the package calls keep their names and signatures
 (problem.essential_data_matrix, local.lm.refine_lm_essential, certificate.essential16.dual,
 degeneracy.pure_rotation.parallax_test, degeneracy.planar.planar_test); the former pure-numpy
-versions live on only as the test oracle (test/fast_path_oracle.py).
+versions live on only as the test oracle (test/fast_path_oracle.py). fast_solve runs the whole
+first start of the fast path in one call (certificate.essential16.pipeline.solve_fast_fused);
+pairs holds the per-pair terms that it and the single-purpose kernels share.
 """
