@@ -4,7 +4,8 @@ Conventions (GUIDE §1): f1[i] in camera 1, f2[i] in camera 2, unit rows; (R, t)
 camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention to ours.
 
 - ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose;
-  "<method>+ransac" / "<method>+gnc" run core's robust mode first (real data with outliers).
+  "<method>+ransac" / "<method>+gnc" run core's robust mode first (real data with outliers);
+  a trailing "+unrefined" ("auto+ransac+unrefined") publishes the certified optimum (refine=None).
 - "opencv" (USAC_ACCURATE: RANSAC + local optimization + final polish on the inliers) and
   "opencv-ransac" (classic RANSAC, no refit): cv2.findEssentialMat (5-point) on normalized image
   points f / f_z with focal 1 and principal point (0, 0), then cv2.recoverPose. OpenCV returns
@@ -67,24 +68,28 @@ class Method:
 
 # ------------------------------------------------------------------------------------------ ours
 ROBUST_MODES = ("ransac", "gnc")
+UNREFINED = "+unrefined"  # name suffix: solve_relative_pose(..., refine=None)
 
 
 def _ours(name: str) -> Method:
     """name: a core method, optionally with a robust suffix ("auto+ransac", "sdp+gnc"): then the
-    consensus runs first and the certificate refers to the inlier subset (on_subset=True)."""
-    method, _, robust = name.partition("+") if name.split("+")[-1] in ROBUST_MODES else (name, "", "")
+    consensus runs first and the certificate refers to the inlier subset (on_subset=True); then
+    optionally UNREFINED: the published pose is the certified optimum, not its refinement."""
+    base, refine = (name[:-len(UNREFINED)], None) if name.endswith(UNREFINED) else (name, "sampson")
+    method, _, robust = base.partition("+") if base.split("+")[-1] in ROBUST_MODES else (base, "", "")
     robust = robust or None
 
     def run(f1, f2, weights=None, context=None):
         t0 = time.perf_counter()
         res = core.solve_relative_pose(f1, f2, method=method, weights=weights, robust=robust,
-                                       **pixel_kwargs(context))
+                                       refine=refine, **pixel_kwargs(context))
         dt = time.perf_counter() - t0
         used = int(res.num_pairs if res.inliers is None else np.count_nonzero(res.inliers))
         return MethodOutput(res.R, res.t, res.status, certified=bool(res.certified),
                             lower_bound=res.lower_bound, time_s=dt, n_used=used, path=res.method,
                             on_subset=robust is not None,
-                            info={"cost": res.cost, "pose_certified": (res.R_certified, res.t_certified)})
+                            info={"cost": res.cost, "pose_certified": (res.R_certified, res.t_certified),
+                                  "inliers": res.inliers})
 
     return Method(name, "ours", method not in ("8pt", "8pt+eig"), run)
 
@@ -100,6 +105,7 @@ def pixel_kwargs(context: dict | None) -> dict:
 
 
 def _is_ours(name: str) -> bool:
+    name = name[:-len(UNREFINED)] if name.endswith(UNREFINED) else name
     base, _, robust = name.rpartition("+")
     if robust in ROBUST_MODES and base in core.METHODS:
         return True
@@ -214,8 +220,10 @@ def make_poselib(default_threshold: float = 1.5e-3) -> Method | None:
         if info.get("num_inliers", 0) < 5:
             return MethodOutput(None, None, "no_consensus", time_s=dt, n_used=int(info.get("num_inliers", 0)))
         R, t = opencv_to_ours(np.asarray(pose.R), np.asarray(pose.t))
+        inliers = np.zeros(len(f1), dtype=bool)
+        inliers[np.flatnonzero(front)[np.asarray(info["inliers"], dtype=bool)]] = True
         return MethodOutput(R, t, "uncertified", time_s=dt, n_used=int(info["num_inliers"]),
-                            path="LO-RANSAC", info={"threshold": thr})
+                            path="LO-RANSAC", info={"threshold": thr, "inliers": inliers, "poselib_pose": pose})
 
     return Method(POSELIB, "poselib", False, run)
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from relpose_ros.bench.methods import Method
 from relpose_ros.bench.metrics import instance_rows
 from relpose_ros.data.synthetic import make_instance
@@ -115,7 +117,8 @@ def run_synthetic(methods: list[Method], sweeps: dict[str, list], instances: int
 def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: int | None = None,
              context: dict | None = None) -> list[dict]:
     """Same metrics on every frame of bags recorded by relpose_record_tum (relpose_ros.data.bags);
-    context (focal_px, threshold_px) is passed to every method."""
+    context (focal_px, threshold_px) is passed to every method; without a focal_px in it, the focal
+    length the bag stores with each frame (if any)."""
     import os
 
     import numpy as np
@@ -136,7 +139,10 @@ def run_bags(methods: list[Method], paths, progress: bool = True, max_frames: in
         w = None if w is None else np.asarray(w, float)
         R_gt = None if R_gt is None else np.asarray(R_gt, float)
         t_gt = None if t_gt is None else np.asarray(t_gt, float).reshape(3)
-        outputs = {m.name: (m.family, m.run(f1, f2, w, context)) for m in methods}
+        ctx = dict(context or {})
+        if not ctx.get("focal_px") and frame.focal_px:
+            ctx["focal_px"] = frame.focal_px
+        outputs = {m.name: (m.family, m.run(f1, f2, w, ctx)) for m in methods}
         for r in instance_rows(f1, f2, outputs, R_gt, t_gt, w):
             r.update({"bag": bag, "frame": i, "stamp_ns": int(stamp), "frame_id": frame_id,
                       "num_pairs": len(f1),
@@ -176,23 +182,26 @@ def cell_label(row: dict) -> str:
     return f"{head}, {100 * float(row['outlier_ratio']):.0f}% out"
 
 
-def run_accuracy(methods: list[Method], cells, instances: int, base_seed: int = 0, threshold_px: float = 1.0,
+def run_accuracy(methods: list[Method], cells, instances: int, base_seed: int = 0, threshold_px=1.0,
                  progress: bool = True) -> list[dict]:
     """Ground-truth metrics (pose_err_deg for the AUC) on every cell; instance k uses seed base+k in
-    every cell, every method gets the same focal_px and threshold_px in its context."""
+    every cell, every method gets the same focal_px and threshold_px in its context. threshold_px: one
+    value or several (a threshold sweep: every method runs at each, rows tagged with threshold_px)."""
+    ths = [float(threshold_px)] if np.isscalar(threshold_px) else [float(x) for x in threshold_px]
     warm_up(methods)
-    bar = Progress(len(cells) * instances, "accuracy", unit="instances", enabled=progress)
+    bar = Progress(len(cells) * instances * len(ths), "accuracy", unit="runs", enabled=progress)
     rows = []
     for grid, cfg in cells:
         gen = {k: v for k, v in cfg.items() if k != "focal_px"}
-        ctx = {"focal_px": cfg["focal_px"], "threshold_px": threshold_px}
         for k in range(instances):
             inst = make_instance(base_seed + k, focal_px=cfg["focal_px"], **gen)
-            outputs = {m.name: (m.family, m.run(inst.f1, inst.f2, None, ctx)) for m in methods}
-            for r in instance_rows(inst.f1, inst.f2, outputs, inst.R, inst.t):
-                r.update(cfg)
-                r.update({"grid": grid, "instance": k, "seed": base_seed + k, "baseline_m": inst.baseline,
-                          "threshold_px": threshold_px})
-                rows.append(r)
-            bar.update(1, f"{grid} {cell_label(dict(cfg, grid=grid))}")
+            for th in ths:
+                ctx = {"focal_px": cfg["focal_px"], "threshold_px": th}
+                outputs = {m.name: (m.family, m.run(inst.f1, inst.f2, None, ctx)) for m in methods}
+                for r in instance_rows(inst.f1, inst.f2, outputs, inst.R, inst.t):
+                    r.update(cfg)
+                    r.update({"grid": grid, "instance": k, "seed": base_seed + k, "baseline_m": inst.baseline,
+                              "threshold_px": th})
+                    rows.append(r)
+                bar.update(1, f"{grid} {cell_label(dict(cfg, grid=grid))} @ {th:g} px")
     return rows

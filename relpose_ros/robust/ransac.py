@@ -8,16 +8,17 @@ Residual: the angular Sampson error e_i (rad) of geometry.residuals.sampson_angu
 both bearings to the epipolar constraint; e ~ N(0, sigma^2) for tangent-plane noise sigma per axis).
 Default threshold 2.5e-3 rad (~2 px at f = 800 px, ~4 sigma at sigma = 0.5 px).
 
-ransac: 5-point hypotheses from five_point.five_point_batch (Stewenius' action-matrix form of Nister's solver in
-plain numpy on the bearings themselves, batched: the first min_iterations samples in one call, then
+ransac: 5-point hypotheses from five_point.five_point_batch (Stewenius' action-matrix form of Nister's
+solver, compiled, on the bearings themselves, batched: the first min_iterations samples in one call, then
 up to BATCH per call; five_point, OpenCV's solver on one sample, is kept as a reference), MSAC
-scoring sum min(e^2, th^2) of all roots of a batch at once (the best of each sample's roots picked
-on a random 50-pair preview when N > 200), local optimization (linear non-minimal refit on the
-consensus set, iterated) on a batch's best when it beats the best so far, adaptive stopping
-k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG. A rotation-only model (2-point Kabsch,
-batched likewise, angular threshold 1.7 th on |f1 - R f2|, equal acceptance rate for 2 vs 1 dof)
-competes: it wins when it explains >= 95% of the epipolar consensus, because under pure rotation every
-E = [t]x R fits and an epipolar consensus also admits outliers near arbitrary epipolar planes.
+scoring sum min(e^2, th^2) of all roots of a batch at once (consensus.msac_scores, compiled; the
+best of each sample's roots picked on a random 50-pair preview when N > 200), local optimization
+(linear non-minimal refit on the consensus set, iterated) on a batch's best when it beats the best
+so far, adaptive stopping k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG.
+A rotation-only model (2-point Kabsch, batched likewise, angular threshold 1.7 th on
+|f1 - R f2|, equal acceptance rate for 2 vs 1 dof) competes: it wins when it explains >= 95% of
+the epipolar consensus, because under pure rotation every E = [t]x R fits and an epipolar
+consensus also admits outliers near arbitrary epipolar planes.
 Finally the user's method solves the consensus set (certified or not, exactly as without robust);
 its solution re-selects the inliers and the set is re-solved while the MSAC score improves (at most
 `reconsensus` = 2 more solves): res.inliers is the set of the returned solve.
@@ -28,11 +29,11 @@ import time
 
 import numpy as np
 
-from relpose_ros.geometry.residuals import sampson_angular, sampson_angular_sq_batch
+from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.local.linear import essential_from_data
 from relpose_ros.problem import Problem, essential_data_matrix
 from relpose_ros.robust.consensus import (BATCH, PREVIEW, draw_samples, finish, iterations_needed,
-                                          msac, msac_score, residuals, solve_subset)
+                                          msac, msac_score, msac_scores, residuals, solve_subset)
 from relpose_ros.robust.five_point import five_point_batch
 from relpose_ros.robust.options import RobustOptions
 from relpose_ros.robust.rotation_model import rotation_alternative
@@ -65,8 +66,6 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
     on the batch's best root when it beats the best so far. A batch completes even when the
     stopping count is reached inside it, so at least as many samples are tried as sequentially."""
     n, th = problem.num_pairs, opt.threshold
-    th2 = th * th
-    f1T, f2T = problem.f1.T, problem.f2.T
     best = (np.inf, None, None)
     k, it = float(opt.max_iterations), 0
     while it < min(k, opt.max_iterations):
@@ -79,13 +78,13 @@ def ransac_essential(problem: Problem, opt: RobustOptions, rng) -> tuple[np.ndar
             continue
         if n > 4 * PREVIEW:  # preemptive: rank each sample's roots on one random preview
             pv = rng.choice(n, PREVIEW, replace=False)
-            sp = np.minimum(sampson_angular_sq_batch(f1T[:, pv], f2T[:, pv], Es.reshape(-1, 3, 3)), th2)
-            sp = np.where(valid, sp.sum(axis=1).reshape(b, 10), np.inf)
+            sp = np.full((b, 10), np.inf)
+            sp[valid] = msac_scores(problem.f1[pv], problem.f2[pv], Es[valid], th)
             keep = np.isfinite(sp.min(axis=1))
             H = Es[np.arange(b), np.argmin(sp, axis=1)][keep]
         else:
             H = Es[valid]
-        scores = np.minimum(sampson_angular_sq_batch(f1T, f2T, H), th2).sum(axis=1)
+        scores = msac_scores(problem.f1, problem.f2, H, th)
         j = int(np.argmin(scores))
         if scores[j] < best[0]:
             E, e, sc = _local_opt(problem, H[j], th, opt.lo_iterations)

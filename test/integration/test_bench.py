@@ -126,6 +126,21 @@ def test_bags_path(tmp_path):
     assert (out / "real.png").is_file() and "Real data" in (out / "summary.md").read_text()
 
 
+def test_unrefined_suffix_publishes_the_certified_optimum():
+    """'<method>+ransac+unrefined' is refine=None: the published pose is the certified one; without
+    the suffix the published pose is the refinement, which moves on noisy data."""
+    inst = make_instance(4, num_points=80, sigma_px=1.0, fov_deg=60, translation=0.3, outlier_ratio=0.2)
+    ctx = {"focal_px": 800.0, "threshold_px": 1.0}
+    plain, unrefined = M.build([CERTIFIED + "+ransac", CERTIFIED + "+ransac" + M.UNREFINED])
+    assert unrefined.name == CERTIFIED + "+ransac+unrefined" and unrefined.family == "ours"
+    a, b = plain.run(inst.f1, inst.f2, None, ctx), unrefined.run(inst.f1, inst.f2, None, ctx)
+    assert b.certified and b.on_subset
+    assert np.array_equal(b.R, b.info["pose_certified"][0]) and np.array_equal(b.t, b.info["pose_certified"][1])
+    assert metrics.rotation_error_deg(a.R, b.R) > 1e-4  # the default publishes the refined pose
+    with pytest.raises(ValueError):
+        M.build(["nope+unrefined"])
+
+
 def test_cli_rejects_unknown_names(tmp_path, capsys):
     assert cli.main(["--out", str(tmp_path), "--methods", "nope", "--quick"]) == 2
     assert cli.main(["--out", str(tmp_path), "--sweeps", "nope", "--quick"]) == 2
@@ -171,3 +186,51 @@ def test_accuracy_grid_end_to_end(tmp_path, monkeypatch):
         assert (tmp_path / f"{png}.png").stat().st_size > 1000
     md = (tmp_path / "summary.md").read_text()
     assert "## Accuracy: baseline" in md and "AUC@5" in md and "| T=0.5 m, 30% out | poselib |" in md
+
+
+def test_accuracy_threshold_sweep_end_to_end(tmp_path, monkeypatch):
+    from relpose_ros.bench import sweeps
+
+    monkeypatch.setitem(sweeps.ACCURACY_GRIDS, "baseline", [{"translation": 0.5, "outlier_ratio": 0.0},
+                                                            {"translation": 1.0, "outlier_ratio": 0.3}])
+    names = [CERTIFIED + "+ransac", "poselib"]
+    assert cli.main(["--out", str(tmp_path), "--accuracy", "baseline", "--instances", "2", "--methods",
+                     ",".join(names), "--threshold-px", "1", "3", "--no-progress"]) == 0
+    rows = _read(tmp_path / "accuracy.csv")
+    assert len(rows) == 2 * 2 * 2 * len(names)  # cells x instances x thresholds x methods
+    assert {(r["method"], r["threshold_px"]) for r in rows} == {(m, t) for m in names for t in ("1.0", "3.0")}
+    for png in ("accuracy_baseline", "accuracy_baseline_best"):
+        assert (tmp_path / f"{png}.png").stat().st_size > 1000
+    md = (tmp_path / "summary.md").read_text()
+    assert "| T=0.5 m, 0% out | poselib @ 3 px |" in md and "| T=1 m, 30% out | poselib @ 1 px |" in md
+    assert "### baseline: threshold choice" in md and "### baseline: each method at its best threshold" in md
+    best = md.split("each method at its best threshold")[1]
+    assert sum(f"| T=0.5 m, 0% out | {m} @ " in best for m in names) == 2  # one threshold per method
+    assert cli.main(["--out", str(tmp_path / "redraw"), "--from-csv", str(tmp_path / "accuracy.csv"),
+                     "--no-progress"]) == 0
+    assert (tmp_path / "redraw" / "accuracy_baseline_best.png").stat().st_size > 1000
+
+
+def test_several_thresholds_need_accuracy(tmp_path, capsys):
+    assert cli.main(["--out", str(tmp_path), "--quick", "--threshold-px", "1", "2", "--no-progress"]) == 2
+    assert "need --accuracy" in capsys.readouterr().err
+
+
+def test_inlier_swap_rows_and_markdown(monkeypatch):
+    from relpose_ros.bench import inlier_swap, sweeps
+
+    monkeypatch.setitem(sweeps.ACCURACY_GRIDS, "baseline", [{"translation": 1.0, "outlier_ratio": 0.3}])
+    rows = inlier_swap.run(["baseline"], 2, ours_px=1.0, poselib_px=3.0, progress=False)
+    assert len(rows) == 2 * len(inlier_swap.SETS) * len(inlier_swap.VARIANTS)
+    by = {(r["instance"], r["set"], r["variant"]): r for r in rows}
+    for k in range(2):
+        assert by[(k, "poselib", "full")]["recall"] > 0.9 and by[(k, "poselib", "full")]["outliers_in"] <= 3
+        # res.inliers is |e| <= 1 px: about 68 % of the inliers at sigma 1 px; the support (3 px) keeps ~all
+        assert by[(k, "ours", "full")]["n"] < by[(k, "ours support", "full")]["n"]
+        assert by[(k, "ours support", "full")]["recall"] > 0.9
+        # the two least-squares Sampson refinements agree on the same pairs (angular vs image-plane metric)
+        for s in inlier_swap.SETS:
+            assert abs(by[(k, s, "ours LS")]["rot"] - by[(k, s, "PoseLib LS")]["rot"]) < 0.05
+        assert by[(k, "ours", "full")]["rot"] < 1.0 and by[(k, "poselib", "full")]["rot"] < 1.0
+    md = inlier_swap.markdown(rows, 1.0, 3.0)
+    assert "| T=1 m, 30% out | ours support |" in md and "ours lower in" in md
