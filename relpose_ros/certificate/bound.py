@@ -9,25 +9,28 @@ in floating point.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 DEFAULT_ABS_TOL = 1e-9  # the seed's tolerance (Alg. 1 step 10), per unit weight
 DEFAULT_REL_TOL = 1e-6  # never looser than 1e-3 (that would not be a certificate)
 MAX_ABS_TOL = 1e-6  # per unit weight; looser would certify poses far above the optimum at low cost
 MAX_REL_TOL = 1e-3
+_EPS = float(np.finfo(float).eps)
 
 
 def lower_bound(rho: float, eigenvalues: np.ndarray, norm_sq: float) -> float:
     """rho + norm_sq (min(0, lambda_min(S)) - margin), eigenvalues ascending."""
     ev0, evn = float(eigenvalues[0]), float(eigenvalues[-1])
-    margin = len(eigenvalues) * np.finfo(float).eps * max(abs(ev0), abs(evn))
+    margin = len(eigenvalues) * _EPS * max(abs(ev0), abs(evn))
     return float(rho + norm_sq * (min(0.0, ev0) - margin))
 
 
 def is_certified(cost: float, lower_bound: float | None, abs_tol: float = DEFAULT_ABS_TOL,
                  rel_tol: float = DEFAULT_REL_TOL) -> bool:
     """gap = cost - lower_bound <= max(abs_tol, rel_tol * cost) (abs_tol in the cost's units)."""
-    if lower_bound is None or not np.isfinite(lower_bound) or not np.isfinite(cost):
+    if lower_bound is None or not math.isfinite(lower_bound) or not math.isfinite(cost):
         return False
     return bool(cost - lower_bound <= max(abs_tol, rel_tol * abs(cost)))
 

@@ -11,5 +11,7 @@ The Python wrappers that the rest of the package calls keep their names and sign
 degeneracy.pure_rotation.parallax_test, degeneracy.planar.planar_test; robust.five_point.five_point_batch,
 robust.consensus.msac_scores, geometry.residuals.sampson_angular, local.sampson's residuals, loss and
 refine); the former pure-numpy versions live on only as the test oracles (test/fast_path_oracle.py,
-test/robust_oracle.py).
+test/robust_oracle.py). fast_solve runs the whole
+first start of the fast path in one call (certificate.essential16.pipeline.solve_fast_fused);
+pairs holds the per-pair terms that it and the single-purpose kernels share.
 """
