@@ -1,15 +1,16 @@
 """Robust path, compiled: this checkout against a base commit and PoseLib, side by side in one run.
 
     .venv/bin/python experiments/robust_compiled.py --base 2e9d33f [--instances 20] [--rounds 4] \
-        [--bags BAG ...] [--bag-focal-px 517]
+        [--bags BAG ...] [--bag-focal-px 517] [--poselib-px 1 3]
 
 Synthetic: `--instances` seeded scenes of 500 matches with 30% outliers (sigma 1 px at f = 800 px,
 FOV 60 deg, baseline 0.5 m, depths 1-4 m). Real: every pair of the bags (relpose_record_tum), focal
 `--bag-focal-px`. Each estimator solves all pairs in its own child process, alternating in rounds
 so machine load hits all alike: ours = solve_relative_pose(f1, f2, robust="ransac", focal_px=f,
 threshold_px=1) (certified solve on the consensus, Sampson refinement; the published pose) with
-PYTHONPATH at the base tree or this checkout, PoseLib = poselib.estimate_relative_pose at 1 px
-(relpose_ros.bench.methods.make_poselib). Prints per estimator the median time per solve and the
+PYTHONPATH at the base tree or this checkout, PoseLib = poselib.estimate_relative_pose at each
+`--poselib-px` threshold (default 1 px; its best on these scenes is 3 px, docs/accuracy.md).
+Prints per estimator the median time per solve and the
 median rotation / translation-direction error against ground truth (a missing pose counts 180 deg)
 and the minimal samples drawn (ours: res.info["ransac_iterations"]; PoseLib: info["iterations"]).
 """
@@ -32,14 +33,14 @@ import relpose_ros
 from relpose_ros import single_threaded_blas
 single_threaded_blas()
 data = np.load(sys.argv[1])
-mode, focal = sys.argv[2], json.loads(sys.argv[3])
+mode, focal, px = sys.argv[2], json.loads(sys.argv[3]), float(sys.argv[4])
 if mode == "poselib":
     import poselib
     from relpose_ros.bench.methods import opencv_to_ours
     cam = {"model": "PINHOLE", "width": 2, "height": 2, "params": [1.0, 1.0, 0.0, 0.0]}
     def solve(f1, f2, f):  # every bearing of these pairs is in front of both cameras
         p1, p2 = f1[:, :2] / f1[:, 2:], f2[:, :2] / f2[:, 2:]
-        pose, info = poselib.estimate_relative_pose(p1, p2, cam, cam, {"max_epipolar_error": 1.0 / f}, {})
+        pose, info = poselib.estimate_relative_pose(p1, p2, cam, cam, {"max_epipolar_error": px / f}, {})
         R, t = opencv_to_ours(np.asarray(pose.R), np.asarray(pose.t))
         return (R, t, info["iterations"]) if info["num_inliers"] >= 5 else (None, None, info["iterations"])
 else:
@@ -86,17 +87,18 @@ def errors(poses, pairs):
     return float(np.median(rot)), float(np.median(tdir)), sum(p is None for p in poses)
 
 
-def measure(label: str, pairs, trees: dict, rounds: int) -> None:
+def measure(label: str, pairs, trees: dict, rounds: int, poselib_px=(1.0,)) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "pairs.npz")
         arrays = {f"f{v}_{k}": p[v - 1] for k, p in enumerate(pairs) for v in (1, 2)}
         np.savez(npz, count=len(pairs), **arrays)
         focal = json.dumps([p[4] for p in pairs])
-        runs = list(trees.items()) + [("poselib", trees["this checkout"])]
-        times, poses, samples = {k: [] for k, _ in runs}, {}, {}
+        runs = [(k, tree, 1.0) for k, tree in trees.items()]
+        runs += [(f"poselib {px:g} px", trees["this checkout"], px) for px in poselib_px]
+        times, poses, samples = {k: [] for k, _, _ in runs}, {}, {}
         for r in range(rounds):
-            for k, tree in (runs if r % 2 == 0 else runs[::-1]):
-                out = run_in_tree(tree, CHILD, npz, "poselib" if k == "poselib" else "ours", focal)
+            for k, tree, px in (runs if r % 2 == 0 else runs[::-1]):
+                out = run_in_tree(tree, CHILD, npz, "poselib" if k.startswith("poselib") else "ours", focal, px)
                 times[k] += out["times"]
                 poses[k], samples[k] = out["poses"], out["samples"]
             print(f"{label}: round {r + 1}/{rounds}", file=sys.stderr)
@@ -110,8 +112,9 @@ def measure(label: str, pairs, trees: dict, rounds: int) -> None:
         print(f"| {k} | {1e3 * np.median(times[k]):.1f} | {rot:.3f} | {tdir:.2f} | {missing} | "
               f"{int(np.median(n))} ({min(n)}-{max(n)}) |")
     base = next(k for k in times if k.startswith("base"))
-    this, pl = np.median(times["this checkout"]), np.median(times["poselib"])
-    print(f"time ratio this/base {this / np.median(times[base]):.3f}, this/poselib {this / pl:.3f}")
+    this = np.median(times["this checkout"])
+    ratios = ", ".join(f"this/{k} {this / np.median(times[k]):.3f}" for k in times if k.startswith("poselib"))
+    print(f"time ratio this/base {this / np.median(times[base]):.3f}, {ratios}")
 
 
 def main(argv=None) -> int:
@@ -121,13 +124,15 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=4, help="rounds, alternating the estimators")
     p.add_argument("--bags", nargs="*", default=[], help="bags recorded by relpose_record_tum")
     p.add_argument("--bag-focal-px", type=float, default=517.0, help="focal length of the bags' camera")
+    p.add_argument("--poselib-px", type=float, nargs="+", default=[1.0], help="PoseLib thresholds (pixels)")
     args = p.parse_args(argv)
     with base_and_this(args.base) as trees:
         if args.instances:
-            measure("synthetic, 500 matches, 30% outliers", synthetic_pairs(args.instances), trees, args.rounds)
+            measure("synthetic, 500 matches, 30% outliers", synthetic_pairs(args.instances), trees, args.rounds,
+                    args.poselib_px)
         if args.bags:
             measure(f"real pairs of {' '.join(args.bags)}", bag_pairs(args.bags, args.bag_focal_px), trees,
-                    args.rounds)
+                    args.rounds, args.poselib_px)
     return 0
 
 
