@@ -88,8 +88,11 @@ class Graph(ContextGraph):
         self.frontend = self.add(FrontendNode(context=self.ctx, parameter_overrides=[
             Parameter(k, value=v) for k, v in params.items()]))
         if relpose:
+            # every input answered: no staleness limit, and a deadline above auto's SDP fallback,
+            # which some rendered frames need at the pixel threshold (about 2 s on ~1100 pairs)
             self.add(RelPoseNode(context=self.ctx, parameter_overrides=[
-                Parameter("qos_depth", value=100), Parameter("queue_size", value=100)]))
+                Parameter(k, value=v) for k, v in (("qos_depth", 100), ("queue_size", 100),
+                                                   ("max_input_age", 0.0), ("solve_timeout", 30.0))]))
         self.tester = self.add(rclpy.create_node("driver", context=self.ctx))
         qos = RELIABLE
         self.poses, self.diags, self.clouds, self.refs = [], [], [], []
