@@ -104,6 +104,18 @@ class Graph(ContextGraph):
 graph_factory = graph_fixture(Graph)
 
 
+def _held_solver():
+    """(solve_fn, gate, started): an 8pt solve that blocks on gate once it has set started."""
+    gate, started = threading.Event(), threading.Event()
+
+    def held(f1, f2, **kw):
+        started.set()
+        gate.wait(TIMEOUT)
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    return held, gate, started
+
+
 def _rotation(pose_msg) -> np.ndarray:
     o = pose_msg.pose.pose.orientation
     return Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()
@@ -623,13 +635,7 @@ def test_node_watchdog_solver_timeout_then_serves(graph_factory, inst):
 def test_state_diagnostic_is_periodic_and_reports_a_stuck_solve(graph_factory, inst):
     from relpose_ros.ros.node_state import STATE_KEYS
 
-    gate, started = threading.Event(), threading.Event()
-
-    def stuck(f1, f2, **kw):
-        started.set()
-        gate.wait(TIMEOUT)
-        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
-
+    stuck, gate, started = _held_solver()
     g = graph_factory(68, solve_fn=stuck, state_period=0.1, solve_timeout=0.2)
     try:
         assert g.spin_until(lambda: len(g.states()) >= 5)  # no input at all
@@ -651,13 +657,7 @@ def test_state_diagnostic_is_periodic_and_reports_a_stuck_solve(graph_factory, i
 
 
 def test_stale_inputs_are_dropped_and_counted(graph_factory, inst):
-    gate, started = threading.Event(), threading.Event()
-
-    def slow(f1, f2, **kw):
-        started.set()
-        gate.wait(TIMEOUT)
-        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
-
+    slow, gate, started = _held_solver()
     g = graph_factory(69, solve_fn=slow, max_input_age=0.3)
     g.wait_connected()
     try:
