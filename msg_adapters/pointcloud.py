@@ -104,9 +104,10 @@ def unpack_focal_px(fields, point_step: int, width: int, data, is_bigendian: boo
     if dtype not in (FLOAT32, FLOAT64):
         raise ValueError(f"field {FOCAL_FIELD} has datatype {dtype}, expected FLOAT32 or FLOAT64")
     dt = np.dtype(_NUMPY[dtype]).newbyteorder(">" if is_bigendian else "<")
-    if off < 0 or off + dt.itemsize > min(point_step, len(bytes(data))):
+    buf = bytes(data)
+    if off < 0 or off + dt.itemsize > min(point_step, len(buf)):
         raise ValueError(f"field {FOCAL_FIELD} at offset {off} does not fit the data")
-    return float(np.frombuffer(bytes(data), dtype=dt, count=1, offset=off)[0])
+    return float(np.frombuffer(buf, dtype=dt, count=1, offset=off)[0])
 
 
 def _bearings(arr):

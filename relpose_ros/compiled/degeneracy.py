@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.compiled.dense import project_so3
+from relpose_ros.compiled.dense import project_so3, skew_times
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.pairs import add_cross, homography_sq, rotation_sq, sampson_sq
 
@@ -32,13 +32,6 @@ def m_matrix(CE, R):
 def kabsch(Cr):
     """The rotation maximizing tr(R^T Cr), Cr = sum w f1 f2^T: the Kabsch minimizer of sum w |f1 - R f2|^2."""
     return project_so3(Cr)
-
-
-@kernel
-def skew_times(t, R):
-    """[t]x R."""
-    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    return tx @ R
 
 
 @kernel

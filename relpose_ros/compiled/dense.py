@@ -48,6 +48,13 @@ def exp_so3(w0, w1, w2):
 
 
 @kernel
+def skew_times(t, R):
+    """[t]x R."""
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    return tx @ R
+
+
+@kernel
 def frame(R, t):
     """(U, V), U = [b1, t x b1, t] right-handed, V = R^T U (geometry.canonical.frame)."""
     x, y, z = t[0], t[1], t[2]

@@ -7,19 +7,12 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import exp_so3, frame
+from relpose_ros.compiled.dense import exp_so3, frame, skew_times
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import _damped_step
 
 ANGULAR, PINHOLE = 0, 1  # metric codes
 CAUCHY, HUBER, TRUNCATED, SQUARED = 0, 1, 2, 3  # loss codes
-
-
-@kernel
-def _essential(R, t):
-    """[t]x R."""
-    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    return tx @ R
 
 
 @kernel
@@ -47,7 +40,7 @@ def _pair(f1, f2, E, i, metric, g1, g2, a1, a2):
 @kernel
 def residuals(f1, f2, R, t, metric):
     """Signed Sampson errors e (N,) for (R, t)."""
-    E = _essential(R, t)
+    E = skew_times(t, R)
     g1, g2, a1, a2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     e = np.empty(f1.shape[0])
     for i in range(f1.shape[0]):
@@ -61,7 +54,7 @@ def residuals_and_jacobian(f1, f2, R, t, metric):
     """(e (N,), J (N, 5)) over (w: R <- exp([w]x) R, d: t <- normalize(t + B d)), B the tangent
     basis of frame(., t) (local.sampson.residuals_and_jacobian gives the derivation)."""
     n = f1.shape[0]
-    E = _essential(R, t)
+    E = skew_times(t, R)
     B = frame(R, t)[0]
     g1, g2, a1, a2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     x1, x2, y1, y2, c = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)

@@ -68,9 +68,10 @@ def pose_message(ts, frame: MatchFrame):
 def frame_from_messages(cloud, pose=None) -> MatchFrame:
     """Deserialized PointCloud2 (+ optional PoseStamped) -> MatchFrame (ValueError if malformed)."""
     fields = [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields]
-    f1, f2, w = unpack_matches(fields, cloud.point_step, cloud.row_step, cloud.width, cloud.height,
-                               cloud.data.tobytes(), cloud.is_bigendian)
-    focal = unpack_focal_px(fields, cloud.point_step, cloud.width, cloud.data.tobytes(), cloud.is_bigendian)
+    buf = cloud.data.tobytes()
+    f1, f2, w = unpack_matches(fields, cloud.point_step, cloud.row_step, cloud.width, cloud.height, buf,
+                               cloud.is_bigendian)
+    focal = unpack_focal_px(fields, cloud.point_step, cloud.width, buf, cloud.is_bigendian)
     R = t = None
     if pose is not None:
         q, p = pose.pose.orientation, pose.pose.position

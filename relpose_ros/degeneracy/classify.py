@@ -3,12 +3,11 @@
 classify() runs the tests in order: n <= 5 pairs (the 5-point problem has up to 10 exact solutions:
 ambiguous), pure rotation (pure_rotation.py), a certified optimal face larger than the 4 symmetric
 solutions (Certificate.solution_rank > 4: the certificate cannot exclude other global minima),
-a plane with a second physically valid minimum (planar.py). relabel() applies the verdict to a
+a plane with a second physically valid minimum (planar.py). relabelled() applies the verdict to a
 result: a degenerate result is never certified.
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +17,6 @@ from relpose_ros.degeneracy.pure_rotation import least_squares_translation, para
 from relpose_ros.degeneracy.stats import ALPHA
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.problem import Problem, epipolar_cost
-from relpose_ros.result import RelPoseResult
 
 MAX_SOLUTION_RANK = 4  # the 4 symmetric solutions (seed eq. 21) span the optimal face of a unique optimum
 
@@ -64,12 +62,6 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
             info["degeneracy"] = "planar scene: a second physically valid pose (the twisted pair)"
             return Degeneracy("ambiguous", info=info, alternatives=(alternative,))
     return Degeneracy(None, info=info)
-
-
-def relabel(problem: Problem, res: RelPoseResult, stats: tuple | None = None) -> RelPoseResult:
-    """Apply classify() to a solver result (relabelled())."""
-    fields = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)}
-    return RelPoseResult(**relabelled(problem, fields, stats))
 
 
 def relabelled(problem: Problem, fields: dict, stats: tuple | None = None) -> dict:
