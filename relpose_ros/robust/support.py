@@ -14,10 +14,10 @@ towards "not significant". A result that fails gets status no_consensus (no pose
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import scipy.special
-import scipy.stats
 
 from relpose_ros.geometry.essential import essential
 from relpose_ros.geometry.residuals import rotation_sq, sampson_angular
@@ -41,13 +41,31 @@ def null_inlier_probability(problem: Problem, inlier_of, rng, permutations: int 
 SAMPLE = 5  # pairs of a minimal (five-point) sample
 
 
+def log_binomial_tail(k: int, n: int, p: float) -> float:
+    """ln P[Binomial(n, p) >= k]: scipy's bdtrc where it does not underflow, else the log-sum-exp
+    of the terms (the tail is then far below 1e-280 and its first terms dominate)."""
+    if k <= 0:
+        return 0.0
+    if k > n or p <= 0.0:
+        return -math.inf
+    if p >= 1.0:
+        return 0.0
+    sf = float(scipy.special.bdtrc(k - 1, n, p))
+    if sf > 1e-280:
+        return math.log(sf)
+    j = np.arange(k, n + 1)
+    terms = (math.lgamma(n + 1) - scipy.special.gammaln(j + 1) - scipy.special.gammaln(n - j + 1)
+             + j * math.log(p) + (n - j) * math.log1p(-p))
+    top = float(terms.max())
+    return top + math.log(float(np.exp(terms - top).sum()))
+
+
 def log10_nfa(k: int, n: int, p: float, n_tests: float, m: int = SAMPLE) -> float:
     """log10 of n_tests * C(k, m) * P[Binomial(n - m, p) >= k - m] (0 tail when k <= m)."""
     if k <= m:
         return float(np.log10(max(n_tests, 1.0)))
-    tail = scipy.stats.binom.logsf(k - m - 1, n - m, p) / np.log(10.0)
-    choose = (scipy.special.gammaln(k + 1) - scipy.special.gammaln(m + 1) - scipy.special.gammaln(k - m + 1))
-    return float(np.log10(max(n_tests, 1.0)) + choose / np.log(10.0) + tail)
+    choose = math.lgamma(k + 1) - math.lgamma(m + 1) - math.lgamma(k - m + 1)
+    return float(math.log10(max(n_tests, 1.0)) + (choose + log_binomial_tail(k - m, n - m, p)) / math.log(10.0))
 
 
 def model_residual_test(res: RelPoseResult, threshold: float, rotation_threshold: float):
