@@ -476,6 +476,15 @@ def _start_node(domain_id, tmp_path, *ros_args):
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=err, start_new_session=True), out, err
 
 
+def _logs_after(proc, out, err) -> str:
+    """Kill the node process if it still runs; then its stdout + stderr."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    out.seek(0), err.seek(0)
+    return out.read() + err.read()
+
+
 @pytest.mark.parametrize("sig,domain_id", [(signal.SIGINT, 20), (signal.SIGTERM, 21)])
 def test_cross_process_pose_then_clean_exit(graph_factory, inst, tmp_path, sig, domain_id):
     proc, out, err = _start_node(domain_id, tmp_path, "-p", "method:=8pt+eig")
@@ -497,11 +506,7 @@ def test_cross_process_pose_then_clean_exit(graph_factory, inst, tmp_path, sig, 
             proc.send_signal(sig)
         rc = proc.wait(TIMEOUT)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    out.seek(0), err.seek(0)
-    logs = out.read() + err.read()
+        logs = _logs_after(proc, out, err)
     assert rc == 0, logs
     assert "Traceback" not in logs and "ready" in logs
     assert _poll(lambda: not _session_pids(proc.pid)), "solver child process left behind"
@@ -709,11 +714,7 @@ def test_cross_process_sigterm_with_a_stopped_solver_child(graph_factory, inst, 
         rc = proc.wait(TIMEOUT)
         elapsed = time.monotonic() - t0
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    out.seek(0), err.seek(0)
-    logs = out.read() + err.read()
+        logs = _logs_after(proc, out, err)
     assert rc == 0 and "Traceback" not in logs, logs
     assert elapsed < 10.0  # bounded (the bench prints the figure); it used to hang for good
     assert _poll(lambda: not _session_pids(proc.pid)), "solver child process left behind"
