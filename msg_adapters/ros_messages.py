@@ -128,9 +128,9 @@ def diagnostic_from_result(res, node_name: str, level: bytes, *, stamp: Time | N
               "num_pairs": str(res.num_pairs), "num_inliers": str(_num_inliers(res)),
               "solve_time_ms": _num(res.solve_time_s * 1e3),
               "queue_dropped": str(queue_dropped), "stamp": stamp_str(stamp),
-              "refined": "true" if getattr(res, "refined", False) else "false",
-              "refinement_angle_deg": _num(getattr(res, "refinement_angle_deg", None)),
-              "direction_sigma_deg": _num(getattr(res, "direction_sigma_deg", None)),
+              "refined": "true" if res.refined else "false",
+              "refinement_angle_deg": _num(res.refinement_angle_deg),
+              "direction_sigma_deg": _num(res.direction_sigma_deg),
               "focal_px": _num(focal_px)}
     return _status(node_name, level, _message(res), values)
 

@@ -224,6 +224,17 @@ def test_diagnostic_from_result(result):
     assert v["num_pairs"] == "100" and v["num_inliers"] == "60"
 
 
+def test_diagnostic_reports_the_refinement(result):
+    assert result.refined and result.refinement_angle_deg is not None and result.direction_sigma_deg is not None
+    v = diagnostic_values(diagnostic_from_result(result, "relpose", WARN))
+    assert v["refined"] == "true"
+    assert float(v["refinement_angle_deg"]) == result.refinement_angle_deg
+    assert float(v["direction_sigma_deg"]) == result.direction_sigma_deg
+    plain = dataclasses.replace(result, refined=False, refinement_angle_deg=None, direction_sigma_deg=None)
+    v = diagnostic_values(diagnostic_from_result(plain, "relpose", WARN))
+    assert (v["refined"], v["refinement_angle_deg"], v["direction_sigma_deg"]) == ("false", "nan", "nan")
+
+
 def test_diagnostic_uncertified_has_nan_bounds(result):
     v = diagnostic_values(diagnostic_from_result(result, "relpose", WARN))
     assert v["certified"] == "false" and v["lower_bound"] == "nan" and v["gap"] == "nan"
