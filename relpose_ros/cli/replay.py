@@ -11,7 +11,7 @@ import os
 import sys
 
 from relpose_ros.evaluation import replay_scoring as ev
-from relpose_ros.data.bags import MATCHES_TOPIC, check_integrity, read_matches_bag, read_raw
+from relpose_ros.data.bags import MATCHES_TOPIC, frames_from_raw, read_raw
 from relpose_ros.progress import progress
 from relpose_ros.cli.common import CliError, finite_float, int_at_least, refuse_existing, run
 
@@ -43,15 +43,14 @@ def parser() -> argparse.ArgumentParser:
 def _main(argv) -> int:
     a = parser().parse_args(argv)
     refuse_existing((a.report, a.plot), a.force)
-    for warning in check_integrity(a.bag) if os.path.isdir(a.bag) else ():
-        print(f"relpose_replay: warning: {warning}", file=sys.stderr)
-    frames = read_matches_bag(a.bag)  # validates the bag (BagError is a ValueError)
+    raw = read_raw(a.bag, on_warning=lambda w: print(f"relpose_replay: warning: {w}", file=sys.stderr))
+    frames = frames_from_raw(raw, a.bag)  # validates the bag (BagError is a ValueError)
     if not frames:
         raise CliError(f"{a.bag}: no {MATCHES_TOPIC} messages")
     if all(f.R is None for f in frames):
         print(f"relpose_replay: warning: {a.bag} has no ground truth; errors are not computed",
               file=sys.stderr)
-    msgs = [(f.stamp_ns, raw) for f, (_, raw) in zip(frames, read_raw(a.bag)[MATCHES_TOPIC])]
+    msgs = [(f.stamp_ns, data) for f, (_, data) in zip(frames, raw[MATCHES_TOPIC])]
     if len({s for s, _ in msgs}) < len(msgs):
         raise CliError(f"{a.bag}: /matches stamps are not unique; answers are paired by stamp")
     data = _replay(a, msgs)

@@ -145,12 +145,16 @@ def check_integrity(path) -> list[str]:
 
 
 # ----------------------------------------------------------------------------------------- read
-def read_raw(path, topics=(MATCHES_TOPIC, GT_TOPIC)) -> dict:
-    """{topic: [(bag timestamp ns, CDR bytes), ...]} in bag order; BagError on any problem."""
+def read_raw(path, topics=(MATCHES_TOPIC, GT_TOPIC), on_warning=None) -> dict:
+    """{topic: [(bag timestamp ns, CDR bytes), ...]} in bag order; BagError on any problem.
+
+    The storage is checked first (check_integrity); its warnings go to on_warning(text) if given."""
     path = Path(path)
     if not path.exists():
         raise BagError(f"bag not found: {path}")
-    check_integrity(path)
+    for warning in check_integrity(path):
+        if on_warning is not None:
+            on_warning(warning)
     try:
         with Reader(path) as reader:
             present = {c.topic: c.msgtype for c in reader.connections}
@@ -172,7 +176,11 @@ def read_raw(path, topics=(MATCHES_TOPIC, GT_TOPIC)) -> dict:
 
 def read_matches_bag(path) -> list[MatchFrame]:
     """All /matches frames of a bag, each with its ground truth (same stamp) or R = t = None."""
-    raw = read_raw(path)
+    return frames_from_raw(read_raw(path), path)
+
+
+def frames_from_raw(raw: dict, path) -> list[MatchFrame]:
+    """The MatchFrames of read_raw's output (path only names the bag in errors)."""
     ts = typestore()
     gt = {}
     for _, data in raw[GT_TOPIC]:

@@ -97,6 +97,43 @@ def test_mcap_chunk_crc_is_checked_by_the_reader(tmp_path):
         read_matches_bag(bag)
 
 
+def test_replay_checks_and_reads_the_bag_once(tmp_path, capsys, monkeypatch):
+    """One CRC pass and one read per replay; the storage warnings still reach stderr."""
+    from relpose_ros.cli.common import CliError
+    from relpose_ros.data import bags
+    from relpose_ros.data.mcap_crc import OP_DATA_END, _records
+
+    bag = tmp_path / "bag"
+    write_matches_bag(bag, synth_frames(5, 100))
+    f = next(bag.glob("*.mcap"))
+    data = bytearray(f.read_bytes())
+    with open(f, "rb") as fh:
+        end = [pos for op, pos, _, _ in _records(fh, len(data)) if op == OP_DATA_END][0]
+    data[end + 9:end + 13] = b"\0\0\0\0"  # no data-section CRC: a warning, not an error
+    f.write_bytes(bytes(data))
+    calls = {"crc": 0, "read": 0}
+
+    def counted(name, fn):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return fn(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(bags, "verify_crcs", counted("crc", bags.verify_crcs))
+    monkeypatch.setattr(bags, "Reader", counted("read", bags.Reader))
+    seen = []
+
+    def stop(a, msgs):
+        seen.append(msgs)
+        raise CliError("stopped before the node")
+
+    monkeypatch.setattr(replay, "_replay", stop)
+    assert replay.main([str(bag), "--quiet"]) == 2
+    assert calls == {"crc": 1, "read": 1}
+    assert len(seen[0]) == 5 and all(isinstance(raw, bytes) for _, raw in seen[0])
+    assert "warning: " in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------------------------ CLI
 @pytest.mark.parametrize("args,text", [(["--rate", "nan"], "--rate"), (["--rate", "-1"], "--rate"),
                                        (["--timeout", "-1"], "--timeout"), (["--timeout", "inf"], "--timeout"),
