@@ -22,7 +22,7 @@ def _solver_work(n: int):
     from relpose_ros.batch.config import load_params
     from relpose_ros.batch.synthetic_db import bearing_tasks, instances
     from relpose_ros.batch.tasks import solve_pair
-    from relpose_ros.batch.worker_setup import prepare_process
+    from relpose_ros.process_setup import prepare_process
 
     prepare_process()
     params = load_params(None)

@@ -18,7 +18,7 @@ from relpose_ros.batch.tasks import solve_chunk
 ENGINES = ("local", "ray")
 IN_FLIGHT_PER_WORKER = 2
 # Ray workers are new processes: the variables take effect before numpy loads BLAS (pool workers are
-# forked after it loaded, so they get worker_setup's runtime limit instead).
+# forked after it loaded, so they get relpose_ros.process_setup's runtime limit instead).
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 

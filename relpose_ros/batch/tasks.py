@@ -14,7 +14,7 @@ import numpy as np
 
 from relpose_ros import __version__
 from relpose_ros.batch.config import SolveParams
-from relpose_ros.batch.worker_setup import prepare_process
+from relpose_ros.process_setup import prepare_process
 from relpose_ros.problem import subsample_indices
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem import validate_bearings

@@ -272,30 +272,15 @@ class ProcessSolver:
 
 
 # ----------------------------------------------------------------------------------------- child
-def _warm_up(solve) -> None:
-    """One small robust solve so lazily imported stages are loaded before the first real call."""
-    import numpy as np
-
-    rng = np.random.default_rng(0)
-    f2 = rng.normal(size=(30, 3)) + [0, 0, 4]
-    f1 = f2 + [0.2, 0, 0]
-    try:
-        solve(f1, f2, robust="ransac")
-    except Exception:  # noqa: BLE001 - warm-up only
-        pass
-
-
 def _serve() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):  # a group-wide signal must not cut a solve short
         signal.signal(sig, signal.SIG_IGN)
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # stray prints of the solver go to stderr, not into the protocol
-    from relpose_ros import single_threaded_blas
     from relpose_ros.core import solve_relative_pose
+    from relpose_ros.process_setup import prepare_process
 
-    single_threaded_blas()
-
-    _warm_up(solve_relative_pose)
+    prepare_process()
     _send(out, "ready")
     inp = sys.stdin.buffer
     while True:

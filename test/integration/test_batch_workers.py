@@ -9,9 +9,9 @@ from relpose_ros.batch.engines import _init_worker, _pool_context
 def _worker_state():
     from threadpoolctl import threadpool_info
 
-    from relpose_ros.batch import worker_setup
+    from relpose_ros import process_setup
 
-    return os.getpid(), [d["num_threads"] for d in threadpool_info()], worker_setup._prepared
+    return os.getpid(), [d["num_threads"] for d in threadpool_info()], process_setup._prepared
 
 
 def test_pool_workers_have_one_blas_thread_and_are_prepared_before_any_task():

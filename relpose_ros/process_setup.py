@@ -1,8 +1,9 @@
-"""Once per worker process: one BLAS thread, and the solver's compiled kernels loaded by one
+"""Once per solver process: one BLAS thread, and the solver's compiled kernels loaded by one robust
 solve of a small synthetic pair (numba loads each kernel from its on-disk cache on its first call).
 
-The local engine's forkserver runs `prepare_process` once (module `relpose_ros.batch.preload`), so
-every worker forked from it starts with both done; a Ray worker does it in its first task.
+Used by the node's solver child (ros/solver_process) before it says "ready", and by the batch: the
+local engine's forkserver runs `prepare_process` once (module `relpose_ros.batch.preload`), so every
+worker forked from it starts with both done; a Ray worker does it in its first task.
 """
 from __future__ import annotations
 
