@@ -17,8 +17,22 @@ SOLVE_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs"
 NODE_ONLY_KEYS = ("queue_size", "qos_depth", "reference_frame", "publish_uncertified", "solver_process",
                   "solve_timeout", "max_input_age", "state_period",
                   "focal_px", "camera_info_topic")  # the batch takes each pair's camera's focal length
-ROBUST_MODES = ("none", "ransac", "gnc")
 DEFAULT_FILE = "relpose.yaml"
+NONE = "none"  # how a parameter spells solve_relative_pose's None (no robust mode, no refinement)
+
+
+def choices() -> dict:
+    """{parameter: allowed values} of the choice parameters: core's METHODS, ROBUST_MODES, REFINEMENTS."""
+    from relpose_ros.core import METHODS, REFINEMENTS, ROBUST_MODES
+
+    def spelled(values):
+        return tuple(NONE if v is None else v for v in values)
+
+    return {"method": METHODS, "robust": spelled(ROBUST_MODES), "refine": spelled(REFINEMENTS)}
+
+
+def _core_value(text: str):
+    return None if text == NONE else text
 
 
 @dataclass(frozen=True)
@@ -39,9 +53,9 @@ class SolveParams:
 
     def solve_kwargs(self) -> dict:
         """Keywords of solve_relative_pose, exactly as the node passes them."""
-        return {"method": self.method, "robust": None if self.robust == "none" else self.robust,
+        return {"method": self.method, "robust": _core_value(self.robust),
                 "abs_tol": self.abs_tol, "rel_tol": self.rel_tol, "min_pairs": self.min_pairs,
-                "refine": None if self.refine == "none" else self.refine, "threshold_px": self.threshold_px}
+                "refine": _core_value(self.refine), "threshold_px": self.threshold_px}
 
 
 def default_params_file() -> Path:
@@ -85,17 +99,16 @@ def params_from_dict(values: dict) -> SolveParams:
 
 def _check(p: SolveParams) -> None:
     from relpose_ros.certificate.bound import MAX_ABS_TOL
-    from relpose_ros.core import METHODS
 
-    if p.method not in METHODS:
-        raise ValueError(f"method {p.method!r} not one of {', '.join(METHODS)}")
-    if p.robust not in ROBUST_MODES:
-        raise ValueError(f"robust {p.robust!r} not one of {', '.join(ROBUST_MODES)}")
+    allowed = choices()
+    for name in ("method", "robust"):
+        if getattr(p, name) not in allowed[name]:
+            raise ValueError(f"{name} {getattr(p, name)!r} not one of {', '.join(allowed[name])}")
     if p.min_pairs < 5 or p.max_pairs < 0:
         raise ValueError("min_pairs must be >= 5 and max_pairs >= 0")
     if not 0 <= p.abs_tol <= MAX_ABS_TOL or not 0 < p.rel_tol <= 1e-3:
         raise ValueError(f"abs_tol must be in [0, {MAX_ABS_TOL:g}] and rel_tol in (0, 1e-3]")
-    if p.refine not in ("sampson", "none") or not p.threshold_px > 0:
+    if p.refine not in allowed["refine"] or not p.threshold_px > 0:
         raise ValueError("refine must be sampson or none and threshold_px > 0")
 
 

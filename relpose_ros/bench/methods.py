@@ -67,7 +67,7 @@ class Method:
 
 
 # ------------------------------------------------------------------------------------------ ours
-ROBUST_MODES = ("ransac", "gnc")
+ROBUST_MODES = tuple(m for m in core.ROBUST_MODES if m is not None)  # method-name suffixes
 UNREFINED = "+unrefined"  # name suffix: solve_relative_pose(..., refine=None)
 
 

@@ -286,10 +286,7 @@ class RelPoseNode(Node):
         return Input(f1, f2, w, msg.header.stamp, cfg.reference_frame or msg.header.frame_id, focal)
 
     def _solve(self, inp: Input, c: SolveConfig):
-        kwargs = dict(method=c.method, weights=inp.weights, robust=None if c.robust == "none" else c.robust,
-                      abs_tol=c.abs_tol, rel_tol=c.rel_tol, min_pairs=c.min_pairs,
-                      refine=None if c.refine == "none" else c.refine, focal_px=self._focal_px(inp, c),
-                      threshold_px=c.threshold_px)
+        kwargs = c.solve_kwargs(inp.weights, self._focal_px(inp, c))
         if self._solver_proc is not None:
             return self._solver_proc.solve(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs)
         return self._solve_fn(inp.f1, inp.f2, **kwargs)

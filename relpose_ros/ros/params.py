@@ -5,9 +5,9 @@ from dataclasses import dataclass, fields
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 
-from relpose_ros.core import METHODS
+from relpose_ros.batch.config import SOLVE_KEYS, SolveParams, choices
 
-ROBUST_MODES = ("none", "ransac", "gnc")
+CHOICES = choices()
 
 
 def _int_range(lo, hi):
@@ -20,8 +20,8 @@ def _float_range(lo, hi):
 
 # name: (default, description, extra ParameterDescriptor fields)
 PARAMETERS = {
-    "method": ("auto", "solver: " + " | ".join(METHODS), {}),
-    "robust": ("ransac", "outlier handling: none | ransac | gnc", {}),
+    "method": ("auto", "solver: " + " | ".join(CHOICES["method"]), {}),
+    "robust": ("ransac", "outlier handling: " + " | ".join(CHOICES["robust"]), {}),
     "min_pairs": (8, "inputs with fewer pairs are rejected (ERROR)", _int_range(5, 1_000_000)),
     "abs_tol": (1e-9, "certificate: certified iff gap <= max(abs_tol x smallest weight, rel_tol * cost)",
                 _float_range(0.0, 1e-6)),
@@ -50,7 +50,6 @@ PARAMETERS = {
     "threshold_px": (1.0, "inlier threshold and refinement loss scale in pixels (with focal_px)",
                      _float_range(1e-3, 1e3)),
 }
-CHOICES = {"method": METHODS, "robust": ROBUST_MODES, "refine": ("sampson", "none")}
 
 
 @dataclass(frozen=True)
@@ -70,6 +69,12 @@ class SolveConfig:
     refine: str
     focal_px: float
     threshold_px: float
+
+
+    def solve_kwargs(self, weights, focal_px) -> dict:
+        """Keywords of solve_relative_pose: SolveParams' mapping, plus the input's weights and focal length."""
+        params = SolveParams(**{k: getattr(self, k) for k in SOLVE_KEYS})
+        return {**params.solve_kwargs(), "weights": weights, "focal_px": focal_px}
 
 
 CONFIG_KEYS = tuple(f.name for f in fields(SolveConfig))

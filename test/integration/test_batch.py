@@ -292,3 +292,17 @@ def test_params_file_maps_node_parameters(tmp_path):
                                   "min_pairs": 8, "refine": "sampson", "threshold_px": 1.0}
     with pytest.raises(ValueError, match="robust"):
         params_from_dict({"robust": "lmeds"})
+
+
+def test_node_and_batch_map_parameters_alike():
+    """The node's per-input keywords are SolveParams' mapping plus the input's weights and focal length."""
+    from relpose_ros.batch.config import SOLVE_KEYS
+    from relpose_ros.ros.params import CHOICES, PARAMETERS, choice_error, solve_config
+
+    assert CHOICES["robust"] == ("none", "ransac", "gnc") and CHOICES["refine"] == ("sampson", "none")
+    assert choice_error("refine", "none") is None and choice_error("robust", "lmeds")
+    values = {**{k: v[0] for k, v in PARAMETERS.items()}, "method": "8pt", "robust": "none", "refine": "none"}
+    kw = solve_config(values).solve_kwargs(None, 500.0)
+    assert kw == {**params_from_dict({k: values[k] for k in SOLVE_KEYS}).solve_kwargs(),
+                  "weights": None, "focal_px": 500.0}
+    assert (kw["method"], kw["robust"], kw["refine"]) == ("8pt", None, None)
