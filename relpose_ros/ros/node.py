@@ -77,7 +77,7 @@ class NodeStats:
     unpublished: int  # solved with a WARN result, publish_uncertified false: WARN diagnostic only
     failed: int  # solver exception, timeout or ERROR result: ERROR diagnostic, no pose
     pending: int  # queued or being solved
-    timeouts: int = 0  # of failed: solver_timeout
+    timeouts: int = 0  # of failed: solver_timeout (the solver child's count, ProcessSolver.timeouts)
     dds_lost: int = 0  # lost by the middleware before the callback: sequence gaps (not in received)
 
     @property
@@ -106,7 +106,7 @@ class RelPoseNode(Node):
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
         self._counts = dict.fromkeys(("received", "rejected", "stale", "published", "unpublished",
-                                      "failed", "timeouts", "dds_lost", "discarded"), 0)
+                                      "failed", "dds_lost", "discarded"), 0)
         self._closed = False
         self._started = time.monotonic()
         self._last_answer: float | None = None
@@ -147,7 +147,8 @@ class RelPoseNode(Node):
         w = self._worker.stats()
         with self._lock:
             c = dict(self._counts)
-        return NodeStats(dropped=w.dropped + c.pop("discarded"), pending=w.pending, **c)
+        timeouts = 0 if self._solver_proc is None else self._solver_proc.timeouts
+        return NodeStats(dropped=w.dropped + c.pop("discarded"), pending=w.pending, timeouts=timeouts, **c)
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until no input is queued or being solved (does not spin the executor)."""
@@ -255,7 +256,6 @@ class RelPoseNode(Node):
         except SolverClosed:
             return self._count("discarded")
         except SolverTimeout as exc:
-            self._count("timeouts")
             return self._fail(inp, job.config, str(exc), "solver_timeout")
         except ValueError as exc:
             return self._fail(inp, job.config, f"solver rejected the input: {exc}", "invalid_input")

@@ -204,6 +204,12 @@ class ProcessSolver:
                            busy_s=None if busy is None else time.monotonic() - busy,
                            spare_pid=None if spare is None else spare.pid, **counts)
 
+    @property
+    def timeouts(self) -> int:
+        """Calls that raised SolverTimeout so far (state().timeouts without reading /proc)."""
+        with self._state_lock:
+            return self._counts["timeouts"]
+
     def close(self) -> None:
         """Kill every child now (a call in progress raises SolverClosed); does not wait for a call."""
         with self._state_lock:
