@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from relpose_ros.batch.camera_models import MODEL_IDS, ColmapCamera, distort_radtan, radtan_coeffs
+from relpose_ros.batch.camera_models import MODEL_IDS, ColmapCamera, radtan_coeffs
+from relpose_ros.frontend.camera import distort_radtan
 from relpose_ros.batch.colmap_db import create_tables, write_camera, write_image, write_keypoints, write_matches
 from relpose_ros.batch.tasks import PairTask
 from relpose_ros.data.synthetic import FOCAL_PX, make_instance

@@ -113,7 +113,13 @@ class Extractor:
         if cam.width and cam.height and (cam.width, cam.height) != (w, h):
             raise ValueError(f"image size {w}x{h} does not match camera_info size {cam.width}x{cam.height}")
         feats = mt.detect(img, self._detector)
-        return View(int(frame.stamp_ns), frame.frame_id, cam, (w, h), feats, cam.bearings(feats.points))
+        f = cam.bearings(feats.points)
+        ok = np.isfinite(f).all(axis=1)
+        if not ok.all():  # keypoints the camera model cannot undistort are not matched
+            feats = mt.Features(feats.points[ok], None if feats.descriptors is None else feats.descriptors[ok],
+                                None if feats.sizes is None else feats.sizes[ok])
+            f = f[ok]
+        return View(int(frame.stamp_ns), frame.frame_id, cam, (w, h), feats, f)
 
 
 def match_views(ref: View, cur: View, config: FrontendConfig) -> CameraMatches:

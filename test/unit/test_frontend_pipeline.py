@@ -7,7 +7,7 @@ from relpose_ros.frontend import matching as mt
 from relpose_ros.frontend.camera import CameraModel
 from relpose_ros.frontend.images import to_gray8
 from relpose_ros.frontend.keyframes import ReferenceSelector, SelectionConfig, median_parallax_deg
-from relpose_ros.frontend.pipeline import FrontEnd, FrontendConfig, ImageFrame, match_pairs
+from relpose_ros.frontend.pipeline import Extractor, FrontEnd, FrontendConfig, ImageFrame, match_pairs
 from relpose_ros.ros.stamp_sync import StampSync
 
 
@@ -23,6 +23,24 @@ def test_bearings_invert_the_forward_model(model):
     back = cam.bearings(px)
     assert np.abs(back - f).max() < 1e-9  # converged undistortion, not OpenCV's 5 fixed iterations
     assert np.allclose(np.linalg.norm(back, axis=1), 1)
+
+
+def test_keypoints_the_model_cannot_undistort_are_dropped():
+    """freiburg1's k1 k2 p1 p2 without its k3 fold over near the corners: those pixels have no
+    bearing (NaN, as COLMAP), and the front-end drops their keypoints instead of matching them."""
+    K = np.array([[517.3, 0, 319.1], [0, 516.5, 255.8], [0, 0, 1]])
+    cam = CameraModel(K, np.array([0.262383, -0.953104, -0.005358, 0.002628]), "plumb_bob", 640, 480)
+    f = cam.bearings([[319.1, 255.8], [0.0, 0.0]])
+    np.testing.assert_allclose(f[0], [0, 0, 1], atol=1e-12)
+    assert np.isnan(f[1:]).all()
+    frame = render.render_sequence(1)[0]
+    ex = Extractor()
+    detected = mt.detect(frame.image, ex._detector).points
+    lost = ~np.isfinite(cam.bearings(detected)).all(axis=1)
+    assert lost.any()
+    view = ex.view(ImageFrame(frame.stamp_ns, frame.image, cam))
+    assert len(view.features.points) == len(view.bearings) == len(view.features.sizes) == (~lost).sum()
+    assert np.isfinite(view.bearings).all() and len(view.features.descriptors) == len(view.bearings)
 
 
 def test_camera_model_equality_and_focal():
