@@ -80,19 +80,25 @@ def test_replay_of_a_corrupt_mcap_exits_2(tmp_path, capsys):
     assert "corrupt MCAP file" in err and "CRC mismatch" in err
 
 
-def test_mcap_chunk_crc_is_checked_by_the_reader(tmp_path):
-    """The data-section CRC zeroed: the chunk CRC alone still catches a flipped message byte."""
+def _bag_without_data_crc(bag, flip: bool = False):
+    """A 5-frame MCAP bag with its data-section CRC zeroed (and one byte flipped if flip)."""
     from relpose_ros.data.mcap_crc import OP_DATA_END, _records
 
-    bag = tmp_path / "bag"
     write_matches_bag(bag, synth_frames(5, 100))
     f = next(bag.glob("*.mcap"))
     data = bytearray(f.read_bytes())
     with open(f, "rb") as fh:
         end = [pos for op, pos, _, _ in _records(fh, len(data)) if op == OP_DATA_END][0]
     data[end + 9:end + 13] = b"\0\0\0\0"
-    data[len(data) // 3] ^= 0xFF
+    if flip:
+        data[len(data) // 3] ^= 0xFF
     f.write_bytes(bytes(data))
+    return bag
+
+
+def test_mcap_chunk_crc_is_checked_by_the_reader(tmp_path):
+    """The data-section CRC zeroed: the chunk CRC alone still catches a flipped message byte."""
+    bag = _bag_without_data_crc(tmp_path / "bag", flip=True)
     with pytest.raises(BagError, match="[Cc]hecksum|CRC|corrupt"):
         read_matches_bag(bag)
 
@@ -101,16 +107,8 @@ def test_replay_checks_and_reads_the_bag_once(tmp_path, capsys, monkeypatch):
     """One CRC pass and one read per replay; the storage warnings still reach stderr."""
     from relpose_ros.cli.common import CliError
     from relpose_ros.data import bags
-    from relpose_ros.data.mcap_crc import OP_DATA_END, _records
 
-    bag = tmp_path / "bag"
-    write_matches_bag(bag, synth_frames(5, 100))
-    f = next(bag.glob("*.mcap"))
-    data = bytearray(f.read_bytes())
-    with open(f, "rb") as fh:
-        end = [pos for op, pos, _, _ in _records(fh, len(data)) if op == OP_DATA_END][0]
-    data[end + 9:end + 13] = b"\0\0\0\0"  # no data-section CRC: a warning, not an error
-    f.write_bytes(bytes(data))
+    bag = _bag_without_data_crc(tmp_path / "bag")  # no data-section CRC: a warning, not an error
     calls = {"crc": 0, "read": 0}
 
     def counted(name, fn):
@@ -131,7 +129,7 @@ def test_replay_checks_and_reads_the_bag_once(tmp_path, capsys, monkeypatch):
     assert replay.main([str(bag), "--quiet"]) == 2
     assert calls == {"crc": 1, "read": 1}
     assert len(seen[0]) == 5 and all(isinstance(raw, bytes) for _, raw in seen[0])
-    assert "warning: " in capsys.readouterr().err
+    assert "no data-section CRC" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------------ CLI
