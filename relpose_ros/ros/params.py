@@ -70,7 +70,6 @@ class SolveConfig:
     focal_px: float
     threshold_px: float
 
-
     def solve_kwargs(self, weights, focal_px) -> dict:
         """Keywords of solve_relative_pose: SolveParams' mapping, plus the input's weights and focal length."""
         params = SolveParams(**{k: getattr(self, k) for k in SOLVE_KEYS})
