@@ -58,7 +58,11 @@ class Refinement:
 
 def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=None, max_ratio: float = np.inf):
     """(R, v_k) for the three eigenvectors v_k of M(R) (seed eq. 1), smallest first; only the first
-    when lambda_2 / lambda_1 >= max_ratio (t well determined: no second translation basin nearby)."""
+    when lambda_2 / lambda_1 >= max_ratio (t well determined: no second translation basin nearby).
+
+    M is summed from the bearings, not taken as L^T C_E L (compiled/degeneracy.m_matrix): the
+    refinement's support subset has no C_E, and L^T C_E L cancels O(1) terms down to entries of the
+    size of the squared residuals (docs/accuracy.md, "Translation starts: M(R) from the bearings")."""
     m = cross_rows(f1, f2 @ R.T)
     w = np.ones(len(f1)) if weights is None else weights
     lam, V = np.linalg.eigh((m * w[:, None]).T @ m)
