@@ -204,6 +204,12 @@ class ProcessSolver:
                            busy_s=None if busy is None else time.monotonic() - busy,
                            spare_pid=None if spare is None else spare.pid, **counts)
 
+    @property
+    def timeouts(self) -> int:
+        """Calls that raised SolverTimeout so far (state().timeouts without reading /proc)."""
+        with self._state_lock:
+            return self._counts["timeouts"]
+
     def close(self) -> None:
         """Kill every child now (a call in progress raises SolverClosed); does not wait for a call."""
         with self._state_lock:
@@ -272,30 +278,15 @@ class ProcessSolver:
 
 
 # ----------------------------------------------------------------------------------------- child
-def _warm_up(solve) -> None:
-    """One small robust solve so lazily imported stages are loaded before the first real call."""
-    import numpy as np
-
-    rng = np.random.default_rng(0)
-    f2 = rng.normal(size=(30, 3)) + [0, 0, 4]
-    f1 = f2 + [0.2, 0, 0]
-    try:
-        solve(f1, f2, robust="ransac")
-    except Exception:  # noqa: BLE001 - warm-up only
-        pass
-
-
 def _serve() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):  # a group-wide signal must not cut a solve short
         signal.signal(sig, signal.SIG_IGN)
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # stray prints of the solver go to stderr, not into the protocol
-    from relpose_ros import single_threaded_blas
     from relpose_ros.core import solve_relative_pose
+    from relpose_ros.process_setup import prepare_process
 
-    single_threaded_blas()
-
-    _warm_up(solve_relative_pose)
+    prepare_process()
     _send(out, "ready")
     inp = sys.stdin.buffer
     while True:
