@@ -13,7 +13,14 @@ local/sampson.py on the pairs the certified pose supports (|e| <= SUPPORT_FACTOR
 - any extra hypotheses (e.g. the consensus' best model),
 
 keeps the lowest geometric cost, then cheirality; re-selects the support from the refined pose and
-refines again while it changes (at most `rounds`). Final inliers: |e| <= c for the refined pose.
+refines again while it changes (at most `rounds`). Then the deletion test: a pair stays in the support
+only if the fit without it also predicts it within the window, |e_i| / (1 - h_i) <= SUPPORT_FACTOR s
+with h_i the pair's leverage (the first-order leave-one-out residual, Cook and Weisberg, *Residuals
+and Influence in Regression*, 1982, §2.2); pairs that fail are dropped and the pose refitted (at most
+PRUNE_ROUNDS times). At small baselines the inliers' parallax is a few pixels and a mismatch that
+happens to lie near its epipolar line (hundreds of pixels of parallax) fixes t on its own: its own
+residual is then ~0 and h_i ~ 1, so the window cannot see it, its deletion residual can
+(docs/accuracy.md). Final inliers: |e| <= c for the refined pose, the dropped pairs excluded.
 
 Loss scale and support window follow the noise, not the threshold alone: s = 1.4826 x the median
 |e| of the pairs within SUPPORT_FACTOR c of the certified pose (the MAD scale, robust to the outliers
@@ -32,11 +39,12 @@ import numpy as np
 
 from relpose_ros.geometry.residuals import cross_rows
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
-from relpose_ros.local.sampson import MIN_PAIRS, refine_best, residuals
+from relpose_ros.local.sampson import MIN_PAIRS, loss, refine_best, residuals, residuals_and_jacobian
 
 SUPPORT_FACTOR = 3.0  # pairs within 3 noise scales of the model enter the refinement
 LOSS_FACTOR = 2.0  # Huber at 2 noise scales (module docstring)
 DEFAULT_LOSS = "huber"
+PRUNE_ROUNDS = 2  # deletion tests (each followed by a refit) after the support re-selection
 TRANSLATION_START_RATIO = 100.0  # lambda_2 / lambda_1 of M(R_c) above which t has one basin (docs/accuracy.md)
 
 
@@ -74,14 +82,28 @@ def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: flo
     return float(np.clip(1.4826 * np.median(abs_residuals), threshold / support_factor, threshold))
 
 
+def deletion_residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float,
+                       weights=None, kind: str = DEFAULT_LOSS, metric: str = "angular") -> np.ndarray:
+    """|e_i| / (1 - h_i) (N,): first-order residual of pair i under the fit without it; h_i =
+    v_i J_i (J^T V J)^+ J_i^T the leverage with the IRLS weights v = w rho'(e^2) of the robust cost
+    at scale (inf where h_i ~ 1: the pair alone determines a direction of the pose)."""
+    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+    v = loss(e * e, scale, kind)[1] * (1.0 if weights is None else weights)
+    h = v * np.einsum("ij,jk,ik->i", J, np.linalg.pinv(J.T @ (v[:, None] * J)), J)
+    one = 1.0 - h
+    return np.where(one > 1e-9, np.abs(e) / np.maximum(one, 1e-9), np.inf)
+
+
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
                      weights=None, extra_starts=(), kind: str = DEFAULT_LOSS, metric: str = "angular",
                      rounds: int = 2, max_iter: int = 30,
-                     support_factor: float | None = SUPPORT_FACTOR, noise_adaptive: bool = True) -> Refinement | None:
+                     support_factor: float | None = SUPPORT_FACTOR, noise_adaptive: bool = True,
+                     prune_rounds: int = PRUNE_ROUNDS) -> Refinement | None:
     """Refinement stage (module docstring); None if fewer than MIN_PAIRS pairs support the pose.
     scale: the inlier threshold c. support_factor None: every pair with positive weight is used and
     the loss scale is c (no support selection, no noise scale). noise_adaptive False: loss scale c on
-    |e| <= support_factor c (the threshold-only rule, for comparisons)."""
+    |e| <= support_factor c (the threshold-only rule, for comparisons). prune_rounds: deletion tests
+    (module docstring; 0: none, for comparisons; none without support selection)."""
     w = None if weights is None else np.asarray(weights, float)
     e0 = np.abs(residuals(f1, f2, R_c, t_c, metric))
     valid = np.ones(len(e0), bool) if w is None else w > 0
@@ -108,7 +130,18 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
         if np.array_equal(new, support) or new.sum() < MIN_PAIRS:
             break
         support, starts = new, [(fit.R, fit.t)]
+    dropped = np.zeros(len(e0), bool)
+    for _ in range(prune_rounds if support_factor is not None else 0):
+        idx = np.flatnonzero(support)
+        ws = None if w is None else w[support]
+        bad = idx[deletion_residuals(f1[support], f2[support], fit.R, fit.t, scale, ws, kind, metric) > cut]
+        if bad.size == 0 or idx.size - bad.size < MIN_PAIRS:
+            break
+        support, dropped[bad] = support.copy(), True
+        support[bad] = False
+        ws = None if w is None else w[support]
+        fit = refine_best(f1[support], f2[support], [(fit.R, fit.t)], scale, ws, kind, metric, max_iter)
     e = residuals(f1, f2, fit.R, fit.t, metric)
-    return Refinement(fit.R, fit.t, fit.cost, scale, support, np.abs(e) <= threshold,
+    return Refinement(fit.R, fit.t, fit.cost, scale, support, (np.abs(e) <= threshold) & ~dropped,
                       rotation_angle_deg(R_c, fit.R), direction_angle_deg(t_c, fit.t), first,
                       fit.iterations)
