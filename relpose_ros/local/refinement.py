@@ -16,11 +16,13 @@ keeps the lowest geometric cost, then cheirality; re-selects the support from th
 refines again while it changes (at most `rounds`). Then the deletion test: a pair stays in the support
 only if the fit without it also predicts it within the window, |e_i| / (1 - h_i) <= SUPPORT_FACTOR s
 with h_i the pair's leverage (the first-order leave-one-out residual, Cook and Weisberg, *Residuals
-and Influence in Regression*, 1982, §2.2); pairs that fail are dropped and the pose refitted (at most
+and Influence in Regression*, 1982); pairs that fail are dropped and the pose refitted (at most
 PRUNE_ROUNDS times). At small baselines the inliers' parallax is a few pixels and a mismatch that
 happens to lie near its epipolar line (hundreds of pixels of parallax) fixes t on its own: its own
-residual is then ~0 and h_i ~ 1, so the window cannot see it, its deletion residual can
-(docs/accuracy.md). Final inliers: |e| <= c for the refined pose, the dropped pairs excluded.
+residual is then ~0 and h_i ~ 1, so the window cannot see it, its deletion residual can; a pair
+whose leverage is above max(MAX_LEVERAGE, LEVERAGE_RATIO x 5 / n) is dropped as well: the others
+cannot check it, and kept it makes the covariance claim the direction it fixes (docs/accuracy.md).
+Final inliers: |e| <= c for the refined pose.
 
 Loss scale and support window follow the noise, not the threshold alone: s = 1.4826 x the median
 |e| of the pairs within SUPPORT_FACTOR c of the certified pose (the MAD scale, robust to the outliers
@@ -44,6 +46,8 @@ from relpose_ros.local.sampson import MIN_PAIRS, loss, refine_best, residuals, r
 SUPPORT_FACTOR = 3.0  # pairs within 3 noise scales of the model enter the refinement
 LOSS_FACTOR = 2.0  # Huber at 2 noise scales (module docstring)
 DEFAULT_LOSS = "huber"
+MAX_LEVERAGE = 0.5  # h above this (and above LEVERAGE_RATIO x the mean 5 / n): not verifiable by the others
+LEVERAGE_RATIO = 3.0
 PRUNE_ROUNDS = 2  # deletion tests (each followed by a refit) after the support re-selection
 TRANSLATION_START_RATIO = 100.0  # lambda_2 / lambda_1 of M(R_c) above which t has one basin (docs/accuracy.md)
 
@@ -86,12 +90,15 @@ def deletion_residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndar
                        weights=None, kind: str = DEFAULT_LOSS, metric: str = "angular") -> np.ndarray:
     """|e_i| / (1 - h_i) (N,): first-order residual of pair i under the fit without it; h_i =
     v_i J_i (J^T V J)^+ J_i^T the leverage with the IRLS weights v = w rho'(e^2) of the robust cost
-    at scale (inf where h_i ~ 1: the pair alone determines a direction of the pose)."""
+    at scale. inf where h_i > max(MAX_LEVERAGE, LEVERAGE_RATIO x 5 / N): the pair determines more
+    of its own fitted value than all others together (a leverage point; the mean leverage is 5 / N,
+    Hoaglin and Welsch, *The hat matrix in regression and ANOVA*, 1978, flag 2-3x it), so the others
+    cannot check it and its own residual says nothing."""
     e, J = residuals_and_jacobian(f1, f2, R, t, metric)
     v = loss(e * e, scale, kind)[1] * (1.0 if weights is None else weights)
     h = v * np.einsum("ij,jk,ik->i", J, np.linalg.pinv(J.T @ (v[:, None] * J)), J)
-    one = 1.0 - h
-    return np.where(one > 1e-9, np.abs(e) / np.maximum(one, 1e-9), np.inf)
+    cap = max(MAX_LEVERAGE, LEVERAGE_RATIO * 5.0 / len(e))
+    return np.where(h <= cap, np.abs(e) / np.maximum(1.0 - h, 1e-9), np.inf)
 
 
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
@@ -130,18 +137,17 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
         if np.array_equal(new, support) or new.sum() < MIN_PAIRS:
             break
         support, starts = new, [(fit.R, fit.t)]
-    dropped = np.zeros(len(e0), bool)
     for _ in range(prune_rounds if support_factor is not None else 0):
         idx = np.flatnonzero(support)
         ws = None if w is None else w[support]
         bad = idx[deletion_residuals(f1[support], f2[support], fit.R, fit.t, scale, ws, kind, metric) > cut]
         if bad.size == 0 or idx.size - bad.size < MIN_PAIRS:
             break
-        support, dropped[bad] = support.copy(), True
+        support = support.copy()
         support[bad] = False
         ws = None if w is None else w[support]
         fit = refine_best(f1[support], f2[support], [(fit.R, fit.t)], scale, ws, kind, metric, max_iter)
     e = residuals(f1, f2, fit.R, fit.t, metric)
-    return Refinement(fit.R, fit.t, fit.cost, scale, support, (np.abs(e) <= threshold) & ~dropped,
+    return Refinement(fit.R, fit.t, fit.cost, scale, support, np.abs(e) <= threshold,
                       rotation_angle_deg(R_c, fit.R), direction_angle_deg(t_c, fit.t), first,
                       fit.iterations)

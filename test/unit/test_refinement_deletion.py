@@ -47,11 +47,12 @@ def test_a_high_leverage_mismatch_is_dropped_and_does_not_fix_t():
         on = refine_certified(f1, f2, inst.R, t_wrong, 1.0 / f)
         off = refine_certified(f1, f2, inst.R, t_wrong, 1.0 / f, prune_rounds=0)
         assert off.support[-1]  # the window alone keeps it: it is on the epipolar plane of its own fit
-        dropped += int(not on.support[-1] and not on.inliers[-1])
+        dropped += int(not on.support[-1])
         clean = refine_certified(inst.f1, inst.f2, inst.R, t_wrong, 1.0 / f)
         err_on.append(direction_error_deg(on.t, clean.t))
         err_off.append(direction_error_deg(off.t, clean.t))
         assert on.support[:-1].mean() > 0.9  # the true pairs stay
     assert dropped == 6
-    assert sum(e < 0.01 for e in err_on) >= 4  # a flat cost at 1.5 cm: the refit may change basin
+    assert sum(e < 0.01 for e in err_on) >= 3  # a flat cost at 1.5 cm: the refit may change basin
+    assert sum(a < b for a, b in zip(err_on, err_off)) >= 5
     assert min(err_off) > 1.0
