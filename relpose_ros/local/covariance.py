@@ -24,6 +24,7 @@ from relpose_ros.local.sampson import influence_slope, loss, residuals_and_jacob
 
 UNOBSERVABLE_VARIANCE = 1.0e4  # m² in units of |t| = 1: "unknown", yet keeps the matrix well conditioned
 _EIG_RTOL = 1e-12
+MAX_LEVERAGE = 0.99  # hat values are clipped here in the sandwich's (1 - h)^2
 
 
 def epipolar_jacobian(f1, f2, R, t) -> tuple[np.ndarray, np.ndarray]:
@@ -66,10 +67,13 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
 
     Residuals: the Sampson errors e_i (radians for metric "angular"), Jacobian over the same
     (dθ, dτ) as epipolar_jacobian. Without a robust loss (scale None): σ² (Jᵀ W J)⁻¹ with
-    σ² = Σ w e² / (N − 5). With one, the M-estimator's sandwich A⁻¹ B A⁻¹ · n/(n − 5) with
-    A = Σ w psi' J Jᵀ, B = Σ (w psi)² J Jᵀ, psi(e) = rho'(e²) e the influence function
-    (Huber 1964), n = the number of pairs with w psi' > 0: down-weighted pairs leave both the
-    Hessian and the residual spread, and the loss' lower efficiency is accounted for."""
+    σ² = Σ w e² / (N − 5). With one, the M-estimator's sandwich A⁻¹ B A⁻¹ with
+    A = Σ w psi' J Jᵀ, B = Σ (w psi)² / (1 − h)² J Jᵀ, psi(e) = rho'(e²) e the influence function
+    (Huber 1964), h = w psi' J A⁻¹ Jᵀ the leverage: down-weighted pairs leave both the Hessian and
+    the residual spread, and the loss' lower efficiency is accounted for. The (1 − h)² is the HC3
+    correction (MacKinnon and White, J. Econometrics 1985; Long and Ervin, Am. Stat. 2000): a
+    fitted residual is smaller than its error by about (1 − h), and the plain sandwich (or its
+    n/(n − 5) version) was optimistic by that on the pairs the fit leans on (docs/accuracy.md)."""
     f1, f2, w = _prepare(f1, f2, weights)
     t = np.asarray(t, float) / np.linalg.norm(t)
     e, J = residuals_and_jacobian(f1, f2, np.asarray(R, float), t, metric)
@@ -80,9 +84,11 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     n_eff = float(np.count_nonzero(slope > 0))
     if n_eff <= 5:
         return big * np.eye(6)
-    A_inv = safe_covariance(J.T @ (slope[:, None] * J), 1.0, big)
+    A = J.T @ (slope[:, None] * J)
+    A_inv = safe_covariance(A, 1.0, big)
     psi = w * loss(s, scale, kind)[1] * e
-    S5 = A_inv @ (J.T @ ((psi * psi)[:, None] * J)) @ A_inv * (n_eff / (n_eff - 5))
+    h = np.clip(slope * np.einsum("ij,jk,ik->i", J, np.linalg.pinv(A), J), 0.0, MAX_LEVERAGE)
+    S5 = A_inv @ (J.T @ ((psi * psi / (1.0 - h) ** 2)[:, None] * J)) @ A_inv
     return _embed(S5, t, big)
 
 
