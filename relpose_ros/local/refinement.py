@@ -13,10 +13,11 @@ local/sampson.py on the pairs the certified pose supports (|e| <= SUPPORT_FACTOR
 - any extra hypotheses (e.g. the consensus' best model),
 
 keeps the lowest geometric cost, then cheirality; re-selects the support from the refined pose and
-refines again while it changes (at most `rounds`). Then the deletion test: a pair stays in the support
-only if the fit without it also predicts it within the window, |e_i| / (1 - h_i) <= SUPPORT_FACTOR s
-with h_i the pair's leverage (the first-order leave-one-out residual, Cook and Weisberg, *Residuals
-and Influence in Regression*, 1982); pairs that fail are dropped and the pose refitted (at most
+refines again while it changes (at most `rounds`). Then the deletion test: a pair the fit leans on
+(leverage h_i above TESTED_LEVERAGE x the mean 5 / n; for the others the window already is the test)
+stays in the support only if the fit without it also predicts it within the window,
+|e_i| / (1 - h_i) <= SUPPORT_FACTOR s (the first-order leave-one-out residual, Cook and Weisberg,
+*Residuals and Influence in Regression*, 1982); pairs that fail are dropped and the pose refitted (at most
 PRUNE_ROUNDS times). At small baselines the inliers' parallax is a few pixels and a mismatch that
 happens to lie near its epipolar line (hundreds of pixels of parallax) fixes t on its own: its own
 residual is then ~0 and h_i ~ 1, so the window cannot see it, its deletion residual can; a pair
@@ -48,6 +49,7 @@ LOSS_FACTOR = 2.0  # Huber at 2 noise scales (module docstring)
 DEFAULT_LOSS = "huber"
 MAX_LEVERAGE = 0.5  # h above this (and above LEVERAGE_RATIO x the mean 5 / n): not verifiable by the others
 LEVERAGE_RATIO = 3.0
+TESTED_LEVERAGE = 2.0  # the deletion test runs on pairs above 2x the mean leverage; below, |e| / (1 - h) ~ |e|
 PRUNE_ROUNDS = 2  # deletion tests (each followed by a refit) after the support re-selection
 TRANSLATION_START_RATIO = 100.0  # lambda_2 / lambda_1 of M(R_c) above which t has one basin (docs/accuracy.md)
 
@@ -87,18 +89,18 @@ def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: flo
 
 
 def deletion_residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float,
-                       weights=None, kind: str = DEFAULT_LOSS, metric: str = "angular") -> np.ndarray:
-    """|e_i| / (1 - h_i) (N,): first-order residual of pair i under the fit without it; h_i =
-    v_i J_i (J^T V J)^+ J_i^T the leverage with the IRLS weights v = w rho'(e^2) of the robust cost
-    at scale. inf where h_i > max(MAX_LEVERAGE, LEVERAGE_RATIO x 5 / N): the pair determines more
-    of its own fitted value than all others together (a leverage point; the mean leverage is 5 / N,
-    Hoaglin and Welsch, *The hat matrix in regression and ANOVA*, 1978, flag 2-3x it), so the others
-    cannot check it and its own residual says nothing."""
+                       weights=None, kind: str = DEFAULT_LOSS, metric: str = "angular"):
+    """(|e_i| / (1 - h_i), h_i), each (N,): the first-order residual of pair i under the fit without
+    it, and the leverage h_i = v_i J_i (J^T V J)^+ J_i^T with the IRLS weights v = w rho'(e^2) of the
+    robust cost at scale. The residual is inf where h_i > max(MAX_LEVERAGE, LEVERAGE_RATIO x 5 / N):
+    the pair determines more of its own fitted value than all others together (a leverage point;
+    the mean leverage is 5 / N, Hoaglin and Welsch, *The hat matrix in regression and ANOVA*, 1978,
+    flag 2-3x it), so the others cannot check it and its own residual says nothing."""
     e, J = residuals_and_jacobian(f1, f2, R, t, metric)
     v = loss(e * e, scale, kind)[1] * (1.0 if weights is None else weights)
     h = v * np.einsum("ij,jk,ik->i", J, np.linalg.pinv(J.T @ (v[:, None] * J)), J)
     cap = max(MAX_LEVERAGE, LEVERAGE_RATIO * 5.0 / len(e))
-    return np.where(h <= cap, np.abs(e) / np.maximum(1.0 - h, 1e-9), np.inf)
+    return np.where(h <= cap, np.abs(e) / np.maximum(1.0 - h, 1e-9), np.inf), h
 
 
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
@@ -140,7 +142,8 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
     for _ in range(prune_rounds if support_factor is not None else 0):
         idx = np.flatnonzero(support)
         ws = None if w is None else w[support]
-        bad = idx[deletion_residuals(f1[support], f2[support], fit.R, fit.t, scale, ws, kind, metric) > cut]
+        d, h = deletion_residuals(f1[support], f2[support], fit.R, fit.t, scale, ws, kind, metric)
+        bad = idx[(d > cut) & (h > TESTED_LEVERAGE * 5.0 / idx.size)]
         if bad.size == 0 or idx.size - bad.size < MIN_PAIRS:
             break
         support = support.copy()

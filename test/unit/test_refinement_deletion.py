@@ -31,7 +31,8 @@ def test_deletion_residual_is_the_leave_one_out_residual():
     """For a low-leverage pair, |e|/(1-h) matches the residual of the refit without that pair."""
     inst = make_instance(3, num_points=80, sigma_px=1.0, fov_deg=60, translation=0.3, max_depth=4, focal_px=800)
     R, t, _, _, _ = refine(inst.f1, inst.f2, inst.R, inst.t, 1.0, kind="squared")
-    d = deletion_residuals(inst.f1, inst.f2, R, t, 1.0, kind="squared")
+    d, h = deletion_residuals(inst.f1, inst.f2, R, t, 1.0, kind="squared")
+    assert abs(h.sum() - 5.0) < 1e-6  # the hat matrix of a 5-parameter fit has trace 5
     for i in (0, 7, 41):
         keep = np.arange(len(inst.f1)) != i
         Ri, ti, _, _, _ = refine(inst.f1[keep], inst.f2[keep], R, t, 1.0, kind="squared")
