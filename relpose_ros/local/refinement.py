@@ -13,7 +13,17 @@ local/sampson.py on the pairs the certified pose supports (|e| <= SUPPORT_FACTOR
 - any extra hypotheses (e.g. the consensus' best model),
 
 keeps the lowest geometric cost, then cheirality; re-selects the support from the refined pose and
-refines again while it changes (at most `rounds`). Final inliers: |e| <= c for the refined pose.
+refines again while it changes (at most `rounds`). Then the deletion test: a pair the fit leans on
+(leverage h_i above TESTED_LEVERAGE x the mean 5 / n; for the others the window already is the test)
+stays in the support only if the fit without it also predicts it within the window,
+|e_i| / (1 - h_i) <= SUPPORT_FACTOR s (the first-order leave-one-out residual, Cook and Weisberg,
+*Residuals and Influence in Regression*, 1982); pairs that fail are dropped and the pose refitted (at most
+PRUNE_ROUNDS times). At small baselines the inliers' parallax is a few pixels and a mismatch that
+happens to lie near its epipolar line (hundreds of pixels of parallax) fixes t on its own: its own
+residual is then ~0 and h_i ~ 1, so the window cannot see it, its deletion residual can; a pair
+whose leverage is above max(MAX_LEVERAGE, LEVERAGE_RATIO x 5 / n) is dropped as well: the others
+cannot check it, and kept it makes the covariance claim the direction it fixes (docs/accuracy.md).
+Final inliers: |e| <= c for the refined pose.
 
 Loss scale and support window follow the noise, not the threshold alone: s = 1.4826 x the median
 |e| of the pairs within SUPPORT_FACTOR c of the certified pose (the MAD scale, robust to the outliers
@@ -32,11 +42,15 @@ import numpy as np
 
 from relpose_ros.geometry.residuals import cross_rows
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
-from relpose_ros.local.sampson import MIN_PAIRS, refine_best, residuals
+from relpose_ros.local.sampson import MIN_PAIRS, loss, refine_best, residuals, residuals_and_jacobian
 
 SUPPORT_FACTOR = 3.0  # pairs within 3 noise scales of the model enter the refinement
 LOSS_FACTOR = 2.0  # Huber at 2 noise scales (module docstring)
 DEFAULT_LOSS = "huber"
+MAX_LEVERAGE = 0.5  # h above this (and above LEVERAGE_RATIO x the mean 5 / n): not verifiable by the others
+LEVERAGE_RATIO = 3.0
+TESTED_LEVERAGE = 2.0  # the deletion test runs on pairs above 2x the mean leverage; below, |e| / (1 - h) ~ |e|
+PRUNE_ROUNDS = 2  # deletion tests (each followed by a refit) after the support re-selection
 TRANSLATION_START_RATIO = 100.0  # lambda_2 / lambda_1 of M(R_c) above which t has one basin (docs/accuracy.md)
 
 
@@ -78,14 +92,31 @@ def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: flo
     return float(np.clip(1.4826 * np.median(abs_residuals), threshold / support_factor, threshold))
 
 
+def deletion_residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float,
+                       weights=None, kind: str = DEFAULT_LOSS, metric: str = "angular"):
+    """(|e_i| / (1 - h_i), h_i), each (N,): the first-order residual of pair i under the fit without
+    it, and the leverage h_i = v_i J_i (J^T V J)^+ J_i^T with the IRLS weights v = w rho'(e^2) of the
+    robust cost at scale. The residual is inf where h_i > max(MAX_LEVERAGE, LEVERAGE_RATIO x 5 / N):
+    the pair determines more of its own fitted value than all others together (a leverage point;
+    the mean leverage is 5 / N, Hoaglin and Welsch, *The hat matrix in regression and ANOVA*, 1978,
+    flag 2-3x it), so the others cannot check it and its own residual says nothing."""
+    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+    v = loss(e * e, scale, kind)[1] * (1.0 if weights is None else weights)
+    h = v * np.einsum("ij,jk,ik->i", J, np.linalg.pinv(J.T @ (v[:, None] * J)), J)
+    cap = max(MAX_LEVERAGE, LEVERAGE_RATIO * 5.0 / len(e))
+    return np.where(h <= cap, np.abs(e) / np.maximum(1.0 - h, 1e-9), np.inf), h
+
+
 def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.ndarray, scale: float,
                      weights=None, extra_starts=(), kind: str = DEFAULT_LOSS, metric: str = "angular",
                      rounds: int = 2, max_iter: int = 30,
-                     support_factor: float | None = SUPPORT_FACTOR, noise_adaptive: bool = True) -> Refinement | None:
+                     support_factor: float | None = SUPPORT_FACTOR, noise_adaptive: bool = True,
+                     prune_rounds: int = PRUNE_ROUNDS) -> Refinement | None:
     """Refinement stage (module docstring); None if fewer than MIN_PAIRS pairs support the pose.
     scale: the inlier threshold c. support_factor None: every pair with positive weight is used and
     the loss scale is c (no support selection, no noise scale). noise_adaptive False: loss scale c on
-    |e| <= support_factor c (the threshold-only rule, for comparisons)."""
+    |e| <= support_factor c (the threshold-only rule, for comparisons). prune_rounds: deletion tests
+    (module docstring; 0: none, for comparisons; none without support selection)."""
     w = None if weights is None else np.asarray(weights, float)
     e0 = np.abs(residuals(f1, f2, R_c, t_c, metric))
     valid = np.ones(len(e0), bool) if w is None else w > 0
@@ -112,6 +143,17 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
         if np.array_equal(new, support) or new.sum() < MIN_PAIRS:
             break
         support, starts = new, [(fit.R, fit.t)]
+    for _ in range(prune_rounds if support_factor is not None else 0):
+        idx = np.flatnonzero(support)
+        ws = None if w is None else w[support]
+        d, h = deletion_residuals(f1[support], f2[support], fit.R, fit.t, scale, ws, kind, metric)
+        bad = idx[(d > cut) & (h > TESTED_LEVERAGE * 5.0 / idx.size)]
+        if bad.size == 0 or idx.size - bad.size < MIN_PAIRS:
+            break
+        support = support.copy()
+        support[bad] = False
+        ws = None if w is None else w[support]
+        fit = refine_best(f1[support], f2[support], [(fit.R, fit.t)], scale, ws, kind, metric, max_iter)
     e = residuals(f1, f2, fit.R, fit.t, metric)
     return Refinement(fit.R, fit.t, fit.cost, scale, support, np.abs(e) <= threshold,
                       rotation_angle_deg(R_c, fit.R), direction_angle_deg(t_c, fit.t), first,
