@@ -61,7 +61,7 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     from relpose_ros.compiled.degeneracy import homography_dlt, kabsch, m_eig_ratio
     from relpose_ros.compiled.dense import trace_scale
     from relpose_ros.compiled.dual import certify
-    from relpose_ros.compiled.geometry import linear_start
+    from relpose_ros.compiled.geometry import linear_start_and_spectrum
     from relpose_ros.compiled.lm import refine_lm
     from relpose_ros.core import solve_relative_pose
     from relpose_ros.geometry.canonical import E0, J0, T2
@@ -73,7 +73,8 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     sc = np.zeros(fsk.N_SCALARS)
     u1, u2, C, Cr = fsk._pass_data(f1, f2, w, 1e-100, 1e100, sc)
     CEs = C * trace_scale(C)
-    R0, t0 = linear_start(C, W)
+    R0, t0, spectrum = linear_start_and_spectrum(C, W)
+    lam2 = spectrum[1] * trace_scale(C)
     R, t, _ = refine_lm(CEs, R0, t0, E0, J0, T2, 50, 1e-13)
     PR = (2.0 * np.outer(t, t) - np.eye(3)) @ R
     Ro, H = kabsch(Cr), homography_dlt(C)
@@ -81,9 +82,9 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     stages = {
         "pass 1: unit rows, weight checks, C_E, Kabsch cross-covariance": lambda: fsk._pass_data(
             f1, f2, w, 1e-100, 1e100, sc),
-        "linear start (9x9 eigh, 3x3 SVD)": lambda: linear_start(C, W),
+        "linear start (9x9 eigh, 3x3 SVD)": lambda: linear_start_and_spectrum(C, W),
         "LM on SO(3) x S^2": lambda: refine_lm(CEs, R0, t0, E0, J0, T2, 50, 1e-13),
-        "dual certificate": lambda: certify(CEs, R, t, -STRICT_MARGIN, 60, *K),
+        "dual certificate": lambda: certify(CEs, R, t, -STRICT_MARGIN, 60, lam2, *K),
         "O(1) statistics: Kabsch SVD, homography DLT (9x9 eigh), M(R) eigenvalues": lambda: (
             kabsch(Cr), homography_dlt(C), m_eig_ratio(C, R)),
         "pass 2: cheirality x2, epipolar and Sampson costs x2, rotation-only and homography costs":

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import congruence, frame, kron_vu, spd_inverse, spd_solve
+from relpose_ros.compiled.dense import cholesky, congruence, frame, kron_vu, spd_inverse, spd_solve
 from relpose_ros.compiled.jit import kernel
 
 
@@ -19,6 +19,17 @@ def _lmin(A0, Af, mu):
 
 
 @kernel
+def _above(A0, Af, mu, m):
+    """lambda_min(A0 + sum mu_j A_j) > m, decided by a Cholesky factorization of the shifted
+    matrix (only the sign is needed here; the bound is computed from S's eigenvalues)."""
+    n = A0.shape[0]
+    A = A0 + (mu @ Af).reshape(n, n)
+    for i in range(n):
+        A[i, i] -= m
+    return cholesky(A)[1]
+
+
+@kernel
 def phase1(A0, As, max_iter, target, mu0, warm):
     """(mu, iterations, ok): mu maximizing lambda_min(A0 + sum mu_j As[j]) until it exceeds
     -target, by damped Newton on max tau s + logdet(A(mu) - s I) (tau x8 when the decrement is
@@ -27,6 +38,10 @@ def phase1(A0, As, max_iter, target, mu0, warm):
     n, d = A0.shape[0], As.shape[0]
     Af = np.ascontiguousarray(As).reshape(d, n * n)
     mu = np.zeros(d)
+    if _above(A0, Af, mu, -target):  # the usual exits: mu = 0 or the warm start certifies
+        return mu, 0, True
+    if warm and _above(A0, Af, mu0, -target):
+        return mu0.copy(), 0, True
     best, best_l = mu, _lmin(A0, Af, mu)
     if warm and best_l <= -target:
         l0 = _lmin(A0, Af, mu0)
@@ -70,6 +85,8 @@ def phase1(A0, As, max_iter, target, mu0, warm):
         alpha = 1.0 / (1.0 + dec)
         mu = mu + alpha * step[:d]
         s = s + alpha * step[d]
+        if _above(A0, Af, mu, -target):
+            return mu, it, True
         lmin = _lmin(A0, Af, mu)
         if lmin > best_l:
             best, best_l = mu, lmin
@@ -80,38 +97,73 @@ def phase1(A0, As, max_iter, target, mu0, warm):
     return best, max_iter, True
 
 
+BLOCKS = (0, 1, 10, 13, 16)  # z = [h, vec(E), t, q]
+
+
 @kernel
-def _lift_action(U, V):
-    """G = blkdiag(1, V (x) U, U, V) (16x16) acting on z = [h, vec(E), t, q]."""
+def _lift_back(Mc, U, V):
+    """G Mc G^T for G = blkdiag(1, V (x) U, U, V) acting on z = [h, vec(E), t, q] (the
+    canonical frame's multiplier matrix in the data's frame), block by block."""
     G = np.zeros((16, 16))
     G[0, 0] = 1.0
     G[1:10, 1:10] = kron_vu(U, V)
     G[10:13, 10:13] = U
     G[13:16, 13:16] = V
-    return G
+    T = np.zeros((16, 16))
+    for b in range(4):  # T = G Mc: rows of block b mix only among themselves
+        lo, hi = BLOCKS[b], BLOCKS[b + 1]
+        for i in range(lo, hi):
+            for k in range(lo, hi):
+                g = G[i, k]
+                for j in range(16):
+                    T[i, j] += g * Mc[k, j]
+    M = np.zeros((16, 16))
+    for b in range(4):  # M = T G^T
+        lo, hi = BLOCKS[b], BLOCKS[b + 1]
+        for i in range(16):
+            for j in range(lo, hi):
+                acc = 0.0
+                for k in range(lo, hi):
+                    acc += T[i, k] * G[j, k]
+                M[i, j] = acc
+    return M
 
 
 @kernel
-def certify(CEs, R, t, target, max_iter, E0, P, N, W_E, A0_lin, dirs, B, coef, nu_iso, A):
+def _combine(x, ij, v):
+    """sum_k x_k A_k (16x16) from the constraints' nonzeros A_k[f] = v at (k, f) = ij rows."""
+    out = np.zeros(256)
+    for r in range(v.shape[0]):
+        out[ij[r, 1]] += x[ij[r, 0]] * v[r]
+    return out.reshape(16, 16)
+
+
+@kernel
+def certify(CEs, R, t, target, max_iter, lam2, E0, P, N, W_E, A0_lin, dirs, B, nu_iso, A_ij, A_v, coef_ij,
+            coef_v):
     """(rho, lam, eigenvalues of S ascending, Newton iterations) of
-    certificate.essential16.dual.certify_local; the constants are its _Canonical ones, A the
-    (29, 16, 16) constraints."""
+    certificate.essential16.dual.certify_local; the constants are its _Canonical ones, (A_ij, A_v)
+    the nonzeros of the 29 constraints, (coef_ij, coef_v) those of the map vec(M) -> lam.
+    lam2: lambda_2 of CEs (the warm start's scale), computed here when NaN."""
     U, V = frame(R, t)
     Cc = congruence(CEs, kron_vu(U, V))
     y = Cc @ E0
     m = W_E.shape[1]
     A0 = congruence(Cc, W_E) + (A0_lin @ y).reshape(m, m)
-    lam2 = np.linalg.eigvalsh(Cc)[1]
+    if np.isnan(lam2):
+        lam2 = np.linalg.eigvalsh(Cc)[1]
     nu, iters, ok = phase1(0.5 * (A0 + A0.T), dirs, max_iter, target, lam2 * nu_iso, True)
     if not ok:  # numerically singular barrier: keep the stationarity solution
         nu, iters = np.zeros(dirs.shape[0]), -1
     x = P @ y + N @ (B.T @ nu)
-    k = A.shape[0]
+    k = P.shape[0] - 1
     rho = x[k]
-    Mc = (x[:k] @ A.reshape(k, 256)).reshape(16, 16)
-    M = congruence(Mc, np.ascontiguousarray(_lift_action(U, V).T))  # back to the data's frame
-    lam = coef @ M.reshape(256)
-    S = (lam @ A.reshape(k, 256)).reshape(16, 16)
+    M = _lift_back(_combine(x, A_ij, A_v), U, V)  # back to the data's frame
+    Mf = M.reshape(256)
+    lam = np.zeros(k)
+    for r in range(coef_v.shape[0]):
+        lam[coef_ij[r, 0]] += coef_v[r] * Mf[coef_ij[r, 1]]
+    S = _combine(lam, A_ij, A_v)
     S[1:10, 1:10] += CEs
     S[0, 0] -= rho
     ev = np.linalg.eigvalsh(0.5 * (S + S.T))

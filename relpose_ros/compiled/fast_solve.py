@@ -14,7 +14,7 @@ import numpy as np
 from relpose_ros.compiled.dense import trace_scale
 from relpose_ros.compiled.degeneracy import homography_dlt, kabsch, m_eig_ratio, skew_times
 from relpose_ros.compiled.dual import certify
-from relpose_ros.compiled.geometry import linear_start
+from relpose_ros.compiled.geometry import linear_start_and_spectrum
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import refine_lm
 from relpose_ros.compiled.pairs import (add_cross, add_data, cheirality_sign, epipolar_residual, homography_sq,
@@ -96,14 +96,14 @@ def _pass_statistics(f1, f2, w, R, PR, t, Ro, H, planar, sc):
 
 @kernel
 def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol, target, cert_max_iter,
-               P, N, W_E, A0_lin, dirs, B, coef, nu_iso, A):
+               P, N, W_E, A0_lin, dirs, B, nu_iso, A_ij, A_v, coef_ij, coef_v):
     """(scalars, u1, u2, C_E, candidates R (4, 3, 3), candidates t (4, 3), lam, eigenvalues of S,
     R_o, H): the first start of certificate.essential16.pipeline.solve_fast with the cheirality vote
     and the degeneracy statistics at its chosen candidate; stops after pass 1 unless status is OK
     and at least `need` pairs have positive weight (status TOO_FEW)."""
     sc = np.full(N_SCALARS, np.nan)
     Rs, ts = np.zeros((4, 3, 3)), np.zeros((4, 3))
-    lam, ev, H = np.zeros(A.shape[0]), np.zeros(16), np.zeros((3, 3))
+    lam, ev, H = np.zeros(P.shape[0] - 1), np.zeros(16), np.zeros((3, 3))
     u1, u2, C, Cr = _pass_data(f1, f2, w, w_lo, w_hi, sc)
     Ro = np.eye(3)
     if sc[STATUS] != OK:
@@ -113,11 +113,11 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
         return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H
     s = trace_scale(C)
     CEs = C * s
-    R0, t0 = linear_start(C, W)
+    R0, t0, spectrum = linear_start_and_spectrum(C, W)
     R, t, lm_iters = refine_lm(CEs, R0, t0, E0, J0, T2, lm_max_iter, grad_tol)
     e = skew_times(t, R).T.copy().reshape(9)  # vec([t]x R), column-major
-    rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, E0, P, N, W_E, A0_lin, dirs, B, coef,
-                                   nu_iso, A)
+    rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, s * spectrum[1], E0, P, N, W_E, A0_lin,
+                                   dirs, B, nu_iso, A_ij, A_v, coef_ij, coef_v)
     Pt = 2.0 * np.outer(t, t) - np.eye(3)
     PR = Pt @ R
     for k in range(4):

@@ -12,7 +12,20 @@ from relpose_ros.compiled.pairs import cheirality_sign, rotate
 def linear_start(CE, W):
     """(R, t): the first Hartley-Zisserman decomposition (U W V^T, U e3) of the smallest
     eigenvector of C_E unvec'd column-major (local.linear.linear_start); W the 90-degree rotation."""
-    _, V = np.linalg.eigh(CE)
+    R, t, _ = linear_start_and_spectrum(CE, W)
+    return R, t
+
+
+@kernel
+def data_spectrum(CE):
+    """The eigenvalues of C_E (ascending) as linear_start_and_spectrum computes them."""
+    return np.linalg.eigh(CE)[0]
+
+
+@kernel
+def linear_start_and_spectrum(CE, W):
+    """(R, t, eigenvalues of C_E ascending): linear_start and the spectrum of its eigh."""
+    ev, V = np.linalg.eigh(CE)
     E = np.empty((3, 3))
     for c in range(3):
         for r in range(3):
@@ -22,7 +35,7 @@ def linear_start(CE, W):
         U = -U
     if det3(Vt) < 0:
         Vt = -Vt
-    return U @ W @ Vt, U[:, 2].copy()
+    return U @ W @ Vt, U[:, 2].copy(), ev
 
 
 @kernel

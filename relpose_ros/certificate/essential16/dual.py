@@ -94,6 +94,7 @@ def _canonical() -> _Canonical:
     Us, ss, Vts = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
     keep = ss > ss[0] * 1e-9  # drops multipliers that do not move S
     coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
+    coef[np.abs(coef) < 1e-12 * np.abs(coef).max()] = 0.0  # rounding of exact zeros: keeps it sparse
     dirs = Vts[keep].reshape(-1, m, m)
     # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); on the seed's
     # configurations the step-2 solutions point along it with a length ~lambda_2(C')
@@ -120,11 +121,13 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
 
 
 def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: float = 0.0,
-                  max_iter: int = MAX_NEWTON_STEPS) -> FastCertificate:
-    """Dual certificate for (R, t) on the scaled essential-form objective (see module doc)."""
+                  max_iter: int = MAX_NEWTON_STEPS, lam2: float | None = None) -> FastCertificate:
+    """Dual certificate for (R, t) on the scaled essential-form objective (see module doc). lam2:
+    lambda_2 of CE_scaled (the warm start's scale; computed when None)."""
     rho, lam, ev, iters = compiled_dual.certify(
         np.ascontiguousarray(CE_scaled, dtype=float), np.ascontiguousarray(R, dtype=float),
-        np.ascontiguousarray(t, dtype=float), float(target), int(max_iter), *kernel_constants())
+        np.ascontiguousarray(t, dtype=float), float(target), int(max_iter),
+        float("nan") if lam2 is None else float(lam2), *kernel_constants())
     return fast_certificate(rho, lam, ev, iters)
 
 
@@ -135,7 +138,17 @@ def fast_certificate(rho: float, lam: np.ndarray, ev: np.ndarray, iters: int) ->
     return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
 
 
+def _nonzeros(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((row, flat column) int pairs, values) of the entries of M (rows, ...) that are not zero."""
+    Mf = M.reshape(M.shape[0], -1)
+    r, c = np.nonzero(Mf)
+    return np.ascontiguousarray(np.stack([r, c], axis=1).astype(np.int64)), np.ascontiguousarray(Mf[r, c])
+
+
+@lru_cache(maxsize=1)
 def kernel_constants() -> tuple:
-    """The canonical-frame constants in compiled.dual.certify's argument order (after max_iter)."""
+    """The canonical-frame constants in compiled.dual.certify's argument order (after lam2); the
+    constraints and the coefficient map (both sparse) as their nonzeros."""
     k = _canonical()
-    return E0, k.P, k.N, k.W_E, k.A0_lin, k.dirs, k.B, k.coef, k.nu_iso, ef.constraints()
+    return (E0, k.P, k.N, k.W_E, k.A0_lin, k.dirs, k.B, k.nu_iso, *_nonzeros(ef.constraints()),
+            *_nonzeros(k.coef))

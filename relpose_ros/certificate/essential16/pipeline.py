@@ -17,6 +17,7 @@ from relpose_ros.certificate.essential16.dual import (MAX_NEWTON_STEPS, FastCert
                                                       fast_certificate, kernel_constants)
 from relpose_ros.certificate.outcome import Certified
 from relpose_ros.compiled import fast_solve as compiled_fast
+from relpose_ros.compiled import geometry as compiled_geometry
 from relpose_ros.geometry.canonical import E0, J0, T2
 from relpose_ros.geometry.essential import W
 from relpose_ros.local.linear import linear_start
@@ -44,12 +45,13 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
     certified one. The bound is valid whatever happens; certification is decided by the caller."""
     s = linalg.trace_scale(CE)
     CEs = CE * s
+    lam2 = s * compiled_geometry.data_spectrum(np.ascontiguousarray(CE, dtype=float))[1]  # as the fused kernel
     best, tried = None, 0
     for R0, t0 in starts or default_starts(CE):
         tried += 1
         R, t, iters = refine_lm_essential(CEs, R0, t0)
         f_s = essential_cost(CEs, R, t)
-        fc = certify_local(CEs, R, t, target=-STRICT_MARGIN)
+        fc = certify_local(CEs, R, t, target=-STRICT_MARGIN, lam2=lam2)
         cand = (f_s - fc.lower_bound, R, t, f_s, fc, iters)
         if best is None or cand[0] < best[0]:
             best = cand
