@@ -2,10 +2,9 @@
 start, LM, dual certificate, then one pass for the cheirality vote, the epipolar cost and the
 degeneracy statistics (the caller, certificate.essential16.fused, documents the contract).
 
-Two passes over the pairs, then a short one: (1) unit rows of both bearing sets, the weight
-checks, C_E and the Kabsch cross-covariance; (2) for R and its reflection P_t R (seed eq. 21): the
-cheirality counts and the epipolar cost, plus the rotation-only and the homography costs; (3) the
-squared Sampson cost of the candidate the cheirality vote chose.
+Two passes over the pairs: (1) unit rows of both bearing sets, the weight checks, C_E and the
+Kabsch cross-covariance; (2) for R and its reflection P_t R (seed eq. 21): the cheirality counts,
+plus the epipolar, Sampson, rotation-only and homography costs (equal for the four candidates).
 Scalars come back in one float array, indexed by the constants below."""
 from __future__ import annotations
 
@@ -62,35 +61,34 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
 
 
 @kernel
-def _pass_statistics(f1, f2, w, R, PR, t, Ro, H, planar, sc):
-    """Pass 2: cheirality counts of (R, +-t) and (P_t R, +-t), the epipolar costs of R and P_t R
-    (equal to those of -t bit for bit: the residuals only change sign), S_rot, S_hom; then the
-    Sampson cost of the chosen candidate."""
+def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
+    """Pass 2: cheirality counts of (R, +-t) and of its reflection (P_t R, +-t) (seed eq. 21), the
+    epipolar cost, the Sampson cost of E = [t]x R, S_rot, S_hom. The four candidates share the last
+    three: P_t R f2 = 2 t (t . g) - g for g = R f2 only flips the sign of the epipolar residual, and
+    [t]x P_t R = -[t]x R (likewise for -t), so their Sampson errors are those of E."""
     n_rp, n_rn, n_pp, n_pn = 0, 0, 0, 0  # scalar sums: no stores in the loop, the matrices stay in registers
-    cost_r, cost_p, s_rot, s_hom = 0.0, 0.0, 0.0, 0.0
+    cost, s_epi, s_rot, s_hom = 0.0, 0.0, 0.0, 0.0
+    E = skew_times(t, R)
     for i in range(f1.shape[0]):
         wi = w[i]
         g0, g1, g2 = rotate(R, f2, i)
-        p0, p1, p2 = rotate(PR, f2, i)
+        tg = 2.0 * (t[0] * g0 + t[1] * g1 + t[2] * g2)
+        p0, p1, p2 = tg * t[0] - g0, tg * t[1] - g1, tg * t[2] - g2
         sg, sp = cheirality_sign(f1, i, g0, g1, g2, t), cheirality_sign(f1, i, p0, p1, p2, t)
         n_rp += sg > 0
         n_rn += sg < 0
         n_pp += sp > 0
         n_pn += sp < 0
-        r, rp = epipolar_residual(f1, i, g0, g1, g2, t), epipolar_residual(f1, i, p0, p1, p2, t)
-        cost_r += wi * r * r
-        cost_p += wi * rp * rp
+        r = epipolar_residual(f1, i, g0, g1, g2, t)
+        cost += wi * r * r
+        s_epi += wi * sampson_sq(f1, f2, i, E)
         s_rot += wi * rotation_sq(f1, f2, i, Ro)
         if planar:
             s_hom += wi * homography_sq(f1, f2, i, H)
     counts = np.array([n_rp, n_rn, n_pp, n_pn])
     k = int(np.argmax(counts))  # first maximum, as the Python vote
-    E = skew_times(t, R if k < 2 else PR)  # [-t]x R = -[t]x R: the same Sampson errors bit for bit
-    s_epi = 0.0
-    for i in range(f1.shape[0]):
-        s_epi += w[i] * sampson_sq(f1, f2, i, E)
     sc[CHOICE], sc[N_FRONT] = k, counts[k]
-    sc[COST], sc[S_EPI] = cost_r if k < 2 else cost_p, s_epi
+    sc[COST], sc[S_EPI] = cost, s_epi
     sc[S_ROT], sc[S_HOM] = s_rot, s_hom
 
 
@@ -127,7 +125,7 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
     planar = sc[N_EFF] >= 9
     if planar:
         H = homography_dlt(C)
-    _pass_statistics(u1, u2, w, R, PR, t, Ro, H, planar, sc)
+    _pass_statistics(u1, u2, w, R, t, Ro, H, planar, sc)
     sc[SCALE], sc[COST_SCALED], sc[RHO] = s, (e @ CEs) @ e, rho
     sc[LM_ITERS], sc[NEWTON_ITERS] = lm_iters, newton
     sc[EIG_RATIO] = m_eig_ratio(C, Rs[int(sc[CHOICE])])

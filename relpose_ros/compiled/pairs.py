@@ -11,19 +11,26 @@ from relpose_ros.compiled.jit import inline
 
 @inline
 def unit_row(f, i, out):
-    """out[i] = f[i] / |f[i]|; 0 ok, 1 a non-finite entry, 2 norm < 1e-12 (out[i] untouched). The
-    row is first divided by its largest |component| (norms of ~1e154 and above would overflow)."""
+    """out[i] = f[i] / |f[i]|; 0 ok, 1 a non-finite entry, 2 norm < 1e-12 (out[i] untouched). One
+    division and one square root per row while the squared norm is far from under- and overflow;
+    otherwise the row is first divided by its largest |component| (norms of ~1e154 and above would
+    overflow)."""
     a, b, c = f[i, 0], f[i, 1], f[i, 2]
     if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
         return 1
-    s = max(abs(a), abs(b), abs(c))
-    if s == 0.0:
+    q = a * a + b * b + c * c
+    if not 1e-200 < q < 1e200:
+        s = max(abs(a), abs(b), abs(c))
+        if s == 0.0:
+            return 2
+        a, b, c = a / s, b / s, c / s
+        q = a * a + b * b + c * c
+        if np.sqrt(q) * s < 1e-12:
+            return 2
+    elif q < 1e-24:
         return 2
-    a, b, c = a / s, b / s, c / s
-    r = np.sqrt(a * a + b * b + c * c)
-    if r * s < 1e-12:
-        return 2
-    out[i, 0], out[i, 1], out[i, 2] = a / r, b / r, c / r
+    inv = 1.0 / np.sqrt(q)
+    out[i, 0], out[i, 1], out[i, 2] = a * inv, b * inv, c * inv
     return 0
 
 
@@ -125,8 +132,8 @@ def rotation_sq(f1, f2, i, Ro):
 def homography_sq(f1, f2, i, H):
     """|f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
     g0, g1, g2 = rotate(H, f2, i)
-    ng = max(math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-300)
-    g0, g1, g2 = g0 / ng, g1 / ng, g2 / ng
+    inv = 1.0 / max(math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-300)
+    g0, g1, g2 = g0 * inv, g1 * inv, g2 * inv
     dot = g0 * f1[i, 0] + g1 * f1[i, 1] + g2 * f1[i, 2]
     sg = 1.0 if dot > 0 else (-1.0 if dot < 0 else 0.0)
     d0, d1, d2 = f1[i, 0] - sg * g0, f1[i, 1] - sg * g1, f1[i, 2] - sg * g2

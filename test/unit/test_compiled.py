@@ -36,6 +36,11 @@ def _instances(k=8):
             yield validate_bearings(inst.f1, inst.f2, w)
 
 
+def _unit_rows_equal(u, uo) -> bool:
+    """Unit rows to a few ulps (the kernel multiplies by 1 / |f|, the oracle divides twice)."""
+    return u.shape == uo.shape and np.abs(u - uo).max(initial=0.0) <= 4 * np.finfo(float).eps
+
+
 def _close(a, b, scale=None):
     a, b = np.asarray(a, float), np.asarray(b, float)
     s = max(np.abs(b).max(), 1e-300) if scale is None else scale
@@ -204,7 +209,7 @@ def test_validation_and_cost_passes_match_oracle():
         raw = p.f1 * rng.uniform(0.1, 10.0, (p.f1.shape[0], 1))
         u, st = unit_rows(raw)
         uo, sto = oracle.unit_rows(raw)
-        assert st == sto == 0 and np.array_equal(u, uo)  # the same operations: bit for bit
+        assert st == sto == 0 and _unit_rows_equal(u, uo)
         R, t = linear_start(p.essential_data)
         assert _close(epipolar_cost(p, R, t), oracle.epipolar_cost(p.f1, p.f2, p.weights, R, t))
     for bad, code in [(np.nan, 1), (np.inf, 1), (0.0, 2)]:
@@ -266,7 +271,7 @@ def test_fused_solve_matches_oracle():
     for f1, f2, w in _raw_instances(SETTINGS + DEGENERATE[:3], 4):
         fs = solve_fast_fused(f1, f2, w, 5, 1e-9, 1e-6)
         want = _oracle_solve(f1, f2, w)
-        assert np.array_equal(fs.problem.f1, want["u1"])
+        assert _unit_rows_equal(fs.problem.f1, want["u1"])
         assert _close(fs.problem.essential_data, want["CE"])
         if fs.out is None:  # first start not certified: the Python path takes over
             continue
@@ -303,23 +308,37 @@ def _fields(res):
     return out
 
 
-def _same(x, y) -> bool:
+def _same(x, y, atol: float) -> bool:
+    """Equal, floats to 1e-9 relative plus atol (rounding of the bound, absolute in the scaled
+    units), everything else (statuses, labels, counts, keys) exactly."""
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        return np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+        x, y = np.asarray(x), np.asarray(y)
+        if x.shape != y.shape or x.dtype.kind != y.dtype.kind:
+            return False
+        if x.dtype.kind != "f":
+            return np.array_equal(x, y)
+        nan = np.isnan(y)
+        if not np.array_equal(np.isnan(x), nan):
+            return False
+        return bool(np.all(np.abs(x[~nan] - y[~nan]) <= REL * np.abs(y[~nan]).max(initial=0.0) + atol))
     if isinstance(y, (tuple, list)):
-        return len(x) == len(y) and all(_same(a, b) for a, b in zip(x, y))
+        return len(x) == len(y) and all(_same(a, b, atol) for a, b in zip(x, y))
     if isinstance(y, dict):
-        return set(x) == set(y) and all(_same(x[k], y[k]) for k in y)
-    if isinstance(y, float) and np.isnan(y):
-        return isinstance(x, float) and np.isnan(x)
+        return set(x) == set(y) and all(_same(x[k], y[k], atol) for k in y)
+    if isinstance(y, float) and not isinstance(x, bool):
+        if np.isnan(y):
+            return isinstance(x, float) and np.isnan(x)
+        return isinstance(x, float) and abs(x - y) <= REL * abs(y) + atol
     return x == y
 
 
 def test_fused_solve_equals_the_python_path():
     """solve_relative_pose (fast, auto; no robust mode, no refinement) through the fused kernel
-    gives bit for bit the result of the stage-by-stage Python path (validate_bearings, then
-    core._solve) on seeded instances: statuses certified, pure_rotation, ambiguous and
-    insufficient_data, every field (pose, cost, bound, labels, alternatives, info, multipliers)."""
+    gives the result of the stage-by-stage Python path (validate_bearings, then core._solve) on
+    seeded instances: statuses certified, pure_rotation, ambiguous and insufficient_data, every
+    field (pose, cost, bound, labels, alternatives, info, multipliers); floats to 1e-9 relative
+    (the fused pass shares the per-candidate terms, so the last bits differ), plus 1e-13 trace(C_E)
+    absolute (the bound's rounding), the rest exactly."""
     import time
 
     from relpose_ros import core
@@ -332,10 +351,11 @@ def test_fused_solve_equals_the_python_path():
         for method in ("fast", "auto") if k // 3 in (0, 2) else ("fast",):
             for min_pairs in (8, 5):
                 got = solve_relative_pose(f1, f2, method=method, weights=w, refine=None, min_pairs=min_pairs)
-                want = core._solve(validate_bearings(f1, f2, w), method, w, 1e-9, 1e-6, min_pairs,
-                                   time.perf_counter())
+                problem = validate_bearings(f1, f2, w)
+                want = core._solve(problem, method, w, 1e-9, 1e-6, min_pairs, time.perf_counter())
+                atol = 1e-13 * np.trace(problem.essential_data)
                 a, b = _fields(got), _fields(want)
-                assert [k for k in b if not _same(a[k], b[k])] == [], (method, min_pairs, got.status)
+                assert [k for k in b if not _same(a[k], b[k], atol)] == [], (method, min_pairs, got.status)
                 seen.add(got.status)
     assert {"certified", "pure_rotation", "ambiguous", "insufficient_data"} <= seen, seen
 
