@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.compiled.dense import project_so3, skew_times
+from relpose_ros.compiled.dense import matmul, matmul_tn, project_so3, skew_times
 from relpose_ros.compiled.jit import kernel
-from relpose_ros.compiled.pairs import add_cross, homography_sq, rotation_sq, sampson_sq
+from relpose_ros.compiled.data import cross_covariance
+from relpose_ros.compiled.pairs import homography_sq, rotation_sq, sampson_sq
 
 
 @kernel
@@ -25,7 +26,7 @@ def _skew_stack(R):
 def m_matrix(CE, R):
     """M(R) = L^T C_E L (seed eq. 1)."""
     L = _skew_stack(R)
-    return L.T @ CE @ L
+    return matmul_tn(L, matmul(CE, L))
 
 
 @kernel
@@ -46,10 +47,7 @@ def parallax_stats(f1, f2, w, CE, R, t):
     """(R_o, S_rot, S_epi, lambda_2 / lambda_1 of M(R)): the Kabsch rotation of sum w |f1 - R f2|^2,
     its cost, the weighted squared angular Sampson cost of E = [t]x R, the eigenvalue ratio."""
     n = f1.shape[0]
-    Cr = np.zeros((3, 3))
-    for i in range(n):
-        add_cross(Cr, f1, f2, i, w[i])
-    Ro = kabsch(Cr)
+    Ro = kabsch(cross_covariance(f1, f2, w))
     E = skew_times(t, R)
     s_rot = 0.0
     s_epi = 0.0

@@ -17,12 +17,78 @@ def det3(A):
 
 
 @kernel
+def matmul(A, B):
+    """A B with explicit loops (numba's @ calls BLAS: its per-call cost dominates at 3x3 and 9x9)."""
+    n, k = A.shape
+    m = B.shape[1]
+    C = np.zeros((n, m))
+    for i in range(n):
+        for p in range(k):
+            a = A[i, p]
+            for j in range(m):
+                C[i, j] += a * B[p, j]
+    return C
+
+
+@kernel
+def matmul_tn(A, B):
+    """A^T B with explicit loops."""
+    k, n = A.shape
+    m = B.shape[1]
+    C = np.zeros((n, m))
+    for p in range(k):
+        for i in range(n):
+            a = A[p, i]
+            for j in range(m):
+                C[i, j] += a * B[p, j]
+    return C
+
+
+@kernel
+def matvec(A, x):
+    """A x with explicit loops."""
+    n, k = A.shape
+    y = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for p in range(k):
+            acc += A[i, p] * x[p]
+        y[i] = acc
+    return y
+
+
+@kernel
+def vecmat(x, A):
+    """x^T A (A's rows weighted by x) with explicit loops."""
+    k, m = A.shape
+    y = np.zeros(m)
+    for p in range(k):
+        xp = x[p]
+        for j in range(m):
+            y[j] += xp * A[p, j]
+    return y
+
+
+@kernel
+def is_rotation(R, tol):
+    """max |R^T R - I| <= tol and det(R) > 0."""
+    for i in range(3):
+        for j in range(3):
+            d = R[0, i] * R[0, j] + R[1, i] * R[1, j] + R[2, i] * R[2, j] - (1.0 if i == j else 0.0)
+            if not abs(d) <= tol:
+                return False
+    return det3(R) > 0.0
+
+
+@kernel
 def project_so3(M):
     """Closest rotation in Frobenius norm (SVD with det fix), as geometry.so3.project_so3."""
     U, _, Vt = np.linalg.svd(np.ascontiguousarray(M))
-    if det3(U @ Vt) < 0:
+    R = matmul(U, Vt)
+    if det3(R) < 0:
         U[:, 2] = -U[:, 2]
-    return U @ Vt
+        R = matmul(U, Vt)
+    return R
 
 
 @kernel
@@ -51,7 +117,7 @@ def exp_so3(w0, w1, w2):
 def skew_times(t, R):
     """[t]x R."""
     tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    return tx @ R
+    return matmul(tx, R)
 
 
 @kernel
@@ -68,7 +134,7 @@ def frame(R, t):
     U[0, 0], U[1, 0], U[2, 0] = b0, b1, b2
     U[0, 1], U[1, 1], U[2, 1] = y * b2 - z * b1, z * b0 - x * b2, x * b1 - y * b0
     U[0, 2], U[1, 2], U[2, 2] = x, y, z
-    return U, R.T @ U
+    return U, matmul_tn(R, U)
 
 
 @kernel

@@ -7,14 +7,15 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import cholesky, congruence, frame, kron_vu, spd_inverse, spd_solve
+from relpose_ros.compiled.dense import (cholesky, congruence, frame, kron_vu, matvec, spd_inverse, spd_solve,
+                                        vecmat)
 from relpose_ros.compiled.jit import kernel
 
 
 @kernel
 def _lmin(A0, Af, mu):
     n = A0.shape[0]
-    A = A0 + (mu @ Af).reshape(n, n)
+    A = A0 + vecmat(mu, Af).reshape(n, n)
     return np.linalg.eigvalsh(A)[0]
 
 
@@ -23,7 +24,7 @@ def _above(A0, Af, mu, m):
     """lambda_min(A0 + sum mu_j A_j) > m, decided by a Cholesky factorization of the shifted
     matrix (only the sign is needed here; the bound is computed from S's eigenvalues)."""
     n = A0.shape[0]
-    A = A0 + (mu @ Af).reshape(n, n)
+    A = A0 + vecmat(mu, Af).reshape(n, n)
     for i in range(n):
         A[i, i] -= m
     return cholesky(A)[1]
@@ -147,15 +148,15 @@ def certify(CEs, R, t, target, max_iter, lam2, E0, P, N, W_E, A0_lin, dirs, B, n
     lam2: lambda_2 of CEs (the warm start's scale), computed here when NaN."""
     U, V = frame(R, t)
     Cc = congruence(CEs, kron_vu(U, V))
-    y = Cc @ E0
+    y = matvec(Cc, E0)
     m = W_E.shape[1]
-    A0 = congruence(Cc, W_E) + (A0_lin @ y).reshape(m, m)
+    A0 = congruence(Cc, W_E) + matvec(A0_lin, y).reshape(m, m)
     if np.isnan(lam2):
         lam2 = np.linalg.eigvalsh(Cc)[1]
     nu, iters, ok = phase1(0.5 * (A0 + A0.T), dirs, max_iter, target, lam2 * nu_iso, True)
     if not ok:  # numerically singular barrier: keep the stationarity solution
         nu, iters = np.zeros(dirs.shape[0]), -1
-    x = P @ y + N @ (B.T @ nu)
+    x = matvec(P, y) + matvec(N, vecmat(nu, B))
     k = P.shape[0] - 1
     rho = x[k]
     M = _lift_back(_combine(x, A_ij, A_v), U, V)  # back to the data's frame

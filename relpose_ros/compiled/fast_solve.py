@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.compiled.dense import trace_scale
+from relpose_ros.compiled.dense import matmul, trace_scale, vecmat
 from relpose_ros.compiled.degeneracy import homography_dlt, kabsch, m_eig_ratio, skew_times
 from relpose_ros.compiled.dual import certify
 from relpose_ros.compiled.geometry import linear_start_and_spectrum
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import refine_lm
-from relpose_ros.compiled.pairs import (add_cross, add_data, cheirality_sign, epipolar_residual, homography_sq,
-                                        mirror_upper, rotate, rotation_sq, sampson_sq, unit_row)
+from relpose_ros.compiled.data import cross_covariance, essential_data_matrix
+from relpose_ros.compiled.pairs import (cheirality_sign, epipolar_residual, homography_sq, rotate, rotation_sq,
+                                        sampson_sq, unit_row)
 
 # status codes
 OK, NON_FINITE, ZERO_ROW, BAD_WEIGHTS, WEIGHTS_OUT_OF_RANGE, TOO_FEW = 0, 1, 2, 3, 4, 5
@@ -31,7 +32,7 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
     """Pass 1: (u1, u2, C_E, Kabsch cross-covariance); validation verdict and weight range in sc."""
     n = f1.shape[0]
     u1, u2 = np.empty((n, 3)), np.empty((n, 3))
-    C, a, Cr = np.zeros((9, 9)), np.empty(9), np.zeros((3, 3))
+    C, Cr = np.zeros((9, 9)), np.zeros((3, 3))
     zero, bad, n_eff, wmin, wmax = False, False, 0, np.inf, -np.inf
     for i in range(n):  # validation first, the sums after: no stores into C_E between the loads
         s1, s2 = unit_row(f1, i, u1), unit_row(f2, i, u2)
@@ -48,10 +49,7 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
     if zero or bad:
         sc[STATUS] = ZERO_ROW if zero else BAD_WEIGHTS
         return u1, u2, C, Cr
-    for i in range(n):
-        add_data(C, a, u1, u2, i, w[i])
-        add_cross(Cr, u1, u2, i, w[i])
-    mirror_upper(C)
+    C, Cr = essential_data_matrix(u1, u2, w), cross_covariance(u1, u2, w)
     sc[N_EFF], sc[W_MIN], sc[W_MAX] = n_eff, wmin, wmax
     if n_eff > 0 and (wmin < w_lo or wmax > w_hi):
         sc[STATUS] = WEIGHTS_OUT_OF_RANGE
@@ -117,7 +115,7 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
     rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, s * spectrum[1], E0, P, N, W_E, A0_lin,
                                    dirs, B, nu_iso, A_ij, A_v, coef_ij, coef_v)
     Pt = 2.0 * np.outer(t, t) - np.eye(3)
-    PR = Pt @ R
+    PR = matmul(Pt, R)
     for k in range(4):
         Rs[k] = R if k < 2 else PR
         ts[k] = t if k % 2 == 0 else -t
@@ -126,7 +124,7 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
     if planar:
         H = homography_dlt(C)
     _pass_statistics(u1, u2, w, R, t, Ro, H, planar, sc)
-    sc[SCALE], sc[COST_SCALED], sc[RHO] = s, (e @ CEs) @ e, rho
+    sc[SCALE], sc[COST_SCALED], sc[RHO] = s, vecmat(e, CEs) @ e, rho
     sc[LM_ITERS], sc[NEWTON_ITERS] = lm_iters, newton
     sc[EIG_RATIO] = m_eig_ratio(C, Rs[int(sc[CHOICE])])
     return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.compiled.dense import det3
+from relpose_ros.compiled.dense import det3, matmul
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.pairs import cheirality_sign, rotate
 
@@ -35,7 +35,7 @@ def linear_start_and_spectrum(CE, W):
         U = -U
     if det3(Vt) < 0:
         Vt = -Vt
-    return U @ W @ Vt, U[:, 2].copy(), ev
+    return matmul(matmul(U, W), Vt), U[:, 2].copy(), ev
 
 
 @kernel

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import congruence, exp_so3, frame, kron_vu, project_so3, spd_solve
+from relpose_ros.compiled.dense import (congruence, exp_so3, frame, is_rotation, kron_vu, matmul, matvec, project_so3,
+                                        spd_solve, vecmat)
 from relpose_ros.compiled.jit import kernel
 
 
@@ -32,26 +33,25 @@ def _damped_step(H, g, mu):
 
 
 @kernel
-def refine_lm(CE, R, t, E0, J0, T2, max_iter, grad_tol):
-    """(R, t, iterations) of local.lm.refine_lm_essential; E0, J0, T2 the canonical-frame constants
-    (geometry.canonical)."""
-    tr = np.trace(CE)
-    Cs = CE * (1.0 / tr if tr > 1e-300 else 1.0)
+def refine_lm(Cs, R, t, E0, J0, T2, max_iter, grad_tol):
+    """(R, t, iterations) of local.lm.refine_lm_essential on Cs, the data matrix scaled to unit
+    trace by the caller; E0, J0, T2 the canonical-frame constants (geometry.canonical). R is
+    projected onto SO(3) unless it is a rotation to rounding already."""
     tn = t / math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-    U, V = frame(project_so3(R), tn)
+    U, V = frame(R if is_rotation(R, 1e-14) else project_so3(R), tn)
     mu, it = 1e-9, 0
     J0t = np.ascontiguousarray(J0.T)
     done = False
     for it in range(max_iter):
         Cc = congruence(Cs, kron_vu(U, V))
-        y = Cc @ E0
+        y = matvec(Cc, E0)
         f = E0 @ y
-        g = J0t @ y
+        g = matvec(J0t, y)
         if math.sqrt(g @ g) <= grad_tol * max(1.0, math.sqrt(max(f, 0.0))):
             done = True
             break
         Hgn = congruence(Cc, J0)
-        Hx = Hgn + (y @ T2).reshape(5, 5)
+        Hx = Hgn + vecmat(y, T2).reshape(5, 5)
         df = math.inf
         while True:
             step, ok = _damped_step(Hx, g, mu)
@@ -60,8 +60,8 @@ def refine_lm(CE, R, t, E0, J0, T2, max_iter, grad_tol):
             if ok:
                 Ew = exp_so3(step[0], step[1], step[2])
                 Nt, Rn = _tilt(step[3], step[4])
-                de = (Ew.T @ Nt).reshape(9) - E0  # vec([n]x Ew) - e0 (column-major vec)
-                df = 2.0 * (de @ y) + de @ (Cc @ de)  # f_new - f without cancellation
+                de = matmul(np.ascontiguousarray(Ew.T), Nt).reshape(9) - E0  # vec([n]x Ew) - e0 (column-major)
+                df = 2.0 * (de @ y) + de @ matvec(Cc, de)  # f_new - f without cancellation
             else:
                 df = math.inf
             if df <= 0.0 or mu > 1e8:
@@ -70,8 +70,8 @@ def refine_lm(CE, R, t, E0, J0, T2, max_iter, grad_tol):
         if not df <= 0.0:  # no decrease (or NaN): stop at the current point
             done = True
             break
-        U = U @ Rn
-        V = V @ Ew.T @ Rn
+        U = matmul(U, Rn)
+        V = matmul(matmul(V, np.ascontiguousarray(Ew.T)), Rn)
         mu = max(mu / 10.0, 1e-12)
         if -df <= 1e-16 * max(f, 1e-300) and step @ step < 1e-24:
             it += 1
@@ -79,4 +79,4 @@ def refine_lm(CE, R, t, E0, J0, T2, max_iter, grad_tol):
             break
     if not done:
         it = max_iter
-    return U @ V.T, U[:, 2].copy(), it
+    return matmul(U, np.ascontiguousarray(V.T)), U[:, 2].copy(), it

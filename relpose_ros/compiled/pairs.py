@@ -35,32 +35,11 @@ def unit_row(f, i, out):
 
 
 @inline
-def add_data(C, a, f1, f2, i, wi):
-    """C += w_i a_i a_i^T (upper triangle), a_i = f2_i (x) f1_i; a is scratch (9,)."""
-    for j in range(3):
-        for k in range(3):
-            a[3 * j + k] = f2[i, j] * f1[i, k]
-    for p in range(9):
-        wp = wi * a[p]
-        for q in range(p, 9):
-            C[p, q] += wp * a[q]
-
-
-@inline
 def mirror_upper(C):
     """Copy the upper triangle of the square C into its lower triangle."""
     for p in range(C.shape[0]):
         for q in range(p):
             C[p, q] = C[q, p]
-
-
-@inline
-def add_cross(Cr, f1, f2, i, wi):
-    """Cr += w_i f1_i f2_i^T (the Kabsch cross-covariance)."""
-    for a in range(3):
-        wa = wi * f1[i, a]
-        for b in range(3):
-            Cr[a, b] += wa * f2[i, b]
 
 
 @inline

@@ -49,7 +49,7 @@ def solve_fast(CE: np.ndarray, starts=(), abs_tol: float = 1e-9, rel_tol: float 
     best, tried = None, 0
     for R0, t0 in starts or default_starts(CE):
         tried += 1
-        R, t, iters = refine_lm_essential(CEs, R0, t0)
+        R, t, iters = refine_lm_essential(CEs, R0, t0, scaled=True)
         f_s = essential_cost(CEs, R, t)
         fc = certify_local(CEs, R, t, target=-STRICT_MARGIN, lam2=lam2)
         cand = (f_s - fc.lower_bound, R, t, f_s, fc, iters)
