@@ -58,6 +58,7 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     from relpose_ros.certificate.essential16.dual import kernel_constants
     from relpose_ros.certificate.essential16.pipeline import STRICT_MARGIN, solve_fast_fused
     from relpose_ros.compiled import fast_solve as fsk
+    from relpose_ros.compiled.data import essential_data_matrix
     from relpose_ros.compiled.degeneracy import homography_dlt, kabsch, m_eig_ratio
     from relpose_ros.compiled.dense import trace_scale
     from relpose_ros.compiled.dual import certify
@@ -76,19 +77,19 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     R0, t0, spectrum = linear_start_and_spectrum(C, W)
     lam2 = spectrum[1] * trace_scale(C)
     R, t, _ = refine_lm(CEs, R0, t0, E0, J0, T2, 50, 1e-13)
-    PR = (2.0 * np.outer(t, t) - np.eye(3)) @ R
     Ro, H = kabsch(Cr), homography_dlt(C)
     args = (f1, f2, w, 5, 1e-100, 1e100, W, E0, J0, T2, 50, 1e-13, -STRICT_MARGIN, 60, *K[1:])
     stages = {
         "pass 1: unit rows, weight checks, C_E, Kabsch cross-covariance": lambda: fsk._pass_data(
             f1, f2, w, 1e-100, 1e100, sc),
+        "  of which C_E (chunked A_w^T A)": lambda: essential_data_matrix(u1, u2, w),
         "linear start (9x9 eigh, 3x3 SVD)": lambda: linear_start_and_spectrum(C, W),
         "LM on SO(3) x S^2": lambda: refine_lm(CEs, R0, t0, E0, J0, T2, 50, 1e-13),
         "dual certificate": lambda: certify(CEs, R, t, -STRICT_MARGIN, 60, lam2, *K),
         "O(1) statistics: Kabsch SVD, homography DLT (9x9 eigh), M(R) eigenvalues": lambda: (
             kabsch(Cr), homography_dlt(C), m_eig_ratio(C, R)),
-        "pass 2: cheirality x2, epipolar and Sampson costs x2, rotation-only and homography costs":
-            lambda: fsk._pass_statistics(u1, u2, w, R, PR, t, Ro, H, True, sc),
+        "pass 2: cheirality x2, epipolar, Sampson, rotation-only and homography costs":
+            lambda: fsk._pass_statistics(u1, u2, w, R, t, Ro, H, True, sc),
         "=whole fused kernel call": lambda: fsk.fast_solve(*args),
         "=solve_fast_fused (kernel + wrapper: shapes, certificate objects)": lambda: solve_fast_fused(
             inst.f1, inst.f2, None, 5, 1e-9, 1e-6),
@@ -108,14 +109,15 @@ def _breakdown(args) -> None:
         for name, ts in _stage_times(make_instance(seed=s, num_points=args.n), args.reps).items():
             stages.setdefault(name, []).extend(ts)
     med = {k: 1e6 * float(np.median(v)) for k, v in stages.items()}
-    parts = {k: v for k, v in med.items() if not k.startswith("=")}
+    parts = {k: v for k, v in med.items() if not k.startswith(("=", " "))}
     kernel = med["=whole fused kernel call"]
     wrapper = med["=solve_fast_fused (kernel + wrapper: shapes, certificate objects)"]
     whole = med["=solve_relative_pose(method='fast', refine=None)"]
     print(f"N = {args.n}, {args.instances} instances x {args.reps} repetitions, median [us]\n")
     print("| stage | median [us] |\n|---|---|")
-    for k, v in parts.items():
-        print(f"| {k} | {v:.1f} |")
+    for k, v in med.items():
+        if not k.startswith("="):
+            print(f"| {k} | {v:.1f} |")
     print(f"| sum of the stages | {sum(parts.values()):.1f} |")
     print(f"| whole fused kernel call | {kernel:.1f} |")
     print(f"| rest of the kernel (its own calls, allocations, argument and result boxing) | "

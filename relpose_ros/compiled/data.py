@@ -5,34 +5,36 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros.compiled.jit import kernel
-from relpose_ros.compiled.pairs import epipolar_residual, mirror_upper, rotate, unit_row
+from relpose_ros.compiled.pairs import epipolar_residual, rotate, unit_row
 
-CHUNK = 512  # pairs per BLAS product: the two (CHUNK, 9) buffers stay in the L2 cache
+PAIR = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])  # index of the symmetric product x_j x_k
 
 
 @kernel
 def essential_data_matrix(f1, f2, w):
     """C_E = sum_i w_i a_i a_i^T, a_i = f2_i (x) f1_i (a_i[3j + k] = f2_ij f1_ik), so
-    f1^T E f2 = a_i . vec(E) (column-major vec): A_w^T A over chunks of pairs (BLAS; rows w_i a_i
-    and a_i), then the upper triangle mirrored (exactly symmetric)."""
-    n = f1.shape[0]
-    C = np.zeros((9, 9))
-    m = min(n, CHUNK)
-    A, Aw = np.empty((m, 9)), np.empty((m, 9))
-    for lo in range(0, n, CHUNK):
-        k = min(CHUNK, n - lo)
-        for r in range(k):
-            i, wi = lo + r, w[lo + r]
-            for j in range(3):
-                for c in range(3):
-                    v = f2[i, j] * f1[i, c]
-                    A[r, 3 * j + c] = v
-                    Aw[r, 3 * j + c] = wi * v
-        if k == m:
-            C += Aw.T @ A
-        else:
-            C += Aw[:k].T @ A[:k]
-    mirror_upper(C)
+    f1^T E f2 = a_i . vec(E) (column-major vec). Its entries C[3j + a, 3k + b] =
+    sum w f2_j f2_k f1_a f1_b take 36 distinct values, the moments M[jk, ab] of the symmetric
+    products (jk, ab over the 6 index pairs): only those are accumulated, exactly symmetric."""
+    M = np.zeros((6, 6))
+    p1, p2 = np.empty(6), np.empty(6)
+    for i in range(f1.shape[0]):
+        a0, a1, a2 = f1[i, 0], f1[i, 1], f1[i, 2]
+        b0, b1, b2 = f2[i, 0], f2[i, 1], f2[i, 2]
+        wi = w[i]
+        p1[0], p1[1], p1[2], p1[3], p1[4], p1[5] = a0 * a0, a0 * a1, a0 * a2, a1 * a1, a1 * a2, a2 * a2
+        wb0, wb1, wb2 = wi * b0, wi * b1, wi * b2
+        p2[0], p2[1], p2[2], p2[3], p2[4], p2[5] = wb0 * b0, wb0 * b1, wb0 * b2, wb1 * b1, wb1 * b2, wb2 * b2
+        for u in range(6):
+            pu = p2[u]
+            for v in range(6):
+                M[u, v] += pu * p1[v]
+    C = np.empty((9, 9))
+    for j in range(3):
+        for k in range(3):
+            for a in range(3):
+                for b in range(3):
+                    C[3 * j + a, 3 * k + b] = M[PAIR[j, k], PAIR[a, b]]
     return C
 
 

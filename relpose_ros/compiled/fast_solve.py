@@ -17,8 +17,8 @@ from relpose_ros.compiled.geometry import linear_start_and_spectrum
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import refine_lm
 from relpose_ros.compiled.data import cross_covariance, essential_data_matrix
-from relpose_ros.compiled.pairs import (cheirality_sign, epipolar_residual, homography_sq, rotate, rotation_sq,
-                                        sampson_sq, unit_row)
+from relpose_ros.compiled.pairs import (depth_sign, depth_terms, epipolar_residual, homography_sq, rotate,
+                                        rotation_sq, sampson_sq, unit_row)
 
 # status codes
 OK, NON_FINITE, ZERO_ROW, BAD_WEIGHTS, WEIGHTS_OUT_OF_RANGE, TOO_FEW = 0, 1, 2, 3, 4, 5
@@ -70,9 +70,9 @@ def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
     for i in range(f1.shape[0]):
         wi = w[i]
         g0, g1, g2 = rotate(R, f2, i)
-        tg = 2.0 * (t[0] * g0 + t[1] * g1 + t[2] * g2)
-        p0, p1, p2 = tg * t[0] - g0, tg * t[1] - g1, tg * t[2] - g2
-        sg, sp = cheirality_sign(f1, i, g0, g1, g2, t), cheirality_sign(f1, i, p0, p1, p2, t)
+        a, b, c, p, q = depth_terms(f1, i, g0, g1, g2, t)
+        # P_t R f2 = 2 t (t . g) - g: the same c and q (|t| = 1), b -> -b - 2 (t . g)(f1 . t)
+        sg, sp = depth_sign(a, b, c, p, q), depth_sign(a, 2.0 * q * p - b, c, p, q)
         n_rp += sg > 0
         n_rn += sg < 0
         n_pp += sp > 0

@@ -35,14 +35,6 @@ def unit_row(f, i, out):
 
 
 @inline
-def mirror_upper(C):
-    """Copy the upper triangle of the square C into its lower triangle."""
-    for p in range(C.shape[0]):
-        for q in range(p):
-            C[p, q] = C[q, p]
-
-
-@inline
 def rotate(R, f, i):
     """R f_i as three scalars."""
     return (R[0, 0] * f[i, 0] + R[0, 1] * f[i, 1] + R[0, 2] * f[i, 2],
@@ -58,19 +50,14 @@ def epipolar_residual(f1, i, g0, g1, g2, t):
 
 
 @inline
-def cheirality_sign(f1, i, g0, g1, g2, t):
-    """1 if the pair's midpoint depths (d1 f1_i ~= d2 g + t, g = R f2_i) are both positive, -1 if
-    both negative, 0 otherwise or for parallel rays (depth undefined)."""
-    a = f1[i, 0] * f1[i, 0] + f1[i, 1] * f1[i, 1] + f1[i, 2] * f1[i, 2]
-    b = -(f1[i, 0] * g0 + f1[i, 1] * g1 + f1[i, 2] * g2)
-    c = g0 * g0 + g1 * g1 + g2 * g2
-    p = f1[i, 0] * t[0] + f1[i, 1] * t[1] + f1[i, 2] * t[2]
-    q = -(g0 * t[0] + g1 * t[1] + g2 * t[2])
+def depth_sign(a, b, c, p, q):
+    """1 if both midpoint depths of the 2x2 normal equations [[a, b], [b, c]] d = (p, q) are
+    positive, -1 if both negative, 0 otherwise or for parallel rays (|det| < 1e-15: undefined).
+    Only their signs are needed (no division; |det| <= ~1, so the quotient cannot underflow to
+    zero and the signs are those of the quotients)."""
     det = a * c - b * b
     if abs(det) < 1e-15:
         return 0
-    # depths d1 = n1 / det, d2 = n2 / det: only their signs are needed (no division; |det| <= ~1,
-    # so the quotient cannot underflow to zero and the signs are those of the quotients)
     n1, n2 = c * p - b * q, a * q - b * p
     if det < 0.0:
         n1, n2 = -n1, -n2
@@ -79,6 +66,25 @@ def cheirality_sign(f1, i, g0, g1, g2, t):
     if n1 < 0 and n2 < 0:
         return -1
     return 0
+
+
+@inline
+def depth_terms(f1, i, g0, g1, g2, t):
+    """(a, b, c, p, q) of the midpoint depths d1 f1_i ~= d2 g + t, g = R f2_i: a = |f1|^2,
+    b = -f1 . g, c = |g|^2, p = f1 . t, q = -g . t."""
+    a = f1[i, 0] * f1[i, 0] + f1[i, 1] * f1[i, 1] + f1[i, 2] * f1[i, 2]
+    b = -(f1[i, 0] * g0 + f1[i, 1] * g1 + f1[i, 2] * g2)
+    c = g0 * g0 + g1 * g1 + g2 * g2
+    p = f1[i, 0] * t[0] + f1[i, 1] * t[1] + f1[i, 2] * t[2]
+    q = -(g0 * t[0] + g1 * t[1] + g2 * t[2])
+    return a, b, c, p, q
+
+
+@inline
+def cheirality_sign(f1, i, g0, g1, g2, t):
+    """depth_sign of the pair for g = R f2_i and t."""
+    a, b, c, p, q = depth_terms(f1, i, g0, g1, g2, t)
+    return depth_sign(a, b, c, p, q)
 
 
 @inline
