@@ -17,7 +17,7 @@ from relpose_ros.compiled.geometry import linear_start_and_spectrum
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import refine_lm
 from relpose_ros.compiled.data import cross_covariance, essential_data_matrix
-from relpose_ros.compiled.pairs import (depth_sign, depth_terms, epipolar_residual, homography_sq, rotate,
+from relpose_ros.compiled.pairs import (depth_terms, depth_votes, epipolar_residual, homography_sq, rotate,
                                         rotation_sq, sampson_sq, unit_row)
 
 # status codes
@@ -72,11 +72,12 @@ def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
         g0, g1, g2 = rotate(R, f2, i)
         a, b, c, p, q = depth_terms(f1, i, g0, g1, g2, t)
         # P_t R f2 = 2 t (t . g) - g: the same c and q (|t| = 1), b -> -b - 2 (t . g)(f1 . t)
-        sg, sp = depth_sign(a, b, c, p, q), depth_sign(a, 2.0 * q * p - b, c, p, q)
-        n_rp += sg > 0
-        n_rn += sg < 0
-        n_pp += sp > 0
-        n_pn += sp < 0
+        pos, neg = depth_votes(a, b, c, p, q)
+        pos_p, neg_p = depth_votes(a, 2.0 * q * p - b, c, p, q)
+        n_rp += pos
+        n_rn += neg
+        n_pp += pos_p
+        n_pn += neg_p
         r = epipolar_residual(f1, i, g0, g1, g2, t)
         cost += wi * r * r
         s_epi += wi * sampson_sq(f1, f2, i, E)

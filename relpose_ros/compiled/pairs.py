@@ -50,22 +50,16 @@ def epipolar_residual(f1, i, g0, g1, g2, t):
 
 
 @inline
-def depth_sign(a, b, c, p, q):
-    """1 if both midpoint depths of the 2x2 normal equations [[a, b], [b, c]] d = (p, q) are
-    positive, -1 if both negative, 0 otherwise or for parallel rays (|det| < 1e-15: undefined).
-    Only their signs are needed (no division; |det| <= ~1, so the quotient cannot underflow to
-    zero and the signs are those of the quotients)."""
+def depth_votes(a, b, c, p, q):
+    """(both midpoint depths positive, both negative) from the 2x2 normal equations
+    [[a, b], [b, c]] d = (p, q); neither for parallel rays (|det| < 1e-15: undefined). Only the
+    signs of d = n / det are needed: n times the sign of det (exact), without branches (the
+    outcomes of the wrong candidates are unpredictable)."""
     det = a * c - b * b
-    if abs(det) < 1e-15:
-        return 0
-    n1, n2 = c * p - b * q, a * q - b * p
-    if det < 0.0:
-        n1, n2 = -n1, -n2
-    if n1 > 0 and n2 > 0:
-        return 1
-    if n1 < 0 and n2 < 0:
-        return -1
-    return 0
+    sd = 1.0 if det > 0.0 else -1.0
+    n1, n2 = (c * p - b * q) * sd, (a * q - b * p) * sd
+    valid = abs(det) >= 1e-15
+    return valid & (n1 > 0.0) & (n2 > 0.0), valid & (n1 < 0.0) & (n2 < 0.0)
 
 
 @inline
@@ -82,9 +76,11 @@ def depth_terms(f1, i, g0, g1, g2, t):
 
 @inline
 def cheirality_sign(f1, i, g0, g1, g2, t):
-    """depth_sign of the pair for g = R f2_i and t."""
+    """1 if the pair's midpoint depths for g = R f2_i and t are both positive, -1 if both
+    negative, else 0 (depth_votes)."""
     a, b, c, p, q = depth_terms(f1, i, g0, g1, g2, t)
-    return depth_sign(a, b, c, p, q)
+    pos, neg = depth_votes(a, b, c, p, q)
+    return int(pos) - int(neg)
 
 
 @inline
