@@ -84,7 +84,8 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
 
 def checked_arrays(f1, f2, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(f1, f2, w) as float arrays with checked shapes (w all ones when None); values unchecked."""
-    if any(np.iscomplexobj(a) for a in (f1, f2, weights) if a is not None):
+    plain = type(f1) is np.ndarray and type(f2) is np.ndarray and f1.dtype == f2.dtype == np.float64
+    if not (plain and weights is None) and any(np.iscomplexobj(a) for a in (f1, f2, weights) if a is not None):
         raise ValueError("bearing vectors and weights must be real (got complex values)")
     f1 = np.asarray(f1, dtype=float)
     f2 = np.asarray(f2, dtype=float)
