@@ -12,7 +12,7 @@ from functools import cached_property
 import numpy as np
 
 from relpose_ros.compiled import data as compiled_data
-from relpose_ros.compiled.fast_solve import BAD_WEIGHTS, NON_FINITE, WEIGHTS_OUT_OF_RANGE, ZERO_ROW
+from relpose_ros.compiled.data import BAD_WEIGHTS, NON_FINITE, WEIGHTS_OUT_OF_RANGE, ZERO_ROW
 from relpose_ros.geometry.essential import essential
 
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
@@ -70,15 +70,12 @@ def essential_data_matrix(f1: np.ndarray, f2: np.ndarray, w: np.ndarray) -> np.n
 
 
 def validate_bearings(f1, f2, weights=None) -> Problem:
-    """Check shapes and values, normalize rows; raise ValueError with the reason."""
+    """Check shapes and values, normalize rows; raise ValueError with the reason (the rules:
+    compiled.data.validated_pairs, shared with the fused fast solve)."""
     f1, f2, w = checked_arrays(f1, f2, weights)
-    (u1, s1), (u2, s2) = (compiled_data.unit_rows(np.ascontiguousarray(f)) for f in (f1, f2))
-    raise_if_invalid(NON_FINITE if NON_FINITE in (s1, s2) else max(s1, s2))
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise_if_invalid(BAD_WEIGHTS)
-    pos = w[w > 0]
-    if pos.size and (pos.min() < WEIGHT_RANGE[0] or pos.max() > WEIGHT_RANGE[1]):
-        raise_if_invalid(WEIGHTS_OUT_OF_RANGE, pos.min(), pos.max())
+    c = np.ascontiguousarray
+    u1, u2, status, _, w_min, w_max = compiled_data.validated_pairs(c(f1), c(f2), c(w), *WEIGHT_RANGE)
+    raise_if_invalid(status, w_min, w_max)
     return Problem(u1, u2, w)
 
 

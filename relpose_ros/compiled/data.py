@@ -1,5 +1,5 @@
-"""The O(N) passes over the pairs: the 9x9 essential data matrix C_E, the Kabsch cross-covariance,
-unit rows, the epipolar cost."""
+"""The O(N) passes over the pairs: validation and unit rows, the 9x9 essential data matrix C_E, the
+Kabsch cross-covariance, the epipolar cost."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,6 +7,8 @@ import numpy as np
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.pairs import epipolar_residual, rotate, unit_row
 
+# validation verdicts of validated_pairs
+OK, NON_FINITE, ZERO_ROW, BAD_WEIGHTS, WEIGHTS_OUT_OF_RANGE = 0, 1, 2, 3, 4
 PAIR = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])  # index of the symmetric product x_j x_k
 
 
@@ -52,19 +54,31 @@ def cross_covariance(f1, f2, w):
 
 
 @kernel
-def unit_rows(f):
-    """(f / |f| row-wise, status): status 0 ok, 1 a non-finite entry, 2 a row of norm < 1e-12
-    (pairs.unit_row)."""
-    n = f.shape[0]
-    out = np.empty((n, 3))
-    status = 0
+def validated_pairs(f1, f2, w, w_lo, w_hi):
+    """(u1, u2, status, n_eff, w_min, w_max): the unit rows of both bearing sets (pairs.unit_row)
+    and the one definition of the validation rules, in this order: a non-finite bearing entry
+    (NON_FINITE), a bearing of norm < 1e-12 (ZERO_ROW), a negative or non-finite weight
+    (BAD_WEIGHTS), a positive weight outside [w_lo, w_hi] (WEIGHTS_OUT_OF_RANGE); n_eff and the
+    range refer to the positive weights. problem.raise_if_invalid words the verdicts."""
+    n = f1.shape[0]
+    u1, u2 = np.empty((n, 3)), np.empty((n, 3))
+    zero, bad, n_eff, wmin, wmax = False, False, 0, np.inf, -np.inf
     for i in range(n):
-        s = unit_row(f, i, out)
-        if s == 1:
-            return out, 1
-        if s == 2:
-            status = 2
-    return out, status
+        s1, s2 = unit_row(f1, i, u1), unit_row(f2, i, u2)
+        if s1 == 1 or s2 == 1:
+            return u1, u2, NON_FINITE, 0, wmin, wmax
+        zero = zero or s1 == 2 or s2 == 2
+        wi = w[i]
+        if not (np.isfinite(wi) and wi >= 0.0):
+            bad = True
+        elif wi > 0.0:
+            n_eff += 1
+            wmin, wmax = min(wmin, wi), max(wmax, wi)
+    if zero or bad:
+        return u1, u2, ZERO_ROW if zero else BAD_WEIGHTS, n_eff, wmin, wmax
+    if n_eff > 0 and (wmin < w_lo or wmax > w_hi):
+        return u1, u2, WEIGHTS_OUT_OF_RANGE, n_eff, wmin, wmax
+    return u1, u2, OK, n_eff, wmin, wmax
 
 
 @kernel

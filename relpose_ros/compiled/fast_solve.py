@@ -16,12 +16,12 @@ from relpose_ros.compiled.dual import certify
 from relpose_ros.compiled.geometry import linear_start_and_spectrum
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import refine_lm
-from relpose_ros.compiled.data import cross_covariance, essential_data_matrix
+from relpose_ros.compiled.data import OK, cross_covariance, essential_data_matrix, validated_pairs
 from relpose_ros.compiled.pairs import (depth_terms, depth_votes, epipolar_residual, homography_sq, rotate,
-                                        rotation_sq, sampson_sq, unit_row)
+                                        rotation_sq, sampson_sq)
 
-# status codes
-OK, NON_FINITE, ZERO_ROW, BAD_WEIGHTS, WEIGHTS_OUT_OF_RANGE, TOO_FEW = 0, 1, 2, 3, 4, 5
+# status codes: data.validated_pairs' verdicts, then too few pairs with positive weight
+TOO_FEW = 5
 # indices into the scalar output
 (STATUS, N_EFF, W_MIN, W_MAX, SCALE, COST_SCALED, RHO, LM_ITERS, NEWTON_ITERS, CHOICE, N_FRONT, COST,
  S_ROT, S_EPI, EIG_RATIO, S_HOM, N_SCALARS) = range(17)
@@ -29,33 +29,13 @@ OK, NON_FINITE, ZERO_ROW, BAD_WEIGHTS, WEIGHTS_OUT_OF_RANGE, TOO_FEW = 0, 1, 2, 
 
 @kernel
 def _pass_data(f1, f2, w, w_lo, w_hi, sc):
-    """Pass 1: (u1, u2, C_E, Kabsch cross-covariance); validation verdict and weight range in sc."""
-    n = f1.shape[0]
-    u1, u2 = np.empty((n, 3)), np.empty((n, 3))
-    C, Cr = np.zeros((9, 9)), np.zeros((3, 3))
-    zero, bad, n_eff, wmin, wmax = False, False, 0, np.inf, -np.inf
-    for i in range(n):  # validation first, the sums after: no stores into C_E between the loads
-        s1, s2 = unit_row(f1, i, u1), unit_row(f2, i, u2)
-        if s1 == 1 or s2 == 1:
-            sc[STATUS] = NON_FINITE
-            return u1, u2, C, Cr
-        zero = zero or s1 == 2 or s2 == 2
-        wi = w[i]
-        if not (np.isfinite(wi) and wi >= 0.0):
-            bad = True
-        elif wi > 0.0:
-            n_eff += 1
-            wmin, wmax = min(wmin, wi), max(wmax, wi)
-    if zero or bad:
-        sc[STATUS] = ZERO_ROW if zero else BAD_WEIGHTS
-        return u1, u2, C, Cr
-    C, Cr = essential_data_matrix(u1, u2, w), cross_covariance(u1, u2, w)
-    sc[N_EFF], sc[W_MIN], sc[W_MAX] = n_eff, wmin, wmax
-    if n_eff > 0 and (wmin < w_lo or wmax > w_hi):
-        sc[STATUS] = WEIGHTS_OUT_OF_RANGE
-    else:
-        sc[STATUS] = OK
-    return u1, u2, C, Cr
+    """Pass 1: (u1, u2, C_E, Kabsch cross-covariance) after data.validated_pairs; its verdict and
+    the weight range in sc (C_E and the cross-covariance zero unless valid)."""
+    u1, u2, status, n_eff, wmin, wmax = validated_pairs(f1, f2, w, w_lo, w_hi)
+    sc[STATUS], sc[N_EFF], sc[W_MIN], sc[W_MAX] = status, n_eff, wmin, wmax
+    if status != OK:
+        return u1, u2, np.zeros((9, 9)), np.zeros((3, 3))
+    return u1, u2, essential_data_matrix(u1, u2, w), cross_covariance(u1, u2, w)
 
 
 @kernel

@@ -201,21 +201,26 @@ def test_linear_start_and_cheirality_match_oracle():
 
 
 def test_validation_and_cost_passes_match_oracle():
-    from relpose_ros.compiled.data import unit_rows
+    from relpose_ros.compiled.data import validated_pairs
     from relpose_ros.problem import epipolar_cost
 
     rng = np.random.default_rng(5)
     for p in _instances(4):
         raw = p.f1 * rng.uniform(0.1, 10.0, (p.f1.shape[0], 1))
-        u, st = unit_rows(raw)
+        u, u2, st, n_eff, _, _ = validated_pairs(raw, p.f2, p.weights, 1e-100, 1e100)
         uo, sto = oracle.unit_rows(raw)
-        assert st == sto == 0 and _unit_rows_equal(u, uo)
+        assert st == sto == 0 and _unit_rows_equal(u, uo) and _unit_rows_equal(u2, p.f2)
+        assert n_eff == np.count_nonzero(p.weights > 0)
         R, t = linear_start(p.essential_data)
         assert _close(epipolar_cost(p, R, t), oracle.epipolar_cost(p.f1, p.f2, p.weights, R, t))
-    for bad, code in [(np.nan, 1), (np.inf, 1), (0.0, 2)]:
+    for bad, code in [(np.nan, 1), (np.inf, 1), (0.0, 2), (1e-13, 2), (1e200, 0), (1e-150, 2)]:
         f = rng.normal(size=(10, 3))
         f[4] = bad
-        assert unit_rows(f)[1] == oracle.unit_rows(f)[1] == code
+        assert validated_pairs(f, f, np.ones(10), 1e-100, 1e100)[2] == oracle.unit_rows(f)[1] == code
+        if code == 0:  # huge rows: the scaled branch normalizes them too
+            u = validated_pairs(f, f, np.ones(10), 1e-100, 1e100)[0]
+            assert _unit_rows_equal(u, oracle.unit_rows(f)[0])
+            continue
         with pytest.raises(ValueError, match="NaN or inf" if code == 1 else "zero vectors"):
             validate_bearings(f, rng.normal(size=(10, 3)))
 
