@@ -82,7 +82,7 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     stages = {
         "pass 1: unit rows, weight checks, C_E, Kabsch cross-covariance": lambda: fsk._pass_data(
             f1, f2, w, 1e-100, 1e100, sc),
-        "  of which C_E (chunked A_w^T A)": lambda: essential_data_matrix(u1, u2, w),
+        "  of which C_E (its 36 distinct moments)": lambda: essential_data_matrix(u1, u2, w),
         "linear start (9x9 eigh, 3x3 SVD)": lambda: linear_start_and_spectrum(C, W),
         "LM on SO(3) x S^2": lambda: refine_lm(CEs, R0, t0, E0, J0, T2, 50, 1e-13),
         "dual certificate": lambda: certify(CEs, R, t, -STRICT_MARGIN, 60, lam2, *K),
