@@ -25,6 +25,14 @@ TOO_FEW = 5
 # indices into the scalar output
 (STATUS, N_EFF, W_MIN, W_MAX, SCALE, COST_SCALED, RHO, LM_ITERS, NEWTON_ITERS, CHOICE, N_FRONT, COST,
  S_ROT, S_EPI, EIG_RATIO, S_HOM, N_SCALARS) = range(17)
+# the arrays after the scalars in the one output buffer (one array to box instead of seven):
+# candidates R (4, 3, 3), candidates t (4, 3), R_o, H, eigenvalues of S (16), then lam
+R_AT = N_SCALARS
+T_AT = R_AT + 36
+RO_AT = T_AT + 12
+H_AT = RO_AT + 9
+EV_AT = H_AT + 9
+LAM_AT = EV_AT + 16
 
 
 @kernel
@@ -74,20 +82,20 @@ def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
 @kernel
 def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol, target, cert_max_iter,
                P, N, W_E, A0_lin, dirs, B, nu_iso, A_ij, A_v, coef_ij, coef_v):
-    """(scalars, u1, u2, C_E, candidates R (4, 3, 3), candidates t (4, 3), lam, eigenvalues of S,
-    R_o, H): the first start of certificate.essential16.pipeline.solve_fast with the cheirality vote
-    and the degeneracy statistics at its chosen candidate; stops after pass 1 unless status is OK
-    and at least `need` pairs have positive weight (status TOO_FEW)."""
-    sc = np.full(N_SCALARS, np.nan)
-    Rs, ts = np.zeros((4, 3, 3)), np.zeros((4, 3))
-    lam, ev, H = np.zeros(P.shape[0] - 1), np.zeros(16), np.zeros((3, 3))
+    """(out, u1, u2, C_E): the first start of certificate.essential16.pipeline.solve_fast with the
+    cheirality vote and the degeneracy statistics at its chosen candidate; out holds the scalars
+    (indices above, NaN where not computed), then the arrays at R_AT ... LAM_AT. Stops after pass 1
+    unless status is OK and at least `need` pairs have positive weight (status TOO_FEW)."""
+    out = np.zeros(LAM_AT + P.shape[0] - 1)
+    sc = out[:N_SCALARS]
+    sc[:] = np.nan
+    Rs, ts = out[R_AT:T_AT].reshape(4, 3, 3), out[T_AT:RO_AT].reshape(4, 3)
     u1, u2, C, Cr = _pass_data(f1, f2, w, w_lo, w_hi, sc)
-    Ro = np.eye(3)
     if sc[STATUS] != OK:
-        return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H
+        return out, u1, u2, C
     if sc[N_EFF] < need:
         sc[STATUS] = TOO_FEW
-        return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H
+        return out, u1, u2, C
     s = trace_scale(C)
     CEs = C * s
     R0, t0, spectrum = linear_start_and_spectrum(C, W)
@@ -100,12 +108,13 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
     for k in range(4):
         Rs[k] = R if k < 2 else PR
         ts[k] = t if k % 2 == 0 else -t
+    out[EV_AT:LAM_AT], out[LAM_AT:] = ev, lam
     Ro = kabsch(Cr)
     planar = sc[N_EFF] >= 9
-    if planar:
-        H = homography_dlt(C)
+    H = homography_dlt(C) if planar else np.zeros((3, 3))
+    out[RO_AT:H_AT], out[H_AT:EV_AT] = Ro.reshape(9), H.reshape(9)
     _pass_statistics(u1, u2, w, R, t, Ro, H, planar, sc)
     sc[SCALE], sc[COST_SCALED], sc[RHO] = s, vecmat(e, CEs) @ e, rho
     sc[LM_ITERS], sc[NEWTON_ITERS] = lm_iters, newton
     sc[EIG_RATIO] = m_eig_ratio(C, Rs[int(sc[CHOICE])])
-    return sc, u1, u2, C, Rs, ts, lam, ev, Ro, H
+    return out, u1, u2, C

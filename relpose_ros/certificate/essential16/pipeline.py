@@ -95,26 +95,26 @@ def solve_fast_fused(f1, f2, weights, need: int, abs_tol: float, rel_tol: float)
     convention); ValueError on invalid input as validate_bearings. need: the fewest pairs with
     positive weight to solve at all."""
     f1, f2, w = checked_arrays(f1, f2, weights)
-    sc, u1, u2, C, Rs, ts, lam, ev, Ro, H = compiled_fast.fast_solve(
+    cf = compiled_fast
+    out, u1, u2, C = cf.fast_solve(
         np.ascontiguousarray(f1), np.ascontiguousarray(f2), np.ascontiguousarray(w), need, *WEIGHT_RANGE, W,
         E0, J0, T2, LM_MAX_ITER, LM_GRAD_TOL, -STRICT_MARGIN, MAX_NEWTON_STEPS, *kernel_constants()[1:])
-    v = sc.tolist()
-    status = int(v[compiled_fast.STATUS])
-    raise_if_invalid(status if status != compiled_fast.TOO_FEW else 0, v[compiled_fast.W_MIN],
-                     v[compiled_fast.W_MAX])
-    n_eff = int(v[compiled_fast.N_EFF])
-    problem = Problem.from_pass(u1, u2, w, C, n_eff, v[compiled_fast.W_MIN] if n_eff else 1.0)
-    if status == compiled_fast.TOO_FEW:
+    v = out[:cf.N_SCALARS].tolist()
+    status = int(v[cf.STATUS])
+    raise_if_invalid(status if status != cf.TOO_FEW else 0, v[cf.W_MIN], v[cf.W_MAX])
+    n_eff = int(v[cf.N_EFF])
+    problem = Problem.from_pass(u1, u2, w, C, n_eff, v[cf.W_MIN] if n_eff else 1.0)
+    if status == cf.TOO_FEW:
         return FusedSolve(problem, True)
-    s = v[compiled_fast.SCALE]
-    f_s = v[compiled_fast.COST_SCALED]
-    fc = fast_certificate(v[compiled_fast.RHO], lam, ev, int(v[compiled_fast.NEWTON_ITERS]))
+    s = v[cf.SCALE]
+    f_s = v[cf.COST_SCALED]
+    fc = fast_certificate(v[cf.RHO], out[cf.LAM_AT:], out[cf.EV_AT:cf.LAM_AT], int(v[cf.NEWTON_ITERS]))
     if not is_certified(f_s, fc.lower_bound, abs_tol * problem.weight_unit * s, rel_tol):
         return FusedSolve(problem, False)
+    Rs, ts = out[cf.R_AT:cf.T_AT].reshape(4, 3, 3), out[cf.T_AT:cf.RO_AT].reshape(4, 3)
     cands = ((Rs[0], ts[0]), (Rs[1], ts[1]), (Rs[2], ts[2]), (Rs[3], ts[3]))
-    out = _outcome(Rs[0], ts[0], f_s, fc, s, None if weights is None else w.copy(),
-                   int(v[compiled_fast.LM_ITERS]), 1)
-    homography = (H, v[compiled_fast.S_HOM]) if n_eff >= 9 else None
-    return FusedSolve(problem, False, out, cands, int(v[compiled_fast.CHOICE]), int(v[compiled_fast.N_FRONT]),
-                      v[compiled_fast.COST], (Ro, v[compiled_fast.S_ROT], v[compiled_fast.S_EPI],
-                                              v[compiled_fast.EIG_RATIO]), homography)
+    first = _outcome(Rs[0], ts[0], f_s, fc, s, None if weights is None else w.copy(), int(v[cf.LM_ITERS]), 1)
+    homography = (out[cf.H_AT:cf.EV_AT].reshape(3, 3), v[cf.S_HOM]) if n_eff >= 9 else None
+    parallax = (out[cf.RO_AT:cf.H_AT].reshape(3, 3), v[cf.S_ROT], v[cf.S_EPI], v[cf.EIG_RATIO])
+    return FusedSolve(problem, False, first, cands, int(v[cf.CHOICE]), int(v[cf.N_FRONT]), v[cf.COST], parallax,
+                      homography)
