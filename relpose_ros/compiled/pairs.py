@@ -11,49 +11,27 @@ from relpose_ros.compiled.jit import inline
 
 @inline
 def unit_row(f, i, out):
-    """out[i] = f[i] / |f[i]|; 0 ok, 1 a non-finite entry, 2 norm < 1e-12 (out[i] untouched). The
-    row is first divided by its largest |component| (norms of ~1e154 and above would overflow)."""
+    """out[i] = f[i] / |f[i]|; 0 ok, 1 a non-finite entry, 2 norm < 1e-12 (out[i] untouched). One
+    division and one square root per row while the squared norm is far from under- and overflow;
+    otherwise the row is first divided by its largest |component| (norms of ~1e154 and above would
+    overflow)."""
     a, b, c = f[i, 0], f[i, 1], f[i, 2]
     if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
         return 1
-    s = max(abs(a), abs(b), abs(c))
-    if s == 0.0:
+    q = a * a + b * b + c * c
+    if not 1e-200 < q < 1e200:
+        s = max(abs(a), abs(b), abs(c))
+        if s == 0.0:
+            return 2
+        a, b, c = a / s, b / s, c / s
+        q = a * a + b * b + c * c
+        if np.sqrt(q) * s < 1e-12:
+            return 2
+    elif q < 1e-24:
         return 2
-    a, b, c = a / s, b / s, c / s
-    r = np.sqrt(a * a + b * b + c * c)
-    if r * s < 1e-12:
-        return 2
-    out[i, 0], out[i, 1], out[i, 2] = a / r, b / r, c / r
+    inv = 1.0 / np.sqrt(q)
+    out[i, 0], out[i, 1], out[i, 2] = a * inv, b * inv, c * inv
     return 0
-
-
-@inline
-def add_data(C, a, f1, f2, i, wi):
-    """C += w_i a_i a_i^T (upper triangle), a_i = f2_i (x) f1_i; a is scratch (9,)."""
-    for j in range(3):
-        for k in range(3):
-            a[3 * j + k] = f2[i, j] * f1[i, k]
-    for p in range(9):
-        wp = wi * a[p]
-        for q in range(p, 9):
-            C[p, q] += wp * a[q]
-
-
-@inline
-def mirror_upper(C):
-    """Copy the upper triangle of the square C into its lower triangle."""
-    for p in range(C.shape[0]):
-        for q in range(p):
-            C[p, q] = C[q, p]
-
-
-@inline
-def add_cross(Cr, f1, f2, i, wi):
-    """Cr += w_i f1_i f2_i^T (the Kabsch cross-covariance)."""
-    for a in range(3):
-        wa = wi * f1[i, a]
-        for b in range(3):
-            Cr[a, b] += wa * f2[i, b]
 
 
 @inline
@@ -72,27 +50,37 @@ def epipolar_residual(f1, i, g0, g1, g2, t):
 
 
 @inline
-def cheirality_sign(f1, i, g0, g1, g2, t):
-    """1 if the pair's midpoint depths (d1 f1_i ~= d2 g + t, g = R f2_i) are both positive, -1 if
-    both negative, 0 otherwise or for parallel rays (depth undefined)."""
+def depth_votes(a, b, c, p, q):
+    """(both midpoint depths positive, both negative) from the 2x2 normal equations
+    [[a, b], [b, c]] d = (p, q); neither for parallel rays (|det| < 1e-15: undefined). Only the
+    signs of d = n / det are needed: n times the sign of det (exact), without branches (the
+    outcomes of the wrong candidates are unpredictable)."""
+    det = a * c - b * b
+    sd = 1.0 if det > 0.0 else -1.0
+    n1, n2 = (c * p - b * q) * sd, (a * q - b * p) * sd
+    valid = abs(det) >= 1e-15
+    return valid & (n1 > 0.0) & (n2 > 0.0), valid & (n1 < 0.0) & (n2 < 0.0)
+
+
+@inline
+def depth_terms(f1, i, g0, g1, g2, t):
+    """(a, b, c, p, q) of the midpoint depths d1 f1_i ~= d2 g + t, g = R f2_i: a = |f1|^2,
+    b = -f1 . g, c = |g|^2, p = f1 . t, q = -g . t."""
     a = f1[i, 0] * f1[i, 0] + f1[i, 1] * f1[i, 1] + f1[i, 2] * f1[i, 2]
     b = -(f1[i, 0] * g0 + f1[i, 1] * g1 + f1[i, 2] * g2)
     c = g0 * g0 + g1 * g1 + g2 * g2
     p = f1[i, 0] * t[0] + f1[i, 1] * t[1] + f1[i, 2] * t[2]
     q = -(g0 * t[0] + g1 * t[1] + g2 * t[2])
-    det = a * c - b * b
-    if abs(det) < 1e-15:
-        return 0
-    # depths d1 = n1 / det, d2 = n2 / det: only their signs are needed (no division; |det| <= ~1,
-    # so the quotient cannot underflow to zero and the signs are those of the quotients)
-    n1, n2 = c * p - b * q, a * q - b * p
-    if det < 0.0:
-        n1, n2 = -n1, -n2
-    if n1 > 0 and n2 > 0:
-        return 1
-    if n1 < 0 and n2 < 0:
-        return -1
-    return 0
+    return a, b, c, p, q
+
+
+@inline
+def cheirality_sign(f1, i, g0, g1, g2, t):
+    """1 if the pair's midpoint depths for g = R f2_i and t are both positive, -1 if both
+    negative, else 0 (depth_votes)."""
+    a, b, c, p, q = depth_terms(f1, i, g0, g1, g2, t)
+    pos, neg = depth_votes(a, b, c, p, q)
+    return int(pos) - int(neg)
 
 
 @inline
@@ -125,8 +113,8 @@ def rotation_sq(f1, f2, i, Ro):
 def homography_sq(f1, f2, i, H):
     """|f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
     g0, g1, g2 = rotate(H, f2, i)
-    ng = max(math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-300)
-    g0, g1, g2 = g0 / ng, g1 / ng, g2 / ng
+    inv = 1.0 / max(math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-300)
+    g0, g1, g2 = g0 * inv, g1 * inv, g2 * inv
     dot = g0 * f1[i, 0] + g1 * f1[i, 1] + g2 * f1[i, 2]
     sg = 1.0 if dot > 0 else (-1.0 if dot < 0 else 0.0)
     d0, d1, d2 = f1[i, 0] - sg * g0, f1[i, 1] - sg * g1, f1[i, 2] - sg * g2
