@@ -41,22 +41,27 @@ def timing(args) -> list[dict]:
     if not peers:
         print("note: nonmin-pose not installed (pip install -r requirements-bench.txt); peers skipped")
     print("\n## Median wall time per solve [ms] (same seeded instances per row)")
-    print("| N | fast | sdp | " + " | ".join(p.name for p in peers) + " | sdp/fast | best peer/fast |")
-    print("|---|---|---|" + "---|" * len(peers) + "---|---|")
+    print("(fast = the default call, with the Sampson refinement; fast0 = the same with refine=None: the\n"
+          "certified solve alone, comparable with the peers, which do not refine)\n")
+    print("| N | fast | fast0 | sdp | " + " | ".join(p.name for p in peers)
+          + " | sdp/fast | best peer/fast | sdp/fast0 | best peer/fast0 |")
+    print("|---|---|---|---|" + "---|" * len(peers) + "---|---|---|---|")
     rows = []
     for n in (10, 100, 1000, 10000):
         insts = [make_instance(seed=s, num_points=n) for s in range(args.timing_instances)]
         solve_relative_pose(insts[0].f1, insts[0].f2, method="fast")  # warm caches
         tf = [timed(solve_relative_pose, i.f1, i.f2, method="fast")[1] for i in insts]
+        t0 = [timed(solve_relative_pose, i.f1, i.f2, method="fast", refine=None)[1] for i in insts]
         ts = ([timed(solve_relative_pose, i.f1, i.f2, method="sdp")[1] for i in insts[:args.sdp_instances]]
               if n <= 1000 else [])
         tp = {p.name: [p.run(i.f1, i.f2).time_s for i in insts] for p in peers}
-        mf = np.median(tf)
+        mf, m0 = np.median(tf), np.median(t0)
         ms = np.median(ts) if ts else float("nan")
         best = min((np.median(v) for v in tp.values()), default=float("nan"))
         cells = " | ".join(f"{1e3 * np.median(v):.2f}" for v in tp.values())
-        print(f"| {n} | {1e3 * mf:.3f} | {1e3 * ms:.0f} | {cells} | {ms / mf:.0f}x | {best / mf:.2f}x |")
-        for name, ts_m in [("fast", tf), ("sdp", ts), *tp.items()]:
+        print(f"| {n} | {1e3 * mf:.3f} | {1e3 * m0:.3f} | {1e3 * ms:.0f} | {cells} | {ms / mf:.0f}x | {best / mf:.2f}x"
+              f" | {ms / m0:.0f}x | {best / m0:.2f}x |")
+        for name, ts_m in [("fast", tf), ("fast0", t0), ("sdp", ts), *tp.items()]:
             rows += [dict(DEFAULTS, num_points=n, method=name, time_ms=1e3 * t) for t in ts_m]
     return rows
 
