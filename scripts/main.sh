@@ -10,4 +10,4 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-77
 mkdir -p out
 rm -rf out/synth_bag
 .venv/bin/relpose_synth_bag out/synth_bag "$@"
-.venv/bin/relpose_replay out/synth_bag --report out/report.json --plot out/replay.png
+.venv/bin/relpose_replay out/synth_bag --report out/report.json --plot out/replay.png --force  # out/ is this script's own
