@@ -74,10 +74,7 @@ def solve_relative_pose(f1, f2, method: str = "auto", weights=None, robust=None,
     """
     t0 = time.perf_counter()
     _check_arguments(method, robust, abs_tol, rel_tol, min_pairs)
-    if robust is None and refine is None and focal_px is None and robust_options is None:
-        opt = None  # nothing below reads the options (the checks of _options: refine is valid)
-    else:
-        opt = _options(robust_options, refine, focal_px, threshold_px)
+    opt = _options(robust_options, refine, focal_px, threshold_px)
     if robust is None and method in ("fast", "auto"):  # validation and first start in one kernel
         problem, res = _solve_fused(f1, f2, method, weights, abs_tol, rel_tol, min_pairs, t0)
         if refine is None:
