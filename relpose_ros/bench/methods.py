@@ -1,6 +1,6 @@
 """Method adapters: every estimator is called as ``adapter(f1, f2, weights) -> MethodOutput``.
 
-Conventions (GUIDE §1): f1[i] in camera 1, f2[i] in camera 2, unit rows; (R, t) is camera 2 in
+Conventions: f1[i] in camera 1, f2[i] in camera 2, unit rows; (R, t) is camera 2 in
 camera 1, X1 = R X2 + s t, |t| = 1. Adapters convert each library's convention to ours.
 
 - ours: every name in relpose_ros.core.METHODS (read at run time), through solve_relative_pose;

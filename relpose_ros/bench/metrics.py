@@ -39,7 +39,7 @@ NAN = float("nan")
 
 
 def epipolar_cost(f1, f2, R, t, weights=None) -> float:
-    """sum_i w_i (t . (f1_i x R f2_i))^2 on unit-normalized bearings (GUIDE §1)."""
+    """sum_i w_i (t . (f1_i x R f2_i))^2 on unit-normalized bearings."""
     f1 = np.asarray(f1, float)
     f2 = np.asarray(f2, float)
     f1 = f1 / np.linalg.norm(f1, axis=1, keepdims=True)

@@ -2,7 +2,7 @@
 
 The certificate proves the global optimum of the algebraic cost sum w (t . (f1 x R f2))^2 (seed
 eq. 3); this module moves that pose to the minimum of a geometric cost, the first-order distance
-of each bearing pair to the epipolar constraint f1^T E f2 = 0, E = [t]x R (GUIDE §1):
+of each bearing pair to the epipolar constraint f1^T E f2 = 0, E = [t]x R:
 
     e_i = r_i / sqrt(D_i),  r_i = f1_i^T E f2_i,  D_i = g1^T A1 g1 + g2^T A2 g2,
     g1 = E f2_i (gradient in camera 1), g2 = E^T f1_i (gradient in camera 2).
