@@ -50,7 +50,8 @@ def run(cases, label: str, **kw) -> collections.Counter:
         merged = rotation_angle_deg(a[0], b[0]) < 1.0
         tally["truth nearer the alternative"] += int(eb < ea)
         tally["z decides (|z| > 2.58)"] += int(abs(z) > Z_1PCT)
-        tally["z decides for the pose farther from the truth"] += int((z < -Z_1PCT and ea > eb) or (z > Z_1PCT and eb > ea))
+        wrong_way = (z < -Z_1PCT and ea > eb) or (z > Z_1PCT and eb > ea)
+        tally["z decides for the pose farther from the truth"] += int(wrong_way)
         print(f"{label} #{k:2d}: n {m.sum():4d}  z {z:+6.2f}  cost(alt) - cost(opt) {dcost:+8.1f} sigma^2  "
               f"rotation error opt {ea:.2f} alt {eb:.2f} deg{'  (merged)' if merged else ''}")
     print(f"{label}: {dict(tally)}")
