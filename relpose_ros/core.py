@@ -223,7 +223,7 @@ def _support(problem: Problem, res: RelPoseResult, opt: RobustOptions) -> RelPos
     if not res.refined or res.status == "no_consensus":
         return res
     rng = np.random.default_rng(opt.seed + 1)
-    return check_support(problem, res, res.inliers, res.info.get("support_tests", 1), opt.threshold,
+    return check_support(problem, res, res.info.get("support_tests", 1), opt.threshold,
                          opt.threshold * opt.rotation_threshold_factor, rng)
 
 

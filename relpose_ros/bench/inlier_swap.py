@@ -31,7 +31,7 @@ from relpose_ros.bench.metrics import direction_error_deg, pose_auc, pose_error_
 from relpose_ros.bench.sweeps import accuracy_cells, cell_label
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.local.refinement import SUPPORT_FACTOR, noise_scale
+from relpose_ros.local.refinement import support_window
 from relpose_ros.local.sampson import residuals
 from relpose_ros.progress import Progress
 
@@ -70,7 +70,7 @@ def refinement_support(f1, f2, out, threshold):
     if out.R is None:
         return None
     e = np.abs(residuals(f1, f2, out.R, out.t))
-    return e <= SUPPORT_FACTOR * noise_scale(e[e <= SUPPORT_FACTOR * threshold], threshold)
+    return e <= support_window(e, threshold)
 
 
 def run_instance(inst, focal_px, ours_px, poselib_px, ours, pl) -> list[dict]:

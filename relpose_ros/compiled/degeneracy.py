@@ -75,6 +75,15 @@ def homography_dlt(CE):
 
 
 @kernel
+def homography_residuals(f1, f2, H):
+    """(N,) |f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
+    out = np.empty(f1.shape[0])
+    for i in range(f1.shape[0]):
+        out[i] = homography_sq(f1, f2, i, H)
+    return out
+
+
+@kernel
 def homography_cost(f1, f2, w, H):
     """sum_i w_i |f1_i - normalize(H f2_i)|^2 with the sign of H f2_i aligned to f1_i."""
     s = 0.0

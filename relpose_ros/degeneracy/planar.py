@@ -3,6 +3,15 @@
 A plane explains the data when the same F test as the pure-rotation one, with a homography (8 fitted
 dof), does not reject it; its twofold decomposition then gives a second physically valid (R, t)
 whose refined cost can be statistically equal to the optimum (the twisted pair).
+
+The pairs a consensus keeps may include a few mismatches that happen to lie near their epipolar
+lines: harmless for the epipolar fit, but one transfers hundreds of pixels off under the homography,
+drags the (linear) fit with it and alone rejects the plane. So when the test rejects and the pair
+farthest off the homography carries at least DOMINANT_SHARE of its cost (a scene with parallax
+spreads the cost over many pairs), that pair is set aside if its transfer is beyond any noise
+(HOMOGRAPHY_OUTLIER_CHI2 at the epipolar fit's noise level), H refitted and the test repeated, at
+most MAX_HOMOGRAPHY_OUTLIERS times, and only while each removal at least halves F: a mismatch's
+removal drops F by orders of magnitude, removing one pair of a scene with parallax barely moves it.
 """
 from __future__ import annotations
 
@@ -14,7 +23,11 @@ from relpose_ros.geometry.cheirality import cheirality_count
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.local.lm import refine_lm_essential
-from relpose_ros.problem import Problem
+from relpose_ros.problem import Problem, essential_data_matrix
+
+HOMOGRAPHY_OUTLIER_CHI2 = 18.42  # chi2_2 quantile 1 - 1e-4: a transfer residual beyond 2 sigma^2 x this is no noise
+MAX_HOMOGRAPHY_OUTLIERS = 3  # mismatches set aside at most (a consensus holds 0-3 of them, docs/robust.md)
+DOMINANT_SHARE = 0.3  # share of the homography cost on one pair above which it is looked at as a mismatch
 
 
 def homography_dlt(CE: np.ndarray) -> np.ndarray:
@@ -27,24 +40,59 @@ def homography_dlt(CE: np.ndarray) -> np.ndarray:
 
 
 def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA, homography: tuple | None = None) -> dict:
-    """Same F test with a homography (8 fitted dof); homography: (H, its cost) if already computed."""
+    """Same F test with a homography (8 fitted dof); homography: (H, its cost) if already computed.
+    When it rejects, repeated without the pairs far off the homography (module docstring)."""
     n = problem.num_effective
     if n < 9:
         return {"planar": False}
+    f1, f2, w = positive_pairs(problem)
     if homography is None:
-        f1, f2, w = positive_pairs(problem)
         H = homography_dlt(problem.essential_data)
         s_h = compiled_degeneracy.homography_cost(f1, f2, w, H)  # sum w |f1 - normalize(H f2)|^2
     else:
         H, s_h = homography
-    F = f_ratio(s_h, 2.0 * (2 * n - 8), s_epi, n - 5, problem.weight_unit)
+    out = _f_test(s_h, s_epi, n, alpha, problem.weight_unit)
+    if not out["planar"]:
+        out = _without_transfer_outliers(problem, f1, f2, w, H, s_epi, alpha, out["planar_F"]) or out
+    return {"H": H, **out}
+
+
+def _f_test(s_h: float, s_epi: float, n: int, alpha: float, w_unit: float) -> dict:
+    F = f_ratio(s_h, 2.0 * (2 * n - 8), s_epi, n - 5, w_unit)
     q = f_quantile(1 - alpha, 2 * n - 8, n - 5)
-    return {"H": H, "planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
+    return {"planar_F": F, "planar_F_threshold": q, "planar": bool(F <= q)}
+
+
+def _without_transfer_outliers(problem: Problem, f1, f2, w, H, s_epi: float, alpha: float,
+                               F: float) -> dict | None:
+    """The F test (F: the rejecting one) after setting aside the pairs far off the homography one at
+    a time (module docstring); None when the plane stays rejected."""
+    n = len(f1)
+    far = 2.0 * s_epi / (w.sum() * (n - 5) / n) * HOMOGRAPHY_OUTLIER_CHI2  # per unit weight
+    wr = w * compiled_degeneracy.homography_residuals(f1, f2, H)
+    keep, CE = np.ones(n, bool), problem.essential_data
+    for k in range(1, min(MAX_HOMOGRAPHY_OUTLIERS, n - 9) + 1):
+        j = int(np.argmax(wr))
+        if wr[j] <= far * w[j] or wr[j] < DOMINANT_SHARE * wr.sum():
+            return None
+        keep[j] = False
+        CE = CE - essential_data_matrix(f1[j:j + 1], f2[j:j + 1], w[j:j + 1])
+        H = homography_dlt(CE)
+        wr = np.where(keep, w * compiled_degeneracy.homography_residuals(f1, f2, H), 0.0)
+        out = _f_test(float(wr.sum()), s_epi * (n - k) / n, n - k, alpha, problem.weight_unit)
+        if out["planar"]:  # s_epi share of the kept pairs: ~ their noise level
+            return {**out, "H": H, "homography_outliers": k}
+        if out["planar_F"] > 0.5 * F:
+            return None
+        F = out["planar_F"]
+    return None
 
 
 def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray) -> dict:
     """The twisted pair of a plane: refine the homography's decompositions to local minima of the
-    cost; a distinct one (>= 1 deg from every symmetric copy of (R, t)) that is physically valid
+    cost (a decomposition that the algebraic cost carries into the optimum's basin is kept as it is:
+    the plane fits it as well, the algebraic cost is no arbiter between the two on a plane); a
+    distinct one (>= 1 deg from every symmetric copy of (R, t)) that is physically valid
     (at least 90% as many pairs in front of both cameras) makes the pose ambiguous. No cost test
     decides between the two: once a homography explains the data, their costs differ by more than
     the pose's own noise in either direction (docs/robust.md, "Planar scenes"). Returns the test's
@@ -60,10 +108,13 @@ def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray
             continue
         R2, t2, _ = refine_lm_essential(problem.essential_data, Rh, th)  # X1 = Rh X2 + th d
         sep = min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t))
+        if sep < 1.0:  # the algebraic cost carried it into the optimum's basin: the decomposition itself
+            R2, t2 = Rh, th / np.linalg.norm(th)
+            sep = min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t))
         if sep < 1.0:
-            continue  # the same minimum (or one of its symmetric copies)
-        front, (R2, t2) = max((cheirality_count(problem.f1, problem.f2, Rk, tk), (Rk, tk))
-                              for Rk, tk in symmetric_candidates(R2, t2))
+            continue  # the same pose (or one of its symmetric copies)
+        front, (R2, t2) = max(((cheirality_count(problem.f1, problem.f2, Rk, tk), (Rk, tk))
+                               for Rk, tk in symmetric_candidates(R2, t2)), key=lambda c: c[0])
         if front >= 0.9 * front0 and (best is None or front > best[0]):
             best = (front, R2, t2, sep)
     if best is None:

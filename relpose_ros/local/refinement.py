@@ -92,6 +92,14 @@ def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: flo
     return float(np.clip(1.4826 * np.median(abs_residuals), threshold / support_factor, threshold))
 
 
+def support_window(abs_residuals: np.ndarray, threshold: float, support_factor: float = SUPPORT_FACTOR) -> float:
+    """The support cut support_factor x s, s the noise scale (noise_scale) of the residuals within
+    support_factor thresholds: the pairs within it are the model's inliers at ~3 sigma of the noise
+    (between threshold and support_factor x threshold), whatever the threshold was relative to it."""
+    return support_factor * noise_scale(abs_residuals[abs_residuals <= support_factor * threshold], threshold,
+                                        support_factor)
+
+
 def deletion_residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float,
                        weights=None, kind: str = DEFAULT_LOSS, metric: str = "angular"):
     """(|e_i| / (1 - h_i), h_i), each (N,): the first-order residual of pair i under the fit without
@@ -124,8 +132,8 @@ def refine_certified(f1: np.ndarray, f2: np.ndarray, R_c: np.ndarray, t_c: np.nd
     if support_factor is not None and not noise_adaptive:
         cut = support_factor * threshold
     elif support_factor is not None:
-        noise = noise_scale(e0[valid & (e0 <= support_factor * threshold)], threshold, support_factor)
-        scale, cut = LOSS_FACTOR * noise, support_factor * noise
+        cut = support_window(e0[valid], threshold, support_factor)
+        scale = LOSS_FACTOR * cut / support_factor
     support = (e0 <= cut) & valid
     if support.sum() < MIN_PAIRS:
         return None

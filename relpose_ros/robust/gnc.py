@@ -99,7 +99,7 @@ def run_gnc(problem: Problem, solve, weights=None, opt: RobustOptions | None = N
     mask = (w > 0.5) & (e <= c) if rounds else e <= c
     info.update(gnc_rounds=rounds, gnc_inner_solves=len(inner),
                 gnc_inner_certified=int(sum(r.certified for r in inner)), gnc_final_mu=mu)
-    alt = rotation_alternative(problem, solve, weights, mask, opt, rng, info)
+    alt = rotation_alternative(problem, solve, weights, mask, c, opt, rng, info)
     if alt is not None:
         return finish(alt[0], alt[1], t0, info)
     final = solve_subset(solve, problem, mask, weights)

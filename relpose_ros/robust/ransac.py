@@ -21,7 +21,11 @@ the epipolar consensus, because under pure rotation every E = [t]x R fits and an
 consensus also admits outliers near arbitrary epipolar planes.
 Finally the user's method solves the consensus set (certified or not, exactly as without robust);
 its solution re-selects the inliers and the set is re-solved while the MSAC score improves (at most
-`reconsensus` = 2 more solves): res.inliers is the set of the returned solve.
+`reconsensus` = 2 more solves): res.inliers is the set of the returned solve. The consensus set is
+the pairs within the noise-scale window of the model (local.refinement.support_window: ~3 sigma of
+the noise, between th and 3 th), not within th itself: a threshold near the noise level keeps only
+the pairs whose residuals happen to be small, and the degeneracy tests on such a set would see a
+noise level several times too low (pure rotations and planes then pass as generic motion).
 """
 from __future__ import annotations
 
@@ -31,6 +35,7 @@ import numpy as np
 
 from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.local.linear import essential_from_data
+from relpose_ros.local.refinement import support_window
 from relpose_ros.problem import Problem, essential_data_matrix
 from relpose_ros.robust.consensus import (BATCH, PREVIEW, draw_samples, finish, iterations_needed,
                                           msac, msac_score, msac_scores, residuals, solve_subset)
@@ -104,10 +109,12 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions | None 
         return finish(solve(problem.f1, problem.f2, weights=weights), np.ones(n, bool), t0,
                        {"robust": "ransac", "robust_note": "fewer than 5 pairs: no sampling"})
     E, e, iters = ransac_essential(problem, opt, rng)
-    mask_e = np.zeros(n, bool) if e is None else e <= opt.threshold
+    e = np.full(n, np.inf) if e is None else e
+    window = support_window(e, opt.threshold)
+    mask_e = e <= window
     info = {"robust": "ransac", "ransac_iterations": iters, "threshold_rad": opt.threshold,
-            "epipolar_consensus": int(mask_e.sum())}
-    alt = rotation_alternative(problem, solve, weights, mask_e, opt, rng, info)
+            "consensus_window_rad": window, "epipolar_consensus": int(mask_e.sum())}
+    alt = rotation_alternative(problem, solve, weights, mask_e, window, opt, rng, info)
     if alt is not None:
         res, mask = alt
     else:
@@ -115,8 +122,7 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions | None 
         info.update(consensus_model="essential", reconsensus_rounds=rounds)
     n_tests = 10 * iters + info.get("rotation_iterations", 0)  # up to 10 five-point roots per sample
     info.update(support_tests=n_tests, consensus_E=E)  # for a later stage (refinement, support test)
-    res = check_support(problem, res, mask, n_tests, opt.threshold,
-                        opt.threshold * opt.rotation_threshold_factor, rng)
+    res = check_support(problem, res, n_tests, opt.threshold, opt.threshold * opt.rotation_threshold_factor, rng)
     return finish(res, mask, t0, info)
 
 
@@ -127,7 +133,7 @@ def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: Robust
     score = msac_score(problem, res, opt.threshold)
     for k in range(opt.reconsensus):
         e = residuals(problem, res)[0]
-        new = e <= opt.threshold
+        new = e <= support_window(e, opt.threshold)
         if np.array_equal(new, mask) or new.sum() < 5:
             return res, mask, k
         res2 = solve_subset(solve, problem, new, weights)

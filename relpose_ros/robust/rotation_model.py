@@ -10,12 +10,13 @@ from relpose_ros.robust.consensus import BATCH, draw_samples, iterations_needed,
 from relpose_ros.robust.options import RobustOptions
 
 
-def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) -> tuple[np.ndarray, int]:
-    """(inlier mask, samples drawn) of the best 2-point rotation-only MSAC (threshold factor * th
-    on |f1 - R f2|).
+def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int,
+                    window: float) -> tuple[np.ndarray, int]:
+    """(inlier mask, samples drawn) of the best 2-point rotation-only MSAC (threshold
+    rotation_threshold_factor * window on |f1 - R f2|, window the epipolar consensus' cut).
     Batched like ransac_essential; |f1 - R f2|^2 = 2 - 2 f1^T R f2 for unit bearings."""
     n = problem.num_pairs
-    th = opt.threshold * opt.rotation_threshold_factor
+    th = window * opt.rotation_threshold_factor
     th2 = th * th
     F12 = (problem.f1[:, :, None] * problem.f2[:, None, :]).reshape(n, 9)  # f1_i f2_j
     best, best_mask = np.inf, np.zeros(n, bool)
@@ -38,15 +39,18 @@ def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int) 
     return best_mask, it
 
 
-def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, opt: RobustOptions,
-                         rng, info: dict):
+def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, window: float,
+                         opt: RobustOptions, rng, info: dict):
     """(result, mask) of the rotation-only consensus when it reaches rotation_ratio of the epipolar
-    one and its solve is classified pure_rotation, else None. Only then can the parallax test run on
-    a set free of the outliers an arbitrary E = [t]x R admits. Updates info."""
+    one (mask_e: |e| <= window) and its solve is classified pure_rotation, else None. Only then can
+    the parallax test run on a set free of the outliers an arbitrary E = [t]x R admits. Both
+    consensus sets are taken at ~3 sigma of the noise (window: the epipolar one's; for the
+    rotation model's 2-dof residual with twice the variance, rotation_threshold_factor x window
+    keeps the same share of the inliers) so that they compare like with like. Updates info."""
     # enough 2-point samples to find a model of that size with the requested confidence
     w_needed = opt.rotation_ratio * float(mask_e.mean())
     k_rot = min(opt.max_iterations, iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
-    mask_r, it = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))))
+    mask_r, it = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))), window)
     info.update(rotation_consensus=int(mask_r.sum()), rotation_iterations=it, consensus_model="essential")
     if not (mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0):
         return None

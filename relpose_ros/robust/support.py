@@ -76,13 +76,15 @@ def model_residual_test(res: RelPoseResult, threshold: float, rotation_threshold
     return lambda f1, f2: sampson_angular(f1, f2, E) <= threshold
 
 
-def check_support(problem: Problem, res: RelPoseResult, mask: np.ndarray, n_tests: float,
-                  threshold: float, rotation_threshold: float, rng) -> RelPoseResult:
+def check_support(problem: Problem, res: RelPoseResult, n_tests: float, threshold: float,
+                  rotation_threshold: float, rng) -> RelPoseResult:
     """res with info["support_log10_nfa"]; relabelled no_consensus (never certified) when the
-    consensus mask is not meaningful at EPSILON."""
+    consensus of its model (the pairs within threshold, as for the null) is not meaningful at EPSILON."""
     if res.R is None or res.t is None:
         return res
-    p = null_inlier_probability(problem, model_residual_test(res, threshold, rotation_threshold), rng)
+    inlier_of = model_residual_test(res, threshold, rotation_threshold)
+    p = null_inlier_probability(problem, inlier_of, rng)
+    mask = inlier_of(problem.f1, problem.f2)
     lnfa = log10_nfa(int(mask.sum()), problem.num_pairs, p, n_tests)
     info = dict(res.info, support_log10_nfa=lnfa, support_null_probability=p)
     if lnfa <= np.log10(EPSILON):

@@ -26,6 +26,41 @@ def test_planar_scenes_are_ambiguous_not_certified_wrong():
     assert statuses.count("ambiguous") >= 9, statuses
 
 
+SCENE = dict(fov_deg=60, min_depth=1, max_depth=4)  # 1 px noise at f = 800 px, the threshold 1 px too
+
+
+@pytest.mark.parametrize("outliers", [0.0, 0.3])
+def test_planar_at_noise_level_threshold_is_never_certified_wrong(outliers):
+    """A threshold at the noise level keeps only the pairs with small residuals; the degeneracy tests
+    must still see the plane (consensus taken at the noise-scale window, mismatches set aside)."""
+    statuses = []
+    for seed in range(8):
+        inst = make_instance(seed, 100, 1.0, translation=0.2, planar=True, outlier_ratio=outliers, **SCENE)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=800.0, threshold_px=1.0)
+        statuses.append(res.status)
+        if res.status == "certified":
+            assert rotation_angle_deg(res.R, inst.R) < 1.0
+    assert statuses.count("ambiguous") >= 6, statuses
+
+
+@pytest.mark.parametrize("outliers", [0.0, 0.3])
+def test_pure_rotation_at_noise_level_threshold_is_flagged(outliers):
+    flagged = 0
+    for seed in range(8):
+        inst = make_instance(seed, 100, 1.0, translation=0.0, outlier_ratio=outliers, **SCENE)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=800.0, threshold_px=1.0)
+        flagged += res.status == "pure_rotation"
+        assert res.status != "certified" or rotation_angle_deg(res.R, inst.R) < 1.0
+    assert flagged >= (7 if outliers == 0 else 5)  # 40/40 and 33/40 over 40 seeds (docs/robust.md)
+
+
+def test_generic_motion_at_noise_level_threshold_stays_certified():
+    for seed in range(6):
+        inst = make_instance(seed, 100, 1.0, translation=0.2, outlier_ratio=0.3, **SCENE)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=800.0, threshold_px=1.0)
+        assert res.status == "certified" and rotation_angle_deg(res.R, inst.R) < 1.0
+
+
 @pytest.mark.parametrize("n", [100, 600])
 def test_random_bearings_have_no_consensus(n):
     rng = np.random.default_rng(n)

@@ -7,10 +7,12 @@ import pytest
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.degeneracy.classify import classify
+from relpose_ros.degeneracy.planar import planar_test
 from relpose_ros.degeneracy.pure_rotation import parallax_test
-from relpose_ros.geometry.so3 import exp_so3, kabsch, rotation_angle_deg
+from relpose_ros.geometry.so3 import exp_so3, kabsch, rotation_angle_deg, skew
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
+from relpose_ros.local.refinement import support_window
 from relpose_ros.problem import validate_bearings
 from relpose_ros.data.synthetic import make_instance
 
@@ -83,6 +85,30 @@ def test_planar_noise_free_is_ambiguous_not_certified():
     inst = make_instance(3, 30, sigma_px=0.0, planar=True)  # its two plane solutions both fit exactly
     res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
     assert res.status == "ambiguous" and not res.certified
+
+
+def test_planar_test_sets_aside_a_mismatch_on_its_epipolar_line():
+    """One mismatch slid along its epipolar line fits E but drags the linear homography off; the
+    plane is still recognised, with that pair set aside."""
+    inst = make_instance(0, 60, 0.5, planar=True)
+    f1, f2 = inst.f1.copy(), inst.f2.copy()
+    E = skew(inst.t) @ inst.R
+    line = E @ f2[0]  # f1 . line = 0 on the epipolar line of f2[0]
+    d = np.cross(line, f1[0])
+    f1[0] = f1[0] + 0.3 * d / np.linalg.norm(d)  # ~0.3 rad along the line, no epipolar error
+    f1[0] /= np.linalg.norm(f1[0])
+    p = validate_bearings(f1, f2)
+    par = parallax_test(p, inst.R, inst.t)
+    plain = planar_test(p, par["epipolar_sampson_cost"], homography=None)
+    assert plain["planar"] and plain.get("homography_outliers") == 1
+
+
+def test_support_window_between_one_and_three_thresholds():
+    rng = np.random.default_rng(0)
+    e = np.abs(rng.normal(scale=1.0, size=2000))
+    assert support_window(e, 1.0) == pytest.approx(3.0)  # noise at the threshold: window 3 sigma
+    assert support_window(e, 3.0) == pytest.approx(3.0, rel=0.1)  # a 3-sigma threshold: about itself
+    assert support_window(e, 0.2) == pytest.approx(0.6)  # noise above the threshold: capped at 3 thresholds
 
 
 def test_five_pairs_ambiguous():
