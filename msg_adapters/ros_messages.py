@@ -15,7 +15,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
@@ -86,10 +85,28 @@ def pose_from_result(res, covariance, *, stamp: Time | None = None,
     t = np.zeros(3) if res.t is None else np.asarray(res.t, float)
     p = msg.pose.pose
     p.position.x, p.position.y, p.position.z = (float(v) for v in t)
-    q = Rotation.from_matrix(np.asarray(res.R, float)).as_quat()  # x, y, z, w
-    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in q)
-    msg.pose.covariance = [float(v) for v in covariance.ravel()]
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quaternion_xyzw(res.R)
+    msg.pose.covariance = covariance.ravel().tolist()
     return msg
+
+
+def quaternion_xyzw(R) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix, as scipy's Rotation.from_matrix(R).as_quat():
+    the largest of trace, R00, R11, R22 picks the component computed first (Shepperd's method), that
+    component is positive. In Python floats: at one 3x3 matrix, ~10x faster than scipy."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, float).tolist()
+    tr = a + e + i
+    k = max(range(4), key=(a, e, i, tr).__getitem__)
+    if k == 3:
+        q = (h - f, c - g, d - b, 1.0 + tr)
+    elif k == 0:
+        q = (1.0 + a - e - i, b + d, g + c, h - f)
+    elif k == 1:
+        q = (b + d, 1.0 + e - a - i, h + f, c - g)
+    else:
+        q = (g + c, h + f, 1.0 + i - a - e, d - b)
+    n = math.sqrt(sum(v * v for v in q))
+    return tuple(v / n for v in q)
 
 
 # ----------------------------------------------------------------------------------- diagnostics

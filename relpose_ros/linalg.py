@@ -22,6 +22,17 @@ def svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return U, s, Vt
 
 
+def pinv(A: np.ndarray, rcond: float = 1e-15) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse as numpy.linalg.pinv(A) (thin SVD, singular values below
+    rcond x the largest discarded, the same products in the same order)."""
+    U, s, Vt, info = lapack.dgesdd(A, full_matrices=0)
+    _check(info, "dgesdd")
+    large = s > rcond * s.max(initial=0.0)
+    inv = np.zeros_like(s)
+    inv[large] = 1.0 / s[large]
+    return Vt.T @ (inv[:, None] * U.T)
+
+
 def eigh(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(w ascending, V) of a symmetric matrix (its upper triangle is read)."""
     w, V, info = lapack.dsyevd(A, lower=0)

@@ -17,7 +17,7 @@ def essential(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def project_essential(E: np.ndarray) -> np.ndarray:
     """Closest matrix with singular values (1, 1, 0) (up to scale) to E."""
-    U, _, Vt = np.linalg.svd(E)
+    U, _, Vt = linalg.svd(E)
     return U @ np.diag([1.0, 1.0, 0.0]) @ Vt
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from relpose_ros import linalg
 from relpose_ros.geometry.so3 import skew, tangent_basis
 from relpose_ros.local.sampson import influence_slope, loss, residuals_and_jacobian
 
@@ -87,7 +88,7 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     A = J.T @ (slope[:, None] * J)
     A_inv = safe_covariance(A, 1.0, big)
     psi = w * loss(s, scale, kind)[1] * e
-    h = np.clip(slope * np.einsum("ij,jk,ik->i", J, np.linalg.pinv(A), J), 0.0, MAX_LEVERAGE)
+    h = np.clip(slope * np.einsum("ij,jk,ik->i", J, linalg.pinv(A), J), 0.0, MAX_LEVERAGE)
     S5 = A_inv @ (J.T @ ((psi * psi / (1.0 - h) ** 2)[:, None] * J)) @ A_inv
     return _embed(S5, t, big)
 

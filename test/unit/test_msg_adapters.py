@@ -11,7 +11,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 from msg_adapters.pointcloud import BEARING_FIELDS, FLOAT32, FLOAT64, INT32, pack_matches, unpack_matches
 from msg_adapters.ros_messages import (DIAGNOSTIC_KEYS, ERROR, OK, WARN, cloud_from_matches,
                                        diagnostic_error, diagnostic_from_result, diagnostic_values,
-                                       matches_from_cloud, pose_from_result)
+                                       matches_from_cloud, pose_from_result, quaternion_xyzw)
 from relpose_ros.result import STATUSES
 from relpose_ros.ros.pose_covariance import pose_covariance
 from relpose_ros.ros.status_levels import level_for_status
@@ -146,6 +146,16 @@ def test_pose_from_result(inst, result):
     t = result.t
     assert t @ C[:3, :3] @ t == pytest.approx(UNOBSERVABLE_VARIANCE, rel=1e-3)  # scale unobservable
     assert 0 < np.diag(C[3:, 3:]).max() < 1e-4  # rotation: a real (small) estimate, rad²
+
+
+def test_quaternion_matches_scipy_including_half_turns():
+    """Same component picked first and the same sign as scipy, also at 180 degrees (ties of the diagonal)."""
+    Rs = list(Rotation.random(500, random_state=3).as_matrix())
+    for angle in (np.pi, np.pi - 1e-9, 1e-12, 0.0):
+        for axis in ([1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, -1, 1], [0, 1, -1]):
+            Rs.append(Rotation.from_rotvec(angle * np.array(axis) / np.linalg.norm(axis)).as_matrix())
+    for R in Rs:
+        np.testing.assert_allclose(quaternion_xyzw(R), Rotation.from_matrix(R).as_quat(), atol=1e-15)
 
 
 def test_pose_pure_rotation_marks_translation_unobservable(inst, result):
