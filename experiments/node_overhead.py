@@ -43,6 +43,33 @@ def _node(ctx, solver_process: bool, solve_fn=None) -> RelPoseNode:
     return RelPoseNode(context=ctx, solve_fn=solve_fn, parameter_overrides=params)
 
 
+def _time_node(node: RelPoseNode, label: str, raw: bytes, args) -> dict:
+    """{label: median us of _process} (+ the callback's row and the profile for the in-thread node)."""
+    cfg = node._config()
+
+    def process():
+        node._process(Job(raw, time.monotonic(), cfg))
+
+    try:
+        for _ in range(20):
+            process()
+        rows = {label: _median_us(process, args.reps)}
+        if label.endswith("in-thread"):
+            info = {"source_timestamp": time.time_ns(), "publication_sequence_number": None}
+            node._worker.stop()
+            rows["_on_matches (callback)"] = _median_us(lambda: node._on_matches(raw, info), args.reps)
+            if args.profile:
+                prof = cProfile.Profile()
+                prof.enable()
+                for _ in range(args.reps):
+                    process()
+                prof.disable()
+                pstats.Stats(prof).sort_stats("tottime").print_stats(25)
+        return rows
+    finally:
+        node.destroy_node()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=300)
@@ -60,24 +87,7 @@ def main(argv=None) -> int:
             lambda: solve_relative_pose(inst.f1, inst.f2, robust="ransac"), args.reps)
         for label, proc, fn in (("_process, child solver", True, None), ("_process, in-thread", False, None),
                                 ("_process, trivial solve_fn", False, lambda *a, **k: res)):
-            node = _node(ctx, proc, fn)
-            cfg = node._config()
-            job = lambda: Job(raw, time.monotonic(), cfg)  # noqa: E731
-            for _ in range(20):
-                node._process(job())
-            rows[label] = _median_us(lambda: node._process(job()), args.reps)
-            if label.endswith("in-thread"):
-                info = {"source_timestamp": time.time_ns(), "publication_sequence_number": None}
-                node._worker.stop()
-                rows["_on_matches (callback)"] = _median_us(lambda: node._on_matches(raw, info), args.reps)
-                if args.profile:
-                    prof = cProfile.Profile()
-                    prof.enable()
-                    for _ in range(args.reps):
-                        node._process(job())
-                    prof.disable()
-                    pstats.Stats(prof).sort_stats("tottime").print_stats(25)
-            node.destroy_node()
+            rows.update(_time_node(_node(ctx, proc, fn), label, raw, args))
     finally:
         rclpy.shutdown(context=ctx)
     for k, v in rows.items():
