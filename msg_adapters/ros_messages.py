@@ -93,7 +93,7 @@ def pose_from_result(res, covariance, *, stamp: Time | None = None,
 def quaternion_xyzw(R) -> tuple[float, float, float, float]:
     """Unit quaternion (x, y, z, w) of a rotation matrix, as scipy's Rotation.from_matrix(R).as_quat():
     the largest of trace, R00, R11, R22 picks the component computed first (Shepperd's method), that
-    component is positive. In Python floats: at one 3x3 matrix, ~10x faster than scipy."""
+    component is positive. Plain Python floats: scipy's per-call overhead dominates at one matrix."""
     (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, float).tolist()
     tr = a + e + i
     k = max(range(4), key=(a, e, i, tr).__getitem__)

@@ -122,3 +122,17 @@ def test_published_covariance_is_the_refinements():
     full = solve_relative_pose(inst.f1[~inst.outliers], inst.f2[~inst.outliers])
     np.testing.assert_allclose(full.covariance, sampson_covariance(
         inst.f1[~inst.outliers], inst.f2[~inst.outliers], full.R, full.t, scale=None, kind="squared"))
+
+
+def test_linalg_pinv_is_numpys_on_leverage_matrices():
+    """The leverages' pseudo-inverse (direct LAPACK) against numpy.linalg.pinv, full rank and rank 4."""
+    from relpose_ros import linalg
+
+    rng = np.random.default_rng(5)
+    for k in range(50):
+        J, v = rng.normal(size=(40, 5)), rng.random(40)
+        if k % 2:
+            J[:, 4] = J[:, 3]
+        A = J.T @ (v[:, None] * J)
+        np.testing.assert_allclose(linalg.pinv(A), np.linalg.pinv(A), rtol=1e-9, atol=1e-9 * np.abs(A).max() ** -1)
+    assert np.array_equal(linalg.pinv(np.zeros((5, 5))), np.zeros((5, 5)))
