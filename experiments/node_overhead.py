@@ -6,7 +6,8 @@ N = 100 outlier-free (the node benchmark's input), default parameters (method au
 Rows (medians per input, microseconds): _on_matches (the executor's callback: accounting, parameter
 snapshot, queue), _process with the child solver and in-thread, the solve alone
 (solve_relative_pose in this process), and _process with a trivial solve_fn returning a precomputed
-result (message conversion, covariance, publishing, diagnostics: everything but the solve).
+result (message conversion, covariance, publishing, diagnostics: everything but the solve), and
+the solver child's round trip (ProcessSolver.solve minus the solve_time_s the child measured).
 --profile prints the cProfile top entries of the in-thread _process loop.
 """
 from __future__ import annotations
@@ -36,6 +37,24 @@ def _median_us(fn, reps: int) -> float:
         fn()
         t.append(time.perf_counter() - t0)
     return 1e6 * float(np.median(t))
+
+
+def _round_trip_us(inst, reps: int) -> float:
+    """Median of ProcessSolver.solve wall time minus the child's own solve_time_s (pickling, pipes, wake-ups)."""
+    from relpose_ros.ros.solver_process import ProcessSolver
+
+    ps = ProcessSolver(spare=False)
+    try:
+        ps.wait_ready()
+        extra = []
+        for k in range(reps + 20):
+            t0 = time.perf_counter()
+            res = ps.solve(inst.f1, inst.f2, timeout=10.0, robust="ransac", weights=None, focal_px=None)
+            if k >= 20:
+                extra.append(time.perf_counter() - t0 - res.solve_time_s)
+        return 1e6 * float(np.median(extra))
+    finally:
+        ps.close()
 
 
 def _node(ctx, solver_process: bool, solve_fn=None) -> RelPoseNode:
@@ -88,6 +107,7 @@ def main(argv=None) -> int:
         for label, proc, fn in (("_process, child solver", True, None), ("_process, in-thread", False, None),
                                 ("_process, trivial solve_fn", False, lambda *a, **k: res)):
             rows.update(_time_node(_node(ctx, proc, fn), label, raw, args))
+        rows["child round trip beyond its solve"] = _round_trip_us(inst, args.reps)
     finally:
         rclpy.shutdown(context=ctx)
     for k, v in rows.items():
