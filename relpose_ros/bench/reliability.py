@@ -6,6 +6,9 @@ Prints, per setting, the counts by status and how many results a SLAM stack woul
 certified, diagnostics level OK) while wrong: planar scenes (N 100, sigma 0.5 px; OK with > 1 deg
 rotation error must be 0, >= 90% ambiguous), random bearings (N 100 / 500 / 2000: no_consensus),
 80 / 85 / 90% outliers at N 200 (certified with > 5 deg must be 0). All with robust="ransac".
+Then the same count with the threshold at the noise level (1 px noise, f 800 px, threshold_px 1, N 100,
+FOV 60 deg, depth 1-4 m; 0 and 30% outliers): planar, a thin slab (depth 3.9-4.1 m), pure rotation,
+generic motion (T 0.2 m), narrow FOV (20 deg, f 1500 px); "wrong" there is > 1 deg.
 """
 from __future__ import annotations
 
@@ -20,11 +23,20 @@ from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.progress import progress
 
 
-def _run(cases, label: str, wrong_deg: float):
+NOISE_LEVEL = {  # make_instance keywords of the noise-level-threshold settings
+    "planar": dict(translation=0.2, planar=True),
+    "slab (depth 3.9-4.1 m)": dict(translation=0.2, min_depth=3.9, max_depth=4.1),
+    "pure rotation": dict(translation=0.0),
+    "generic T 0.2 m": dict(translation=0.2),
+    "narrow FOV 20 deg, T 0.2 m": dict(translation=0.2, fov_deg=20, focal_px=1500.0),
+}
+
+
+def _run(cases, label: str, wrong_deg: float, **solve_kw):
     """cases: (f1, f2, R_true or None); returns (status counts, fused-while-wrong count)."""
     counts, wrong = collections.Counter(), 0
     for f1, f2, R in progress(cases, label=label):
-        res = solve_relative_pose(f1, f2, robust="ransac")
+        res = solve_relative_pose(f1, f2, robust="ransac", **solve_kw)
         counts[res.status] += 1
         fused = res.status == "certified"
         wrong += fused and (R is None or rotation_angle_deg(res.R, R) > wrong_deg)
@@ -56,4 +68,10 @@ def main(argv=None) -> int:
         insts = [make_instance(s, 200, 0.5, outlier_ratio=frac) for s in range(a.seeds)]
         counts, wrong = _run([(i.f1, i.f2, i.R) for i in insts], f"outliers {frac:.0%}", 5.0)
         print(_line(f"{frac:.0%} outliers N 200", counts, wrong, 5.0, a.seeds))
+    for name, kw in NOISE_LEVEL.items():
+        kw = dict(dict(fov_deg=60, min_depth=1, max_depth=4, focal_px=800.0), **kw)
+        for frac in (0.0, 0.3):
+            insts = [make_instance(s, 100, 1.0, outlier_ratio=frac, **kw) for s in range(a.seeds)]
+            counts, wrong = _run([(i.f1, i.f2, i.R) for i in insts], name, 1.0, focal_px=kw["focal_px"])
+            print(_line(f"{name}, {frac:.0%} out (1 px)", counts, wrong, 1.0, a.seeds))
     return 0
