@@ -43,6 +43,8 @@ from relpose_ros.robust.support import check_support
 METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
 ROBUST_MODES = (None, "ransac", "gnc")
 REFINEMENTS = ("sampson", None)
+_DEFAULT_OPTIONS = RobustOptions()
+_REFINE_OPTIONS = dataclasses.replace(_DEFAULT_OPTIONS, reconsensus=0)  # both built once, not per call
 UNREFINED = ("pure_rotation", "no_consensus", "insufficient_data", "invalid_input", "solver_failure",
              "solver_timeout")  # statuses whose pose is not refined (pure rotation: t unobservable)
 
@@ -166,14 +168,14 @@ def _options(robust_options, refine, focal_px, threshold_px) -> RobustOptions:
     when refining (the refinement re-selects the inliers instead of the re-consensus solves)."""
     if refine not in REFINEMENTS:
         raise ValueError(f"unknown refine {refine!r}; expected 'sampson' or None")
-    opt = robust_options or RobustOptions()
+    opt = robust_options or _DEFAULT_OPTIONS
     if focal_px is not None:
         for name, v in (("focal_px", focal_px), ("threshold_px", threshold_px)):
             if isinstance(v, bool) or not np.isfinite(float(v)) or float(v) <= 0:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
         opt = dataclasses.replace(opt, threshold=float(threshold_px) / float(focal_px))
-    if refine is not None:
-        opt = dataclasses.replace(opt, reconsensus=0)
+    if refine is not None and opt.reconsensus != 0:
+        opt = _REFINE_OPTIONS if opt is _DEFAULT_OPTIONS else dataclasses.replace(opt, reconsensus=0)
     return opt
 
 
@@ -248,8 +250,10 @@ def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_
         res = _result(problem, out.R, out.t, out, "fast", t0, tol)
     else:
         out, res = first
+    if method == "fast":
+        return res
     tight = (min(tol[0], DEFAULT_ABS_TOL * problem.weight_unit), min(tol[1], DEFAULT_REL_TOL))
-    if method == "fast" or _settled(res, tight):
+    if _settled(res, tight):
         return res
     out2 = solve_fast(CE, starts=_extra_starts(problem, out.R, out.t), abs_tol=tol[0], rel_tol=tol[1],
                       weights=w)
@@ -300,16 +304,15 @@ def _assemble(problem: Problem, cands, R, t, n_front: int, f: float, out: Certif
               t0: float, tol, stats=None) -> RelPoseResult:
     """The result at the cheirality-chosen (R, t) with cost f: the certificate's verdict (gap
     within tol), then the degeneracy relabelling (stats: relabelled()'s, if already computed)."""
+    n = problem.num_pairs
     info = {"cheirality_inliers": n_front}
-    common = dict(R=R, t=t, cost=f, method=method, candidates=cands, num_pairs=problem.num_pairs,
-                  inliers=np.ones(problem.num_pairs, bool), R_certified=R, t_certified=t)
-    if out is None:
-        fields = dict(status="uncertified", info=info, **common)
-    else:
+    fields = dict(R=R, t=t, cost=f, method=method, candidates=cands, num_pairs=n, inliers=np.ones(n, bool),
+                  R_certified=R, t_certified=t, status="uncertified", info=info)
+    if out is not None:
         ok = is_certified(f, out.lower_bound, *tol)
-        fields = dict(status="certified" if ok else "uncertified", lower_bound=out.lower_bound,
-                      gap=f - out.lower_bound, certified=ok, optimum_certified=ok, certificate=out.certificate,
-                      info={**info, **out.info}, **common)
+        info.update(out.info)
+        fields.update(status="certified" if ok else "uncertified", lower_bound=out.lower_bound,
+                      gap=f - out.lower_bound, certified=ok, optimum_certified=ok, certificate=out.certificate)
     return RelPoseResult(**relabelled(problem, fields, stats), solve_time_s=time.perf_counter() - t0)
 
 

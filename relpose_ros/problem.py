@@ -17,6 +17,7 @@ from relpose_ros.geometry.essential import essential
 
 MIN_PAIRS = 8  # below this the 8-point baseline and the relaxation are underdetermined in general
 WEIGHT_RANGE = (1e-100, 1e100)  # outside it, squares in norms and the noise floor under-/overflow
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -81,11 +82,14 @@ def validate_bearings(f1, f2, weights=None) -> Problem:
 
 def checked_arrays(f1, f2, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(f1, f2, w) as float arrays with checked shapes (w all ones when None); values unchecked."""
-    plain = type(f1) is np.ndarray and type(f2) is np.ndarray and f1.dtype == f2.dtype == np.float64
-    if not (plain and weights is None) and any(np.iscomplexobj(a) for a in (f1, f2, weights) if a is not None):
+    plain = type(f1) is np.ndarray and type(f2) is np.ndarray and f1.dtype is _F64 and f2.dtype is _F64
+    if not plain:  # (a float64 dtype that is not the native singleton takes this path too)
+        if any(np.iscomplexobj(a) for a in (f1, f2) if a is not None):
+            raise ValueError("bearing vectors and weights must be real (got complex values)")
+        f1 = np.asarray(f1, dtype=float)
+        f2 = np.asarray(f2, dtype=float)
+    if weights is not None and np.iscomplexobj(weights):
         raise ValueError("bearing vectors and weights must be real (got complex values)")
-    f1 = np.asarray(f1, dtype=float)
-    f2 = np.asarray(f2, dtype=float)
     if f1.ndim != 2 or f1.shape[1] != 3:
         raise ValueError(f"f1 must have shape (N, 3), got {f1.shape}")
     if f2.ndim != 2 or f2.shape[1] != 3:

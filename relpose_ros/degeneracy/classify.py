@@ -8,7 +8,7 @@ result: a degenerate result is never certified.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,14 +21,13 @@ from relpose_ros.problem import Problem, epipolar_cost
 MAX_SOLUTION_RANK = 4  # the 4 symmetric solutions (seed eq. 21) span the optimal face of a unique optimum
 
 
-@dataclass(frozen=True)
-class Degeneracy:
+class Degeneracy(NamedTuple):
     """Outcome of classify(): status None means "generic" (keep the solver's status)."""
 
     status: str | None
+    info: dict  # the tests' figures
     R: np.ndarray | None = None  # rotation to report instead (pure rotation)
     t: np.ndarray | None = None
-    info: dict = field(default_factory=dict)
     alternatives: tuple = ()  # other physically valid (R, t) within noise (ambiguous)
 
 
@@ -40,28 +39,28 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     sums, homography = stats or (None, None)
     n = problem.num_effective
     if n <= 5:
-        return Degeneracy("ambiguous", info={"degeneracy": f"{n} pairs <= 5: up to 10 exact solutions"})
-    par = parallax_test(problem, R, t, alpha, sums)
-    info = {k: v for k, v in par.items() if k != "R_rot"}
-    if par["pure_rotation"]:
-        R_o = par["R_rot"]
+        return Degeneracy("ambiguous", {"degeneracy": f"{n} pairs <= 5: up to 10 exact solutions"})
+    info = parallax_test(problem, R, t, alpha, sums)
+    R_o = info.pop("R_rot")
+    if info["pure_rotation"]:
         info.update(degeneracy="pure rotation: rotation-only model explains the data",
                     rotation_globally_optimal="Kabsch minimizer of sum w |f1 - R f2|^2 (closed form)",
                     translation_observable=False)
-        return Degeneracy("pure_rotation", R_o, least_squares_translation(problem, R_o), info)
+        return Degeneracy("pure_rotation", info, R_o, least_squares_translation(problem, R_o))
     if solution_rank is not None and solution_rank > MAX_SOLUTION_RANK:
         info["degeneracy"] = f"certified optimal face of rank {solution_rank} > {MAX_SOLUTION_RANK}"
-        return Degeneracy("ambiguous", info=info)
-    pl = planar_test(problem, par["epipolar_sampson_cost"], alpha, homography)
-    info.update({k: v for k, v in pl.items() if k != "H"})
+        return Degeneracy("ambiguous", info)
+    pl = planar_test(problem, info["epipolar_sampson_cost"], alpha, homography)
+    H = pl.pop("H", None)
+    info.update(pl)
     if pl["planar"]:
-        sm = second_minimum(problem, R, t, pl["H"])
+        sm = second_minimum(problem, R, t, H)
         alternative = sm.pop("alternative", None)
         info.update(sm)
         if sm["ambiguous"]:
             info["degeneracy"] = "planar scene: a second physically valid pose (the twisted pair)"
-            return Degeneracy("ambiguous", info=info, alternatives=(alternative,))
-    return Degeneracy(None, info=info)
+            return Degeneracy("ambiguous", info, alternatives=(alternative,))
+    return Degeneracy(None, info)
 
 
 def relabelled(problem: Problem, fields: dict, stats: tuple | None = None) -> dict:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,8 +35,7 @@ from relpose_ros.geometry.canonical import E0
 MAX_NEWTON_STEPS = 60  # phase-I steps before giving up (a failed start: not certified)
 
 
-@dataclass(frozen=True)
-class FastCertificate:
+class FastCertificate(NamedTuple):
     rho: float
     lam: np.ndarray
     min_eigenvalue: float
@@ -133,9 +133,10 @@ def certify_local(CE_scaled: np.ndarray, R: np.ndarray, t: np.ndarray, target: f
 
 def fast_certificate(rho: float, lam: np.ndarray, ev: np.ndarray, iters: int) -> FastCertificate:
     """The bound and null dimension of multipliers (rho, lam) with eigenvalues ev of S (ascending)."""
-    lb = bound.lower_bound(rho, ev, ef.NORM_SQ)
-    null_dim = int(np.count_nonzero(ev <= NULL_TOL * ev[-1]))
-    return FastCertificate(rho, lam, float(ev[0]), lb, iters, null_dim)
+    evl = ev.tolist()  # 16 Python floats
+    lb = bound.lower_bound(rho, evl, ef.NORM_SQ)
+    cap = NULL_TOL * evl[-1]
+    return FastCertificate(rho, lam, evl[0], lb, iters, sum(e <= cap for e in evl))
 
 
 def _nonzeros(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,6 +6,7 @@ local.starts) -> Riemannian LM on SO(3) x S^2 (O(1) per step) -> certificate of 
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -89,6 +90,13 @@ class FusedSolve(NamedTuple):
     homography: tuple | None = None
 
 
+@lru_cache(maxsize=1)
+def _fused_constants() -> tuple:
+    """compiled.fast_solve's arguments after `need`: they do not change between calls."""
+    return (*WEIGHT_RANGE, W, E0, J0, T2, LM_MAX_ITER, LM_GRAD_TOL, -STRICT_MARGIN, MAX_NEWTON_STEPS,
+            *kernel_constants()[1:])
+
+
 def solve_fast_fused(f1, f2, weights, need: int, abs_tol: float, rel_tol: float) -> FusedSolve:
     """validate_bearings, the first start of solve_fast, the cheirality vote and the degeneracy
     statistics in one compiled call (compiled.fast_solve). abs_tol per unit weight (core's
@@ -96,9 +104,8 @@ def solve_fast_fused(f1, f2, weights, need: int, abs_tol: float, rel_tol: float)
     positive weight to solve at all."""
     f1, f2, w = checked_arrays(f1, f2, weights)
     cf = compiled_fast
-    out, u1, u2, C = cf.fast_solve(
-        np.ascontiguousarray(f1), np.ascontiguousarray(f2), np.ascontiguousarray(w), need, *WEIGHT_RANGE, W,
-        E0, J0, T2, LM_MAX_ITER, LM_GRAD_TOL, -STRICT_MARGIN, MAX_NEWTON_STEPS, *kernel_constants()[1:])
+    c = np.ascontiguousarray
+    out, u1, u2, C = cf.fast_solve(c(f1), c(f2), c(w), need, *_fused_constants())
     v = out[:cf.N_SCALARS].tolist()
     status = int(v[cf.STATUS])
     raise_if_invalid(status if status != cf.TOO_FEW else 0, v[cf.W_MIN], v[cf.W_MAX])
