@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros.compiled.dense import matmul, matmul_tn, project_so3, skew_times
+from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.data import cross_covariance
 from relpose_ros.compiled.pairs import homography_sq, rotation_sq, sampson_sq
@@ -70,7 +71,7 @@ def homography_dlt(CE):
             g = CE[3 * a, 3 * b] + CE[3 * a + 1, 3 * b + 1] + CE[3 * a + 2, 3 * b + 2]
             for k in range(3):
                 A[3 * k + a, 3 * k + b] += g
-    _, V = np.linalg.eigh(A)
+    _, V = eigh_small(A)
     return np.ascontiguousarray(V[:, 0]).reshape(3, 3)
 
 

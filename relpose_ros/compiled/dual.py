@@ -13,10 +13,18 @@ from relpose_ros.compiled.jit import kernel
 
 
 @kernel
-def _lmin(A0, Af, mu):
+def _combined(A0, Af, mu):
+    """A0 + sum_j mu_j A_j; a copy of A0 when mu is zero (the same numbers, without the sum)."""
     n = A0.shape[0]
-    A = A0 + vecmat(mu, Af).reshape(n, n)
-    return np.linalg.eigvalsh(A)[0]
+    for j in range(mu.shape[0]):
+        if mu[j] != 0.0:
+            return A0 + vecmat(mu, Af).reshape(n, n)
+    return A0.copy()
+
+
+@kernel
+def _lmin(A0, Af, mu):
+    return np.linalg.eigvalsh(_combined(A0, Af, mu))[0]
 
 
 @kernel
@@ -24,7 +32,7 @@ def _above(A0, Af, mu, m):
     """lambda_min(A0 + sum mu_j A_j) > m, decided by a Cholesky factorization of the shifted
     matrix (only the sign is needed here; the bound is computed from S's eigenvalues)."""
     n = A0.shape[0]
-    A = A0 + vecmat(mu, Af).reshape(n, n)
+    A = _combined(A0, Af, mu)
     for i in range(n):
         A[i, i] -= m
     return cholesky(A)[1]

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros.compiled.dense import det3, matmul
+from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.pairs import cheirality_sign, rotate
 
@@ -19,13 +20,13 @@ def linear_start(CE, W):
 @kernel
 def data_spectrum(CE):
     """The eigenvalues of C_E (ascending) as linear_start_and_spectrum computes them."""
-    return np.linalg.eigh(CE)[0]
+    return eigh_small(CE)[0]
 
 
 @kernel
 def linear_start_and_spectrum(CE, W):
     """(R, t, eigenvalues of C_E ascending): linear_start and the spectrum of its eigh."""
-    ev, V = np.linalg.eigh(CE)
+    ev, V = eigh_small(CE)
     E = np.empty((3, 3))
     for c in range(3):
         for r in range(3):

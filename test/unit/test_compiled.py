@@ -388,3 +388,38 @@ def test_fused_solve_validates_like_validate_bearings(case):
     with pytest.raises(ValueError) as python:
         validate_bearings(f1, f2, w)
     assert str(fused.value) == str(python.value)
+
+
+def _symmetric_cases(rng):
+    """Dense, PSD, rank-deficient, diagonal, one nonzero entry, a tiny repeated spectrum, and the
+    data matrices of seeded instances (noise-free included)."""
+    for n in (1, 2, 3, 4, 9):
+        for k in range(12):
+            X = rng.standard_normal((n, n))
+            Y = rng.standard_normal((n, max(n - 3, 1)))
+            Q = np.linalg.qr(X)[0]
+            yield [X + X.T, X @ X.T, Y @ Y.T, np.diag(X[0]), np.diag(np.r_[1.0, np.zeros(n - 1)]),
+                   1e-30 * Q @ np.diag(np.r_[0.0, np.ones(n - 1)]) @ Q.T][k % 6]
+    for p in _instances(2):
+        yield p.essential_data
+
+
+def test_small_eigensolver_matches_lapack():
+    """compiled.eigen.eigh_small (the 9x9 eigenproblems of the linear start and the homography)
+    against LAPACK: eigenvalues to 1e-14 of the largest, orthonormal vectors with A V = V diag(d)."""
+    from relpose_ros.compiled.eigen import eigh_small
+
+    for A in _symmetric_cases(np.random.default_rng(7)):
+        d, V = eigh_small(A)
+        scale = max(np.abs(A).max(), 1e-300)
+        assert np.all(np.diff(d) >= 0)
+        assert np.abs(d - np.linalg.eigvalsh(A)).max() <= 1e-14 * scale
+        assert np.abs(A @ V - V * d).max() <= 1e-14 * scale
+        assert np.abs(V.T @ V - np.eye(len(d))).max() <= 1e-14
+
+
+def test_small_eigensolver_flags_non_finite_input():
+    from relpose_ros.compiled.eigen import eigh_small
+
+    d, V = eigh_small(np.array([[1.0, np.inf], [np.inf, 2.0]]))
+    assert np.isnan(d).all() and np.isnan(V).all()
