@@ -69,6 +69,43 @@ def vecmat(x, A):
     return y
 
 
+# Sparse constants: a matrix of the canonical frame as its nonzeros, (row, column) pairs ij in
+# row-major order and their values v (certificate.essential16.dual._nonzeros). Each product below adds the same terms in the same order as
+# its dense counterpart above, only without the exact zeros: the results are the same numbers.
+@kernel
+def sparse_matvec(ij, v, x, n):
+    """A x for A (n, len(x)) given by its nonzeros (matvec's sums)."""
+    y = np.zeros(n)
+    for r in range(v.shape[0]):
+        y[ij[r, 0]] += v[r] * x[ij[r, 1]]
+    return y
+
+
+@kernel
+def sparse_vecmat(x, ij, v, m):
+    """x^T A for A (len(x), m) given by its nonzeros (vecmat's sums)."""
+    y = np.zeros(m)
+    for r in range(v.shape[0]):
+        y[ij[r, 1]] += x[ij[r, 0]] * v[r]
+    return y
+
+
+@kernel
+def sparse_congruence(C, ij, v, m):
+    """K^T C K for K (n, m) given by its nonzeros (congruence's sums)."""
+    n = C.shape[0]
+    T = np.zeros((n, m))
+    for p in range(n):
+        for r in range(v.shape[0]):
+            T[p, ij[r, 1]] += C[p, ij[r, 0]] * v[r]
+    out = np.zeros((m, m))
+    for r in range(v.shape[0]):
+        p, a, k = ij[r, 0], ij[r, 1], v[r]
+        for b in range(m):
+            out[a, b] += k * T[p, b]
+    return out
+
+
 @kernel
 def is_rotation(R, tol):
     """max |R^T R - I| <= tol and det(R) > 0."""

@@ -7,53 +7,54 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import (cholesky, congruence, frame, kron_vu, matvec, spd_inverse, spd_solve,
-                                        vecmat)
+from relpose_ros.compiled.dense import (cholesky, congruence, frame, kron_vu, matvec, sparse_congruence,
+                                        sparse_matvec, sparse_vecmat, spd_inverse, spd_solve, vecmat)
 from relpose_ros.compiled.jit import kernel
 
 
 @kernel
-def _combined(A0, Af, mu):
-    """A0 + sum_j mu_j A_j; a copy of A0 when mu is zero (the same numbers, without the sum)."""
+def _combined(A0, Af_ij, Af_v, mu):
+    """A0 + sum_j mu_j A_j (the A_j as the nonzeros of their rows vec(A_j)); a copy of A0 when mu
+    is zero (the same numbers, without the sum)."""
     n = A0.shape[0]
     for j in range(mu.shape[0]):
         if mu[j] != 0.0:
-            return A0 + vecmat(mu, Af).reshape(n, n)
+            return A0 + sparse_vecmat(mu, Af_ij, Af_v, n * n).reshape(n, n)
     return A0.copy()
 
 
 @kernel
-def _lmin(A0, Af, mu):
-    return np.linalg.eigvalsh(_combined(A0, Af, mu))[0]
+def _lmin(A0, Af_ij, Af_v, mu):
+    return np.linalg.eigvalsh(_combined(A0, Af_ij, Af_v, mu))[0]
 
 
 @kernel
-def _above(A0, Af, mu, m):
+def _above(A0, Af_ij, Af_v, mu, m):
     """lambda_min(A0 + sum mu_j A_j) > m, decided by a Cholesky factorization of the shifted
     matrix (only the sign is needed here; the bound is computed from S's eigenvalues)."""
     n = A0.shape[0]
-    A = _combined(A0, Af, mu)
+    A = _combined(A0, Af_ij, Af_v, mu)
     for i in range(n):
         A[i, i] -= m
     return cholesky(A)[1]
 
 
 @kernel
-def phase1(A0, As, max_iter, target, mu0, warm):
+def phase1(A0, As, As_ij, As_v, max_iter, target, mu0, warm):
     """(mu, iterations, ok): mu maximizing lambda_min(A0 + sum mu_j As[j]) until it exceeds
     -target, by damped Newton on max tau s + logdet(A(mu) - s I) (tau x8 when the decrement is
     small); starts from mu0 when warm and that is better than mu = 0. ok is False when the barrier
-    left its domain (numerically singular)."""
+    left its domain (numerically singular). (As_ij, As_v): the nonzeros of As as (d, n * n)."""
     n, d = A0.shape[0], As.shape[0]
     Af = np.ascontiguousarray(As).reshape(d, n * n)
     mu = np.zeros(d)
-    if _above(A0, Af, mu, -target):  # the usual exits: mu = 0 or the warm start certifies
+    if _above(A0, As_ij, As_v, mu, -target):  # the usual exits: mu = 0 or the warm start certifies
         return mu, 0, True
-    if warm and _above(A0, Af, mu0, -target):
+    if warm and _above(A0, As_ij, As_v, mu0, -target):
         return mu0.copy(), 0, True
-    best, best_l = mu, _lmin(A0, Af, mu)
+    best, best_l = mu, _lmin(A0, As_ij, As_v, mu)
     if warm and best_l <= -target:
-        l0 = _lmin(A0, Af, mu0)
+        l0 = _lmin(A0, As_ij, As_v, mu0)
         if l0 > best_l:
             mu, best, best_l = mu0.copy(), mu0.copy(), l0
     if best_l > -target:
@@ -94,9 +95,9 @@ def phase1(A0, As, max_iter, target, mu0, warm):
         alpha = 1.0 / (1.0 + dec)
         mu = mu + alpha * step[:d]
         s = s + alpha * step[d]
-        if _above(A0, Af, mu, -target):
+        if _above(A0, As_ij, As_v, mu, -target):
             return mu, it, True
-        lmin = _lmin(A0, Af, mu)
+        lmin = _lmin(A0, As_ij, As_v, mu)
         if lmin > best_l:
             best, best_l = mu, lmin
         if best_l > -target:
@@ -148,24 +149,25 @@ def _combine(x, ij, v):
 
 
 @kernel
-def certify(CEs, R, t, target, max_iter, lam2, E0, P, N, W_E, A0_lin, dirs, B, nu_iso, A_ij, A_v, coef_ij,
-            coef_v):
+def certify(CEs, R, t, target, max_iter, lam2, E0, P_ij, P_v, N, W_ij, W_v, A0_ij, A0_v, dirs, dirs_ij, dirs_v,
+            B, nu_iso, A_ij, A_v, coef_ij, coef_v):
     """(rho, lam, eigenvalues of S ascending, Newton iterations) of
-    certificate.essential16.dual.certify_local; the constants are its _Canonical ones, (A_ij, A_v)
-    the nonzeros of the 29 constraints, (coef_ij, coef_v) those of the map vec(M) -> lam.
+    certificate.essential16.dual.certify_local; the constants are its _Canonical ones, the sparse
+    ones (P, W_E, A0_lin, dirs as (d, 169)) as their nonzeros (dense.nonzeros), (A_ij, A_v) the
+    nonzeros of the 29 constraints, (coef_ij, coef_v) those of the map vec(M) -> lam.
     lam2: lambda_2 of CEs (the warm start's scale), computed here when NaN."""
     U, V = frame(R, t)
     Cc = congruence(CEs, kron_vu(U, V))
     y = matvec(Cc, E0)
-    m = W_E.shape[1]
-    A0 = congruence(Cc, W_E) + matvec(A0_lin, y).reshape(m, m)
+    m = dirs.shape[1]
+    A0 = sparse_congruence(Cc, W_ij, W_v, m) + sparse_matvec(A0_ij, A0_v, y, m * m).reshape(m, m)
     if np.isnan(lam2):
         lam2 = np.linalg.eigvalsh(Cc)[1]
-    nu, iters, ok = phase1(0.5 * (A0 + A0.T), dirs, max_iter, target, lam2 * nu_iso, True)
+    nu, iters, ok = phase1(0.5 * (A0 + A0.T), dirs, dirs_ij, dirs_v, max_iter, target, lam2 * nu_iso, True)
     if not ok:  # numerically singular barrier: keep the stationarity solution
         nu, iters = np.zeros(dirs.shape[0]), -1
-    x = matvec(P, y) + matvec(N, vecmat(nu, B))
-    k = P.shape[0] - 1
+    k = N.shape[0] - 1
+    x = sparse_matvec(P_ij, P_v, y, k + 1) + matvec(N, vecmat(nu, B))
     rho = x[k]
     M = _lift_back(_combine(x, A_ij, A_v), U, V)  # back to the data's frame
     Mf = M.reshape(256)

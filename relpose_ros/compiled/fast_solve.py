@@ -81,12 +81,12 @@ def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
 
 @kernel
 def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol, target, cert_max_iter,
-               P, N, W_E, A0_lin, dirs, B, nu_iso, A_ij, A_v, coef_ij, coef_v):
+               P_ij, P_v, N, W_ij, W_v, A0_ij, A0_v, dirs, dirs_ij, dirs_v, B, nu_iso, A_ij, A_v, coef_ij, coef_v):
     """(out, u1, u2, C_E): the first start of certificate.essential16.pipeline.solve_fast with the
     cheirality vote and the degeneracy statistics at its chosen candidate; out holds the scalars
     (indices above, NaN where not computed), then the arrays at R_AT ... LAM_AT. Stops after pass 1
     unless status is OK and at least `need` pairs have positive weight (status TOO_FEW)."""
-    out = np.zeros(LAM_AT + P.shape[0] - 1)
+    out = np.zeros(LAM_AT + N.shape[0] - 1)
     sc = out[:N_SCALARS]
     sc[:] = np.nan
     Rs, ts = out[R_AT:T_AT].reshape(4, 3, 3), out[T_AT:RO_AT].reshape(4, 3)
@@ -101,8 +101,8 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
     R0, t0, spectrum = linear_start_and_spectrum(C, W)
     R, t, lm_iters = refine_lm(CEs, R0, t0, E0, J0, T2, lm_max_iter, grad_tol)
     e = skew_times(t, R).T.copy().reshape(9)  # vec([t]x R), column-major
-    rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, s * spectrum[1], E0, P, N, W_E, A0_lin,
-                                   dirs, B, nu_iso, A_ij, A_v, coef_ij, coef_v)
+    rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, s * spectrum[1], E0, P_ij, P_v, N, W_ij,
+                                   W_v, A0_ij, A0_v, dirs, dirs_ij, dirs_v, B, nu_iso, A_ij, A_v, coef_ij, coef_v)
     Pt = 2.0 * np.outer(t, t) - np.eye(3)
     PR = matmul(Pt, R)
     for k in range(4):

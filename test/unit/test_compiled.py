@@ -423,3 +423,24 @@ def test_small_eigensolver_flags_non_finite_input():
 
     d, V = eigh_small(np.array([[1.0, np.inf], [np.inf, 2.0]]))
     assert np.isnan(d).all() and np.isnan(V).all()
+
+
+def test_sparse_products_are_the_dense_ones_bit_for_bit():
+    """The canonical-frame constants enter the certificate as their nonzeros: every sparse product
+    adds the same terms in the same order as the dense one, so the numbers are identical."""
+    from relpose_ros.certificate.essential16.dual import _canonical, _nonzeros
+    from relpose_ros.compiled import dense
+
+    k = _canonical()
+    rng = np.random.default_rng(3)
+    C = rng.standard_normal((9, 9))
+    C = C @ C.T
+    for K in (k.W_E, k.P.T.copy(), np.ascontiguousarray(k.A0_lin[:9])):
+        assert np.array_equal(dense.sparse_congruence(C, *_nonzeros(K), K.shape[1]), dense.congruence(C, K))
+    for A in (k.P, k.A0_lin):
+        x = rng.standard_normal(A.shape[1])
+        assert np.array_equal(dense.sparse_matvec(*_nonzeros(A), x, A.shape[0]), dense.matvec(A, x))
+    Af = np.ascontiguousarray(k.dirs.reshape(k.dirs.shape[0], -1))
+    mu = rng.standard_normal(Af.shape[0])
+    assert np.array_equal(dense.sparse_vecmat(mu, *_nonzeros(Af), Af.shape[1]), dense.vecmat(mu, Af))
+    assert len(_nonzeros(k.A0_lin)[1]) < 0.1 * k.A0_lin.size  # the point of it (rounding of zeros dropped)

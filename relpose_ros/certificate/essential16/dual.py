@@ -93,17 +93,26 @@ def _canonical() -> _Canonical:
     As = np.einsum("ia,kij,jb->kab", W, np.tensordot(N.T, ops, 1), W)
     Us, ss, Vts = np.linalg.svd(As.reshape(As.shape[0], -1), full_matrices=False)
     keep = ss > ss[0] * 1e-9  # drops multipliers that do not move S
-    coef = np.linalg.pinv(A.reshape(A.shape[0], -1).T)
-    coef[np.abs(coef) < 1e-12 * np.abs(coef).max()] = 0.0  # rounding of exact zeros: keeps it sparse
-    dirs = Vts[keep].reshape(-1, m, m)
+    coef = _sparsified(np.linalg.pinv(A.reshape(A.shape[0], -1).T))
+    dirs = _sparsified(Vts[keep].reshape(-1, m, m))
+    P, A0_lin = _sparsified(P), _sparsified(opsW @ P)
     # warm start: isotropic data C' = (I - e0 e0^T / |e0|^2) / 8 (lambda_2 = 1/8); on the seed's
     # configurations the step-2 solutions point along it with a length ~lambda_2(C')
     # (experiments/fast_certificate.py): it saves most Newton steps
     Ciso = (np.eye(9) - np.outer(E0, E0) / (E0 @ E0)) / 8.0
-    A0 = W[1:10].T @ Ciso @ W[1:10] + (opsW @ P @ (Ciso @ E0)).reshape(m, m)
+    A0 = W[1:10].T @ Ciso @ W[1:10] + (A0_lin @ (Ciso @ E0)).reshape(m, m)
     nu_iso, _ = _phase1(0.5 * (A0 + A0.T), dirs, 200, -1.0)  # maximizes lambda_min (unreachable target)
-    parts = (P, N, W[1:10], opsW @ P, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
+    parts = (P, N, W[1:10], A0_lin, dirs, (Us[:, keep] / ss[keep]).T, coef, 8.0 * nu_iso)
     return _Canonical(*(np.ascontiguousarray(a) for a in parts))  # the kernels' layout
+
+
+def _sparsified(M: np.ndarray) -> np.ndarray:
+    """M with the rounding of its exact zeros (below 1e-12 of its largest entry) set to zero: the
+    kernels then skip them (compiled.dense's sparse products). These constants have no entries
+    between 1e-12 and 1e-3 of their largest."""
+    M = M.copy()
+    M[np.abs(M) < 1e-12 * np.abs(M).max()] = 0.0
+    return M
 
 
 def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
@@ -115,8 +124,9 @@ def _phase1(A0: np.ndarray, As: np.ndarray, max_iter: int, target: float,
     when the barrier matrix stops being numerically positive definite (compiled.dual.phase1)."""
     warm = mu0 is not None
     mu0 = np.zeros(As.shape[0]) if mu0 is None else mu0
-    mu, it, _ = compiled_dual.phase1(np.ascontiguousarray(A0), np.ascontiguousarray(As), int(max_iter),
-                                     float(target), np.ascontiguousarray(mu0, dtype=float), warm)
+    As = np.ascontiguousarray(As)
+    mu, it, _ = compiled_dual.phase1(np.ascontiguousarray(A0), As, *_nonzeros(As), int(max_iter), float(target),
+                                     np.ascontiguousarray(mu0, dtype=float), warm)
     return mu, it
 
 
@@ -149,7 +159,8 @@ def _nonzeros(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 @lru_cache(maxsize=1)
 def kernel_constants() -> tuple:
     """The canonical-frame constants in compiled.dual.certify's argument order (after lam2); the
-    constraints and the coefficient map (both sparse) as their nonzeros."""
+    sparse ones (P, W_E, A0_lin, the directions, the constraints, the coefficient map) as their
+    nonzeros, the directions also dense (the Newton steps' matrix products)."""
     k = _canonical()
-    return (E0, k.P, k.N, k.W_E, k.A0_lin, k.dirs, k.B, k.nu_iso, *_nonzeros(ef.constraints()),
-            *_nonzeros(k.coef))
+    return (E0, *_nonzeros(k.P), k.N, *_nonzeros(k.W_E), *_nonzeros(k.A0_lin), k.dirs, *_nonzeros(k.dirs), k.B,
+            k.nu_iso, *_nonzeros(ef.constraints()), *_nonzeros(k.coef))
