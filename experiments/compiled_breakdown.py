@@ -56,7 +56,7 @@ def _times(fn, reps: int) -> list[float]:
 
 def _stage_times(inst, reps: int) -> dict[str, list]:
     from relpose_ros.certificate.essential16.dual import kernel_constants
-    from relpose_ros.certificate.essential16.pipeline import STRICT_MARGIN, solve_fast_fused
+    from relpose_ros.certificate.essential16.pipeline import STRICT_MARGIN, _fused_constants, solve_fast_fused
     from relpose_ros.compiled import fast_solve as fsk
     from relpose_ros.compiled.data import essential_data_matrix
     from relpose_ros.compiled.degeneracy import homography_dlt, kabsch, m_eig_ratio
@@ -78,7 +78,7 @@ def _stage_times(inst, reps: int) -> dict[str, list]:
     lam2 = spectrum[1] * trace_scale(C)
     R, t, _ = refine_lm(CEs, R0, t0, E0, J0, T2, 50, 1e-13)
     Ro, H = kabsch(Cr), homography_dlt(C)
-    args = (f1, f2, w, 5, 1e-100, 1e100, W, E0, J0, T2, 50, 1e-13, -STRICT_MARGIN, 60, *K[1:])
+    args = (f1, f2, w, 5, *_fused_constants())
     stages = {
         "pass 1: unit rows, weight checks, C_E, Kabsch cross-covariance": lambda: fsk._pass_data(
             f1, f2, w, 1e-100, 1e100, sc),

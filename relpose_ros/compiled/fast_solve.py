@@ -33,6 +33,46 @@ RO_AT = T_AT + 12
 H_AT = RO_AT + 9
 EV_AT = H_AT + 9
 LAM_AT = EV_AT + 16
+# the constant arguments, packed by pack_constants into one float and one int buffer (one argument
+# each instead of ~25: the dispatch of a kernel call costs per argument), in this order; SCALARS:
+# w_lo, w_hi, LM iterations, LM gradient tolerance, phase-I target, Newton steps
+(K_W, K_E0, K_J0, K_T2, K_P_V, K_N, K_W_V, K_A0_V, K_DIRS, K_DIRS_V, K_B, K_NU_ISO, K_A_V, K_COEF_V, K_SCALARS,
+ K_P_IJ, K_W_IJ, K_A0_IJ, K_DIRS_IJ, K_A_IJ, K_COEF_IJ, N_CONSTANTS) = range(22)
+N_FLOAT_CONSTANTS = K_P_IJ
+
+
+def pack_constants(floats, ints) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(float buffer, int buffer, layout): the arrays flattened one after the other, layout[k] =
+    (offset, shape padded with ones to 3 dimensions) of the k-th (floats first, then ints)."""
+    layout = np.zeros((len(floats) + len(ints), 4), np.int64)
+    bufs = []
+    for group, dtype, first in ((floats, np.float64, 0), (ints, np.int64, len(floats))):
+        off, parts = 0, []
+        for k, a in enumerate(group, first):
+            a = np.ascontiguousarray(a, dtype=dtype)
+            layout[k] = (off, *a.shape, *(1,) * (3 - a.ndim))
+            parts.append(a.reshape(-1))
+            off += a.size
+        bufs.append(np.concatenate(parts))
+    return bufs[0], bufs[1], layout
+
+
+@kernel
+def _v1(buf, layout, k):
+    o = layout[k, 0]
+    return buf[o:o + layout[k, 1]]
+
+
+@kernel
+def _v2(buf, layout, k):
+    o, r, c = layout[k, 0], layout[k, 1], layout[k, 2]
+    return buf[o:o + r * c].reshape(r, c)
+
+
+@kernel
+def _v3(buf, layout, k):
+    o, a, b, c = layout[k, 0], layout[k, 1], layout[k, 2], layout[k, 3]
+    return buf[o:o + a * b * c].reshape(a, b, c)
 
 
 @kernel
@@ -80,12 +120,22 @@ def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
 
 
 @kernel
-def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol, target, cert_max_iter,
-               P_ij, P_v, N, W_ij, W_v, A0_ij, A0_v, dirs, dirs_ij, dirs_v, B, nu_iso, A_ij, A_v, coef_ij, coef_v):
+def fast_solve(f1, f2, w, need, fk, ik, layout):
     """(out, u1, u2, C_E): the first start of certificate.essential16.pipeline.solve_fast with the
     cheirality vote and the degeneracy statistics at its chosen candidate; out holds the scalars
     (indices above, NaN where not computed), then the arrays at R_AT ... LAM_AT. Stops after pass 1
-    unless status is OK and at least `need` pairs have positive weight (status TOO_FEW)."""
+    unless status is OK and at least `need` pairs have positive weight (status TOO_FEW).
+    (fk, ik, layout): the constants (pack_constants, in the K_ order above)."""
+    w_lo, w_hi, lm_max_iter, grad_tol, target, cert_max_iter = _v1(fk, layout, K_SCALARS)
+    W, E0, J0, T2 = _v2(fk, layout, K_W), _v1(fk, layout, K_E0), _v2(fk, layout, K_J0), _v2(fk, layout, K_T2)
+    N, dirs, B = _v2(fk, layout, K_N), _v3(fk, layout, K_DIRS), _v2(fk, layout, K_B)
+    P_ij, P_v = _v2(ik, layout, K_P_IJ), _v1(fk, layout, K_P_V)
+    W_ij, W_v = _v2(ik, layout, K_W_IJ), _v1(fk, layout, K_W_V)
+    A0_ij, A0_v = _v2(ik, layout, K_A0_IJ), _v1(fk, layout, K_A0_V)
+    dirs_ij, dirs_v = _v2(ik, layout, K_DIRS_IJ), _v1(fk, layout, K_DIRS_V)
+    A_ij, A_v = _v2(ik, layout, K_A_IJ), _v1(fk, layout, K_A_V)
+    coef_ij, coef_v = _v2(ik, layout, K_COEF_IJ), _v1(fk, layout, K_COEF_V)
+    nu_iso = _v1(fk, layout, K_NU_ISO)
     out = np.zeros(LAM_AT + N.shape[0] - 1)
     sc = out[:N_SCALARS]
     sc[:] = np.nan
@@ -99,9 +149,9 @@ def fast_solve(f1, f2, w, need, w_lo, w_hi, W, E0, J0, T2, lm_max_iter, grad_tol
     s = trace_scale(C)
     CEs = C * s
     R0, t0, spectrum = linear_start_and_spectrum(C, W)
-    R, t, lm_iters = refine_lm(CEs, R0, t0, E0, J0, T2, lm_max_iter, grad_tol)
+    R, t, lm_iters = refine_lm(CEs, R0, t0, E0, J0, T2, int(lm_max_iter), grad_tol)
     e = skew_times(t, R).T.copy().reshape(9)  # vec([t]x R), column-major
-    rho, lam, ev, newton = certify(CEs, R, t, target, cert_max_iter, s * spectrum[1], E0, P_ij, P_v, N, W_ij,
+    rho, lam, ev, newton = certify(CEs, R, t, target, int(cert_max_iter), s * spectrum[1], E0, P_ij, P_v, N, W_ij,
                                    W_v, A0_ij, A0_v, dirs, dirs_ij, dirs_v, B, nu_iso, A_ij, A_v, coef_ij, coef_v)
     Pt = 2.0 * np.outer(t, t) - np.eye(3)
     PR = matmul(Pt, R)

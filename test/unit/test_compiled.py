@@ -168,13 +168,10 @@ def test_kernels_are_cached_on_disk(kernel):
 
 
 def _fast_solve_args():
-    from relpose_ros.certificate.essential16.dual import kernel_constants
-    from relpose_ros.geometry.canonical import E0, J0, T2
-    from relpose_ros.geometry.essential import W
+    from relpose_ros.certificate.essential16.pipeline import _fused_constants
 
     p = next(_instances())
-    return (p.f1, p.f2, p.weights, 5, 1e-100, 1e100, W, E0, J0, T2, 50, 1e-13, -STRICT_MARGIN, 60,
-            *kernel_constants()[1:])
+    return (p.f1, p.f2, p.weights, 5, *_fused_constants())
 
 
 _FIRST_CALL = {"data.essential_data_matrix": lambda: (lambda p: (p.f1, p.f2, p.weights))(next(_instances())),
@@ -444,3 +441,16 @@ def test_sparse_products_are_the_dense_ones_bit_for_bit():
     mu = rng.standard_normal(Af.shape[0])
     assert np.array_equal(dense.sparse_vecmat(mu, *_nonzeros(Af), Af.shape[1]), dense.vecmat(mu, Af))
     assert len(_nonzeros(k.A0_lin)[1]) < 0.1 * k.A0_lin.size  # the point of it (rounding of zeros dropped)
+
+
+def test_packed_constants_unpack_to_the_arrays():
+    """compiled.fast_solve's constants travel in two buffers: each view is the array packed."""
+    from relpose_ros.compiled import fast_solve as fsk
+
+    rng = np.random.default_rng(2)
+    floats = [rng.standard_normal(s) for s in ((3, 3), (9,), (2, 3, 4), (1,))]
+    ints = [rng.integers(0, 9, (5, 2))]
+    fk, ik, layout = fsk.pack_constants(floats, ints)
+    assert np.array_equal(fsk._v2(fk, layout, 0), floats[0]) and np.array_equal(fsk._v1(fk, layout, 1), floats[1])
+    assert np.array_equal(fsk._v3(fk, layout, 2), floats[2]) and np.array_equal(fsk._v1(fk, layout, 3), floats[3])
+    assert np.array_equal(fsk._v2(ik, layout, 4), ints[0])

@@ -92,9 +92,13 @@ class FusedSolve(NamedTuple):
 
 @lru_cache(maxsize=1)
 def _fused_constants() -> tuple:
-    """compiled.fast_solve's arguments after `need`: they do not change between calls."""
-    return (*WEIGHT_RANGE, W, E0, J0, T2, LM_MAX_ITER, LM_GRAD_TOL, -STRICT_MARGIN, MAX_NEWTON_STEPS,
-            *kernel_constants()[1:])
+    """compiled.fast_solve's arguments after `need` (they do not change between calls), packed in
+    its K_ order: W, E0, J0, T2, then certify's constants (kernel_constants), then the scalars."""
+    (_, P_ij, P_v, N, W_ij, W_v, A0_ij, A0_v, dirs, dirs_ij, dirs_v, B, nu_iso, A_ij, A_v, coef_ij,
+     coef_v) = kernel_constants()
+    scalars = (*WEIGHT_RANGE, LM_MAX_ITER, LM_GRAD_TOL, -STRICT_MARGIN, MAX_NEWTON_STEPS)
+    floats = (W, E0, J0, T2, P_v, N, W_v, A0_v, dirs, dirs_v, B, nu_iso, A_v, coef_v, scalars)
+    return compiled_fast.pack_constants(floats, (P_ij, W_ij, A0_ij, dirs_ij, A_ij, coef_ij))
 
 
 def solve_fast_fused(f1, f2, weights, need: int, abs_tol: float, rel_tol: float) -> FusedSolve:
