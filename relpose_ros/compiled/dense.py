@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 
 
@@ -118,14 +119,63 @@ def is_rotation(R, tol):
 
 
 @kernel
+def _cross_into(A, i, j, k):
+    """Column k of A := column i x column j."""
+    A[0, k] = A[1, i] * A[2, j] - A[2, i] * A[1, j]
+    A[1, k] = A[2, i] * A[0, j] - A[0, i] * A[2, j]
+    A[2, k] = A[0, i] * A[1, j] - A[1, i] * A[0, j]
+
+
+@kernel
+def proper_svd3(M):
+    """(U, V), both rotations, with M = U diag(s1, s2, +-s3) V^T, s1 >= s2 >= s3 >= 0 (the sign of
+    the last is det M's): v1, v2 the leading eigenvectors of M^T M (compiled.eigen, no LAPACK call),
+    u_i = M v_i / s_i orthonormalized, v3 = v1 x v2, u3 = u1 x u2. Squaring M leaves v1, v2 inexact
+    only within the span of close singular values, which U diag V^T does not see. Falls back to
+    LAPACK's SVD when s2 <= 1e-6 s1 (u2 would be rounding)."""
+    G = matmul_tn(M, M)
+    ev, Q = eigh_small(G)
+    V = np.empty((3, 3))
+    U = np.empty((3, 3))
+    if not ev[1] > 1e-12 * ev[2]:  # s2 / s1 <= 1e-6 (or not finite)
+        Ul, _, Vt = np.linalg.svd(np.ascontiguousarray(M))
+        for i in range(3):
+            for j in range(2):
+                U[i, j], V[i, j] = Ul[i, j], Vt[j, i]
+    else:
+        for c in range(2):  # descending: eigenvectors 2 and 1
+            for i in range(3):
+                V[i, c] = Q[i, 2 - c]
+        for c in range(2):
+            for i in range(3):
+                U[i, c] = M[i, 0] * V[0, c] + M[i, 1] * V[1, c] + M[i, 2] * V[2, c]
+    _orthonormal_pair(U)
+    _orthonormal_pair(V)
+    _cross_into(U, 0, 1, 2)
+    _cross_into(V, 0, 1, 2)
+    return U, V
+
+
+@kernel
+def _orthonormal_pair(A):
+    """Gram-Schmidt on the first two columns of A (3x3), in place."""
+    n0 = math.sqrt(A[0, 0] ** 2 + A[1, 0] ** 2 + A[2, 0] ** 2)
+    for i in range(3):
+        A[i, 0] /= n0
+    d = A[0, 0] * A[0, 1] + A[1, 0] * A[1, 1] + A[2, 0] * A[2, 1]
+    for i in range(3):
+        A[i, 1] -= d * A[i, 0]
+    n1 = math.sqrt(A[0, 1] ** 2 + A[1, 1] ** 2 + A[2, 1] ** 2)
+    for i in range(3):
+        A[i, 1] /= n1
+
+
+@kernel
 def project_so3(M):
-    """Closest rotation in Frobenius norm (SVD with det fix), as geometry.so3.project_so3."""
-    U, _, Vt = np.linalg.svd(np.ascontiguousarray(M))
-    R = matmul(U, Vt)
-    if det3(R) < 0:
-        U[:, 2] = -U[:, 2]
-        R = matmul(U, Vt)
-    return R
+    """Closest rotation in Frobenius norm (SVD with det fix: U diag(1, 1, det) V^T), as
+    geometry.so3.project_so3."""
+    U, V = proper_svd3(np.ascontiguousarray(M))
+    return matmul(U, np.ascontiguousarray(V.T))
 
 
 @kernel

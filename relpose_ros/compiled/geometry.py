@@ -25,7 +25,8 @@ def data_spectrum(CE):
 
 @kernel
 def linear_start_and_spectrum(CE, W):
-    """(R, t, eigenvalues of C_E ascending): linear_start and the spectrum of its eigh."""
+    """(R, t, eigenvalues of C_E ascending): linear_start and the spectrum of its eigh. The SVD is
+    LAPACK's: which of the 4 decompositions comes first (the LM's start) follows its signs."""
     ev, V = eigh_small(CE)
     E = np.empty((3, 3))
     for c in range(3):

@@ -454,3 +454,25 @@ def test_packed_constants_unpack_to_the_arrays():
     assert np.array_equal(fsk._v2(fk, layout, 0), floats[0]) and np.array_equal(fsk._v1(fk, layout, 1), floats[1])
     assert np.array_equal(fsk._v3(fk, layout, 2), floats[2]) and np.array_equal(fsk._v1(fk, layout, 3), floats[3])
     assert np.array_equal(fsk._v2(ik, layout, 4), ints[0])
+
+
+def test_projection_onto_so3_matches_numpy():
+    """compiled.dense.project_so3 (U, V from compiled.dense.proper_svd3) against the numpy SVD with
+    the det fix: generic, negative determinant, rank 2, close and equal singular values, rank 1
+    (the LAPACK fallback); proper_svd3's factors are rotations that reproduce M."""
+    from relpose_ros.compiled.dense import project_so3, proper_svd3
+    from relpose_ros.geometry.so3 import project_so3 as project_np
+
+    rng = np.random.default_rng(11)
+    Q = np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    cases = [rng.standard_normal((3, 3)) for _ in range(50)]
+    cases += [Q @ np.diag(s) @ np.linalg.qr(rng.standard_normal((3, 3)))[0].T
+              for s in ([1, 1, 0], [1, 1, 1e-9], [1, 0.1, 0.1 + 1e-12], [2, 2, 2], [1, 1e-7, 0], [3, -1, 0.5])]
+    for M in cases:
+        R = project_so3(M)
+        assert np.abs(R - project_np(M)).max() <= 1e-12
+        U, V = proper_svd3(M)
+        for A in (U, V):
+            assert np.abs(A.T @ A - np.eye(3)).max() <= 1e-14 and np.linalg.det(A) > 0
+        s = np.diag(U.T @ M @ V)
+        assert np.abs(U @ np.diag(s) @ V.T - M).max() <= 1e-12 * np.abs(M).max()

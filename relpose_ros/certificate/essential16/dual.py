@@ -146,7 +146,7 @@ def fast_certificate(rho: float, lam: np.ndarray, ev: np.ndarray, iters: int) ->
     evl = ev.tolist()  # 16 Python floats
     lb = bound.lower_bound(rho, evl, ef.NORM_SQ)
     cap = NULL_TOL * evl[-1]
-    return FastCertificate(rho, lam, evl[0], lb, iters, sum(e <= cap for e in evl))
+    return FastCertificate(rho, lam, evl[0], lb, iters, sum(map(cap.__ge__, evl)))  # e <= cap
 
 
 def _nonzeros(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
