@@ -71,8 +71,9 @@ def vecmat(x, A):
 
 
 # Sparse constants: a matrix of the canonical frame as its nonzeros, (row, column) pairs ij in
-# row-major order and their values v (certificate.essential16.dual._nonzeros). Each product below adds the same terms in the same order as
-# its dense counterpart above, only without the exact zeros: the results are the same numbers.
+# row-major order and their values v (certificate.essential16.dual._nonzeros). Each product below
+# adds the same terms in the same order as its dense counterpart above, only without the exact
+# zeros: the results are the same numbers.
 @kernel
 def sparse_matvec(ij, v, x, n):
     """A x for A (n, len(x)) given by its nonzeros (matvec's sums)."""

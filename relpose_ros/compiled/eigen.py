@@ -106,37 +106,37 @@ def _ql(V, d, e):
     e[n - 1] = 0.0
     f = 0.0
     tst1 = 0.0
-    for l in range(n):
-        tst1 = max(tst1, abs(d[l]) + abs(e[l]))
-        m = l
+    for lo in range(n):
+        tst1 = max(tst1, abs(d[lo]) + abs(e[lo]))
+        m = lo
         while m < n - 1 and not abs(e[m]) <= _EPS * tst1:
             m += 1
-        if m > l:
+        if m > lo:
             it = 0
             while True:
                 it += 1
                 if it > MAX_SWEEPS:
                     return False
-                g = d[l]
-                p = (d[l + 1] - g) / (2.0 * e[l])
+                g = d[lo]
+                p = (d[lo + 1] - g) / (2.0 * e[lo])
                 r = math.hypot(p, 1.0)
                 if p < 0:
                     r = -r
-                d[l] = e[l] / (p + r)
-                d[l + 1] = e[l] * (p + r)
-                dl1 = d[l + 1]
-                h = g - d[l]
-                for i in range(l + 2, n):
+                d[lo] = e[lo] / (p + r)
+                d[lo + 1] = e[lo] * (p + r)
+                dl1 = d[lo + 1]
+                h = g - d[lo]
+                for i in range(lo + 2, n):
                     d[i] -= h
                 f += h
                 p = d[m]
                 c = 1.0
                 c2 = c
                 c3 = c
-                el1 = e[l + 1]
+                el1 = e[lo + 1]
                 s = 0.0
                 s2 = 0.0
-                for i in range(m - 1, l - 1, -1):
+                for i in range(m - 1, lo - 1, -1):
                     c3 = c2
                     c2 = c
                     s2 = s
@@ -152,13 +152,13 @@ def _ql(V, d, e):
                         h = V[k, i + 1]
                         V[k, i + 1] = s * V[k, i] + c * h
                         V[k, i] = c * V[k, i] - s * h
-                p = -s * s2 * c3 * el1 * e[l] / dl1
-                e[l] = s * p
-                d[l] = c * p
-                if not abs(e[l]) > _EPS * tst1:
+                p = -s * s2 * c3 * el1 * e[lo] / dl1
+                e[lo] = s * p
+                d[lo] = c * p
+                if not abs(e[lo]) > _EPS * tst1:
                     break
-        d[l] = d[l] + f
-        e[l] = 0.0
+        d[lo] = d[lo] + f
+        e[lo] = 0.0
     return True
 
 
