@@ -168,13 +168,10 @@ def test_kernels_are_cached_on_disk(kernel):
 
 
 def _fast_solve_args():
-    from relpose_ros.certificate.essential16.dual import kernel_constants
-    from relpose_ros.geometry.canonical import E0, J0, T2
-    from relpose_ros.geometry.essential import W
+    from relpose_ros.certificate.essential16.pipeline import _fused_constants
 
     p = next(_instances())
-    return (p.f1, p.f2, p.weights, 5, 1e-100, 1e100, W, E0, J0, T2, 50, 1e-13, -STRICT_MARGIN, 60,
-            *kernel_constants()[1:])
+    return (p.f1, p.f2, p.weights, 5, *_fused_constants())
 
 
 _FIRST_CALL = {"data.essential_data_matrix": lambda: (lambda p: (p.f1, p.f2, p.weights))(next(_instances())),
@@ -388,3 +385,94 @@ def test_fused_solve_validates_like_validate_bearings(case):
     with pytest.raises(ValueError) as python:
         validate_bearings(f1, f2, w)
     assert str(fused.value) == str(python.value)
+
+
+def _symmetric_cases(rng):
+    """Dense, PSD, rank-deficient, diagonal, one nonzero entry, a tiny repeated spectrum, and the
+    data matrices of seeded instances (noise-free included)."""
+    for n in (1, 2, 3, 4, 9):
+        for k in range(12):
+            X = rng.standard_normal((n, n))
+            Y = rng.standard_normal((n, max(n - 3, 1)))
+            Q = np.linalg.qr(X)[0]
+            yield [X + X.T, X @ X.T, Y @ Y.T, np.diag(X[0]), np.diag(np.r_[1.0, np.zeros(n - 1)]),
+                   1e-30 * Q @ np.diag(np.r_[0.0, np.ones(n - 1)]) @ Q.T][k % 6]
+    for p in _instances(2):
+        yield p.essential_data
+
+
+def test_small_eigensolver_matches_lapack():
+    """compiled.eigen.eigh_small (the 9x9 eigenproblems of the linear start and the homography)
+    against LAPACK: eigenvalues to 1e-14 of the largest, orthonormal vectors with A V = V diag(d)."""
+    from relpose_ros.compiled.eigen import eigh_small
+
+    for A in _symmetric_cases(np.random.default_rng(7)):
+        d, V = eigh_small(A)
+        scale = max(np.abs(A).max(), 1e-300)
+        assert np.all(np.diff(d) >= 0)
+        assert np.abs(d - np.linalg.eigvalsh(A)).max() <= 1e-14 * scale
+        assert np.abs(A @ V - V * d).max() <= 1e-14 * scale
+        assert np.abs(V.T @ V - np.eye(len(d))).max() <= 1e-14
+
+
+def test_small_eigensolver_flags_non_finite_input():
+    from relpose_ros.compiled.eigen import eigh_small
+
+    d, V = eigh_small(np.array([[1.0, np.inf], [np.inf, 2.0]]))
+    assert np.isnan(d).all() and np.isnan(V).all()
+
+
+def test_sparse_products_are_the_dense_ones_bit_for_bit():
+    """The canonical-frame constants enter the certificate as their nonzeros: every sparse product
+    adds the same terms in the same order as the dense one, so the numbers are identical."""
+    from relpose_ros.certificate.essential16.dual import _canonical, _nonzeros
+    from relpose_ros.compiled import dense
+
+    k = _canonical()
+    rng = np.random.default_rng(3)
+    C = rng.standard_normal((9, 9))
+    C = C @ C.T
+    for K in (k.W_E, k.P.T.copy(), np.ascontiguousarray(k.A0_lin[:9])):
+        assert np.array_equal(dense.sparse_congruence(C, *_nonzeros(K), K.shape[1]), dense.congruence(C, K))
+    for A in (k.P, k.A0_lin):
+        x = rng.standard_normal(A.shape[1])
+        assert np.array_equal(dense.sparse_matvec(*_nonzeros(A), x, A.shape[0]), dense.matvec(A, x))
+    Af = np.ascontiguousarray(k.dirs.reshape(k.dirs.shape[0], -1))
+    mu = rng.standard_normal(Af.shape[0])
+    assert np.array_equal(dense.sparse_vecmat(mu, *_nonzeros(Af), Af.shape[1]), dense.vecmat(mu, Af))
+    assert len(_nonzeros(k.A0_lin)[1]) < 0.1 * k.A0_lin.size  # the point of it (rounding of zeros dropped)
+
+
+def test_packed_constants_unpack_to_the_arrays():
+    """compiled.fast_solve's constants travel in two buffers: each view is the array packed."""
+    from relpose_ros.compiled import fast_solve as fsk
+
+    rng = np.random.default_rng(2)
+    floats = [rng.standard_normal(s) for s in ((3, 3), (9,), (2, 3, 4), (1,))]
+    ints = [rng.integers(0, 9, (5, 2))]
+    fk, ik, layout = fsk.pack_constants(floats, ints)
+    assert np.array_equal(fsk._v2(fk, layout, 0), floats[0]) and np.array_equal(fsk._v1(fk, layout, 1), floats[1])
+    assert np.array_equal(fsk._v3(fk, layout, 2), floats[2]) and np.array_equal(fsk._v1(fk, layout, 3), floats[3])
+    assert np.array_equal(fsk._v2(ik, layout, 4), ints[0])
+
+
+def test_projection_onto_so3_matches_numpy():
+    """compiled.dense.project_so3 (U, V from compiled.dense.proper_svd3) against the numpy SVD with
+    the det fix: generic, negative determinant, rank 2, close and equal singular values, rank 1
+    (the LAPACK fallback); proper_svd3's factors are rotations that reproduce M."""
+    from relpose_ros.compiled.dense import project_so3, proper_svd3
+    from relpose_ros.geometry.so3 import project_so3 as project_np
+
+    rng = np.random.default_rng(11)
+    Q = np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    cases = [rng.standard_normal((3, 3)) for _ in range(50)]
+    cases += [Q @ np.diag(s) @ np.linalg.qr(rng.standard_normal((3, 3)))[0].T
+              for s in ([1, 1, 0], [1, 1, 1e-9], [1, 0.1, 0.1 + 1e-12], [2, 2, 2], [1, 1e-7, 0], [3, -1, 0.5])]
+    for M in cases:
+        R = project_so3(M)
+        assert np.abs(R - project_np(M)).max() <= 1e-12
+        U, V = proper_svd3(M)
+        for A in (U, V):
+            assert np.abs(A.T @ A - np.eye(3)).max() <= 1e-14 and np.linalg.det(A) > 0
+        s = np.diag(U.T @ M @ V)
+        assert np.abs(U @ np.diag(s) @ V.T - M).max() <= 1e-12 * np.abs(M).max()
