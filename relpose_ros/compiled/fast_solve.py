@@ -24,7 +24,7 @@ from relpose_ros.compiled.pairs import (depth_terms, depth_votes, epipolar_resid
 TOO_FEW = 5
 # indices into the scalar output
 (STATUS, N_EFF, W_MIN, W_MAX, SCALE, COST_SCALED, RHO, LM_ITERS, NEWTON_ITERS, CHOICE, N_FRONT, COST,
- S_ROT, S_EPI, EIG_RATIO, S_HOM, N_SCALARS) = range(17)
+ S_ROT, S_EPI, EIG_RATIO, S_HOM, H_MAX, N_SCALARS) = range(18)
 # the arrays after the scalars in the one output buffer (one array to box instead of seven):
 # candidates R (4, 3, 3), candidates t (4, 3), R_o, H, eigenvalues of S (16), then lam
 R_AT = N_SCALARS
@@ -89,11 +89,12 @@ def _pass_data(f1, f2, w, w_lo, w_hi, sc):
 @kernel
 def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
     """Pass 2: cheirality counts of (R, +-t) and of its reflection (P_t R, +-t) (seed eq. 21), the
-    epipolar cost, the Sampson cost of E = [t]x R, S_rot, S_hom. The four candidates share the last
-    three: P_t R f2 = 2 t (t . g) - g for g = R f2 only flips the sign of the epipolar residual, and
-    [t]x P_t R = -[t]x R (likewise for -t), so their Sampson errors are those of E."""
+    epipolar cost, the Sampson cost of E = [t]x R, S_rot, S_hom and its largest term. The four
+    candidates share the last four: P_t R f2 = 2 t (t . g) - g for g = R f2 only flips the sign of
+    the epipolar residual, and [t]x P_t R = -[t]x R (likewise for -t), so their Sampson errors are
+    those of E."""
     n_rp, n_rn, n_pp, n_pn = 0, 0, 0, 0  # scalar sums: no stores in the loop, the matrices stay in registers
-    cost, s_epi, s_rot, s_hom = 0.0, 0.0, 0.0, 0.0
+    cost, s_epi, s_rot, s_hom, h_max = 0.0, 0.0, 0.0, 0.0, 0.0
     E = skew_times(t, R)
     for i in range(f1.shape[0]):
         wi = w[i]
@@ -111,12 +112,14 @@ def _pass_statistics(f1, f2, w, R, t, Ro, H, planar, sc):
         s_epi += wi * sampson_sq(f1, f2, i, E)
         s_rot += wi * rotation_sq(f1, f2, i, Ro)
         if planar:
-            s_hom += wi * homography_sq(f1, f2, i, H)
+            h = wi * homography_sq(f1, f2, i, H)
+            s_hom += h
+            h_max = max(h_max, h)
     counts = np.array([n_rp, n_rn, n_pp, n_pn])
     k = int(np.argmax(counts))  # first maximum, as the Python vote
     sc[CHOICE], sc[N_FRONT] = k, counts[k]
     sc[COST], sc[S_EPI] = cost, s_epi
-    sc[S_ROT], sc[S_HOM] = s_rot, s_hom
+    sc[S_ROT], sc[S_HOM], sc[H_MAX] = s_rot, s_hom, h_max
 
 
 @kernel

@@ -40,7 +40,8 @@ def homography_dlt(CE: np.ndarray) -> np.ndarray:
 
 
 def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA, homography: tuple | None = None) -> dict:
-    """Same F test with a homography (8 fitted dof); homography: (H, its cost) if already computed.
+    """Same F test with a homography (8 fitted dof); homography: (H, its cost, its largest weighted
+    term) if already computed.
     When it rejects, repeated without the pairs far off the homography (module docstring)."""
     n = problem.num_effective
     if n < 9:
@@ -49,10 +50,11 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA, homography
     if homography is None:
         H = homography_dlt(problem.essential_data)
         s_h = compiled_degeneracy.homography_cost(f1, f2, w, H)  # sum w |f1 - normalize(H f2)|^2
+        h_max = np.inf
     else:
-        H, s_h = homography
+        H, s_h, h_max = homography
     out = _f_test(s_h, s_epi, n, alpha, problem.weight_unit)
-    if not out["planar"]:
+    if not out["planar"] and h_max >= DOMINANT_SHARE * s_h:
         out = _without_transfer_outliers(problem, f1, f2, w, H, s_epi, alpha, out["planar_F"]) or out
     return {"H": H, **out}
 

@@ -240,6 +240,12 @@ def _raw_instances(settings, k):
             yield inst.f1 * rng.uniform(0.5, 2.0, (n, 1)), inst.f2, w
 
 
+def oracle_homography_sq(f1, f2, H):
+    from relpose_ros.geometry.residuals import homography_sq
+
+    return homography_sq(f1, f2, H)
+
+
 def _oracle_solve(f1, f2, w):
     """The numpy oracle of the fused kernel: unit rows, C_E, linear start, LM, certificate,
     cheirality vote over the 4 symmetric copies, epipolar cost, homography."""
@@ -294,8 +300,9 @@ def test_fused_solve_matches_oracle():
         if fs.problem.num_effective < 9:  # no plane test below 9 pairs
             assert fs.homography is None
             continue
-        H, s_h = fs.homography
+        H, s_h, h_max = fs.homography
         assert _close(H * np.sign(np.vdot(H, want["H"])), want["H"], 1.0) and _close(s_h, want["s_h"])
+        assert _close(h_max, float((wk * oracle_homography_sq(u1, u2, H)).max()))
     assert n_compared >= 25
 
 

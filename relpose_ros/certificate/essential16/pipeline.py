@@ -76,7 +76,8 @@ class FusedSolve(NamedTuple):
     has fewer pairs than asked for: too_few). The rest refers to out's pose: candidates its 4
     symmetric copies (seed eq. 21), choice the cheirality vote's index into them, n_front its
     pairs in front of both cameras, cost the epipolar cost from the bearings there, parallax
-    (R_o, S_rot, S_epi, lambda_2 / lambda_1 of M) and homography (H, S_hom; None below 9 pairs)
+    (R_o, S_rot, S_epi, lambda_2 / lambda_1 of M) and homography (H, S_hom, its largest weighted
+    term; None below 9 pairs)
     the degeneracy statistics at the chosen candidate (degeneracy.classify)."""
 
     problem: Problem
@@ -125,7 +126,7 @@ def solve_fast_fused(f1, f2, weights, need: int, abs_tol: float, rel_tol: float)
     Rs, ts = out[cf.R_AT:cf.T_AT].reshape(4, 3, 3), out[cf.T_AT:cf.RO_AT].reshape(4, 3)
     cands = ((Rs[0], ts[0]), (Rs[1], ts[1]), (Rs[2], ts[2]), (Rs[3], ts[3]))
     first = _outcome(Rs[0], ts[0], f_s, fc, s, None if weights is None else w.copy(), int(v[cf.LM_ITERS]), 1)
-    homography = (out[cf.H_AT:cf.EV_AT].reshape(3, 3), v[cf.S_HOM]) if n_eff >= 9 else None
+    homography = (out[cf.H_AT:cf.EV_AT].reshape(3, 3), v[cf.S_HOM], v[cf.H_MAX]) if n_eff >= 9 else None
     parallax = (out[cf.RO_AT:cf.H_AT].reshape(3, 3), v[cf.S_ROT], v[cf.S_EPI], v[cf.EIG_RATIO])
     return FusedSolve(problem, False, first, cands, int(v[cf.CHOICE]), int(v[cf.N_FRONT]), v[cf.COST], parallax,
                       homography)
