@@ -46,16 +46,15 @@ def planar_test(problem: Problem, s_epi: float, alpha: float = ALPHA, homography
     n = problem.num_effective
     if n < 9:
         return {"planar": False}
-    f1, f2, w = positive_pairs(problem)
     if homography is None:
         H = homography_dlt(problem.essential_data)
-        s_h = compiled_degeneracy.homography_cost(f1, f2, w, H)  # sum w |f1 - normalize(H f2)|^2
+        s_h = compiled_degeneracy.homography_cost(*positive_pairs(problem), H)  # sum w |f1 - normalize(H f2)|^2
         h_max = np.inf
     else:
         H, s_h, h_max = homography
     out = _f_test(s_h, s_epi, n, alpha, problem.weight_unit)
     if not out["planar"] and h_max >= DOMINANT_SHARE * s_h:
-        out = _without_transfer_outliers(problem, f1, f2, w, H, s_epi, alpha, out["planar_F"]) or out
+        out = _without_transfer_outliers(problem, *positive_pairs(problem), H, s_epi, alpha, out["planar_F"]) or out
     return {"H": H, **out}
 
 
