@@ -15,7 +15,7 @@ scoring sum min(e^2, th^2) of all roots of a batch at once (consensus.msac_score
 best of each sample's roots picked on a random 50-pair preview when N > 200), local optimization
 (linear non-minimal refit on the consensus set, iterated) on a batch's best when it beats the best
 so far, adaptive stopping k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG.
-A rotation-only model (2-point Kabsch, batched likewise, angular threshold 1.7 th on
+A rotation-only model (2-point Kabsch, batched likewise, angular threshold 1.7 x the consensus window on
 |f1 - R f2|, equal acceptance rate for 2 vs 1 dof) competes: it wins when it explains >= 95% of
 the epipolar consensus, because under pure rotation every E = [t]x R fits and an epipolar
 consensus also admits outliers near arbitrary epipolar planes.
