@@ -28,8 +28,7 @@ from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
 from relpose_ros.degeneracy.classify import relabelled
 from relpose_ros.geometry.cheirality import cheirality_counts
-from relpose_ros.geometry.essential import decompose_essential, reflect_about, symmetric_candidates
-from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.geometry.essential import decompose_essential, reflect_about, separation_deg, symmetric_candidates
 from relpose_ros.local.covariance import direction_sigma_deg, sampson_covariance
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
@@ -216,8 +215,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
 
 def _other_poses(R, t, poses, min_deg: float = 1.0) -> tuple:
     """The poses at least min_deg in rotation from every symmetric copy of (R, t)."""
-    copies = symmetric_candidates(R, t)
-    return tuple((Ra, ta) for Ra, ta in poses if min(rotation_angle_deg(Rk, Ra) for Rk, _ in copies) >= min_deg)
+    return tuple((Ra, ta) for Ra, ta in poses if separation_deg(R, t, Ra) >= min_deg)
 
 
 def _support(problem: Problem, res: RelPoseResult, opt: RobustOptions) -> RelPoseResult:

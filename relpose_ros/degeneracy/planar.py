@@ -20,8 +20,7 @@ import numpy as np
 from relpose_ros.compiled import degeneracy as compiled_degeneracy
 from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
 from relpose_ros.geometry.cheirality import cheirality_count
-from relpose_ros.geometry.essential import symmetric_candidates
-from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.geometry.essential import separation_deg, symmetric_candidates
 from relpose_ros.local.lm import refine_lm_essential
 from relpose_ros.problem import Problem, essential_data_matrix
 
@@ -108,10 +107,10 @@ def second_minimum(problem: Problem, R: np.ndarray, t: np.ndarray, H: np.ndarray
         if np.linalg.norm(th) < 1e-12:
             continue
         R2, t2, _ = refine_lm_essential(problem.essential_data, Rh, th)  # X1 = Rh X2 + th d
-        sep = min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t))
+        sep = separation_deg(R, t, R2)
         if sep < 1.0:  # the algebraic cost carried it into the optimum's basin: the decomposition itself
             R2, t2 = Rh, th / np.linalg.norm(th)
-            sep = min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t))
+            sep = separation_deg(R, t, R2)
         if sep < 1.0:
             continue  # the same pose (or one of its symmetric copies)
         front, (R2, t2) = max(((cheirality_count(problem.f1, problem.f2, Rk, tk), (Rk, tk))

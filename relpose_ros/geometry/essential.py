@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros import linalg
-from relpose_ros.geometry.so3 import skew
+from relpose_ros.geometry.so3 import rotation_angle_deg, skew
 
 W = np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]])  # rotation by 90 deg about e3 (H&Z §9.6.2)
 W.setflags(write=False)
@@ -41,3 +41,8 @@ def symmetric_candidates(R: np.ndarray, t: np.ndarray) -> list[tuple[np.ndarray,
     """The 4 equal-cost solutions (R, t), (R, -t), (P_t R, t), (P_t R, -t) (seed eq. 21)."""
     PR = reflect_about(t) @ R
     return [(R, t), (R, -t), (PR, t), (PR, -t)]
+
+
+def separation_deg(R: np.ndarray, t: np.ndarray, R2: np.ndarray) -> float:
+    """Rotation angle from R2 to the nearest rotation of the symmetric solutions of (R, t)."""
+    return min(rotation_angle_deg(Rk, R2) for Rk, _ in symmetric_candidates(R, t)[::2])

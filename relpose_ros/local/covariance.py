@@ -88,9 +88,17 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     A = J.T @ (slope[:, None] * J)
     A_inv = safe_covariance(A, 1.0, big)
     psi = w * loss(s, scale, kind)[1] * e
-    h = np.clip(slope * np.einsum("ij,jk,ik->i", J, linalg.pinv(A), J), 0.0, MAX_LEVERAGE)
+    h = np.clip(leverages(J, slope, A), 0.0, MAX_LEVERAGE)
     S5 = A_inv @ (J.T @ ((psi * psi / (1.0 - h) ** 2)[:, None] * J)) @ A_inv
     return _embed(S5, t, big)
+
+
+def leverages(J: np.ndarray, v: np.ndarray, A: np.ndarray | None = None) -> np.ndarray:
+    """Hat values h_i = v_i J_i A^+ J_i^T of the weighted least-squares fit, A = J^T diag(v) J
+    (given or formed here): the share of its own fitted value pair i determines (Hoaglin and Welsch,
+    *The hat matrix in regression and ANOVA*, 1978; they sum to the rank, 5)."""
+    A = J.T @ (v[:, None] * J) if A is None else A
+    return v * np.einsum("ij,jk,ik->i", J, linalg.pinv(A), J)
 
 
 def gauss_newton_covariance(r: np.ndarray, J: np.ndarray, w: np.ndarray, t: np.ndarray,

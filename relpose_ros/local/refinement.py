@@ -40,9 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from relpose_ros import linalg
 from relpose_ros.geometry.residuals import cross_rows
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
+from relpose_ros.local.covariance import leverages
 from relpose_ros.local.sampson import MIN_PAIRS, loss, refine_best, residuals, residuals_and_jacobian
 
 SUPPORT_FACTOR = 3.0  # pairs within 3 noise scales of the model enter the refinement
@@ -111,7 +111,7 @@ def deletion_residuals(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndar
     flag 2-3x it), so the others cannot check it and its own residual says nothing."""
     e, J = residuals_and_jacobian(f1, f2, R, t, metric)
     v = loss(e * e, scale, kind)[1] * (1.0 if weights is None else weights)
-    h = v * np.einsum("ij,jk,ik->i", J, linalg.pinv(J.T @ (v[:, None] * J)), J)
+    h = leverages(J, v)
     cap = max(MAX_LEVERAGE, LEVERAGE_RATIO * 5.0 / len(e))
     return np.where(h <= cap, np.abs(e) / np.maximum(1.0 - h, 1e-9), np.inf), h
 
