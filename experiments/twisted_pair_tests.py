@@ -8,7 +8,8 @@ are each refined by least-squares angular Sampson LM on the consensus, then a Vu
 of the two non-nested fits: z = sum_i d_i / (sqrt(n) sd(d)), d_i = e_opt,i^2 - e_alt,i^2 (z ~ N(0, 1)
 when both fit equally well; z < -2.58 would favour the optimum at 1%). Printed per pair: z, the cost
 difference in units of the robust residual variance, each pose's rotation error against the truth,
-and whether the two refinements merged (< 1 deg apart).
+and whether the two refinements merged (< 1 deg apart); per set the status counts and the published
+poses' rotation error median.
 """
 from __future__ import annotations
 
@@ -38,10 +39,12 @@ def paired_test(f1, f2, opt, alt):
 
 def run(cases, label: str, **kw) -> collections.Counter:
     """cases: (f1, f2, R_true); prints one line per ambiguous result, returns the tallies."""
-    tally = collections.Counter()
+    tally, errors = collections.Counter(), []
     for k, (f1, f2, R, kwargs) in enumerate(cases):
         res = solve_relative_pose(f1, f2, robust="ransac", **kwargs)
         tally[res.status] += 1
+        if res.R is not None:
+            errors.append(rotation_angle_deg(res.R, R))
         if res.status != "ambiguous" or not res.alternatives:
             continue
         m = res.inliers
@@ -54,7 +57,7 @@ def run(cases, label: str, **kw) -> collections.Counter:
         tally["z decides for the pose farther from the truth"] += int(wrong_way)
         print(f"{label} #{k:2d}: n {m.sum():4d}  z {z:+6.2f}  cost(alt) - cost(opt) {dcost:+8.1f} sigma^2  "
               f"rotation error opt {ea:.2f} alt {eb:.2f} deg{'  (merged)' if merged else ''}")
-    print(f"{label}: {dict(tally)}")
+    print(f"{label}: {dict(tally)}; published rotation error median {np.median(errors):.3f} deg")
     return tally
 
 
