@@ -59,6 +59,32 @@ def parallax_stats(f1, f2, w, CE, R, t):
 
 
 @kernel
+def parallax_residuals(f1, f2, Ro, R, t):
+    """(N,) |f1_i - Ro f2_i|^2 and (N,) squared angular Sampson errors of E = [t]x R."""
+    n = f1.shape[0]
+    E = skew_times(t, R)
+    r2, e2 = np.empty(n), np.empty(n)
+    for i in range(n):
+        r2[i] = rotation_sq(f1, f2, i, Ro)
+        e2[i] = sampson_sq(f1, f2, i, E)
+    return r2, e2
+
+
+@kernel
+def capped_sums(r2, e2, w, x_rot, x_epi, floor, scale):
+    """(sum min(w r2, 2 s2 x_rot), sum min(w e2, s2 x_epi)) with the noise variance per unit weight
+    s2 = max(scale median(w e2), floor) (degeneracy.stats.capped_parallax_F)."""
+    we = w * e2
+    s2 = max(scale * np.median(we), floor)
+    cap_r, cap_e = 2.0 * s2 * x_rot, s2 * x_epi
+    s_rot, s_epi = 0.0, 0.0
+    for i in range(r2.shape[0]):
+        s_rot += min(w[i] * r2[i], cap_r)
+        s_epi += min(we[i], cap_e)
+    return s_rot, s_epi
+
+
+@kernel
 def homography_dlt(CE):
     """H with f1 ~ H f2 from the 9x9 normal matrix I (x) G2 - (C_E with its Kronecker factors
     swapped), G2 the partial trace of C_E over f1 (degeneracy.planar.homography_dlt)."""

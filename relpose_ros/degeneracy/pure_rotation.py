@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros.compiled import degeneracy as compiled_degeneracy
-from relpose_ros.degeneracy.stats import ALPHA, f_quantile, f_ratio, positive_pairs
+from relpose_ros.degeneracy.stats import ALPHA, capped_parallax_F, f_quantile, positive_pairs
 from relpose_ros.geometry.residuals import rotation_sq
 from relpose_ros.local.refinement import translation_starts
 from relpose_ros.local.sampson import MIN_PAIRS, refine_best
@@ -35,7 +35,7 @@ from relpose_ros.problem import Problem
 
 PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (the 99% quantile explodes with few dof)
 EPIPOLE_EXCLUSION_DEG = 10.0  # pairs this close to an epipole are left out of the Sampson confirmation
-OVERFIT_ALLOWANCE = 1.5  # confirmation threshold x (1 + this / sqrt(m)): measured in docs/accuracy.md
+OVERFIT_ALLOWANCE = 0.75  # confirmation threshold x (1 + this / sqrt(m)): measured in docs/robust.md
 
 
 def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA,
@@ -44,17 +44,17 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     sums over the pairs (Kabsch R_o, its cost, the Sampson cost, eig ratio) run in
     compiled.degeneracy.parallax_stats unless given (a fused solve computed them at (R, t))."""
     n = problem.num_effective
+    f1, f2, w = positive_pairs(problem)
+    R, t = np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(t, dtype=float)
     if sums is None:
-        sums = compiled_degeneracy.parallax_stats(*positive_pairs(problem), problem.essential_data,
-                                                  np.ascontiguousarray(R, dtype=float),
-                                                  np.ascontiguousarray(t, dtype=float))
+        sums = compiled_degeneracy.parallax_stats(f1, f2, w, problem.essential_data, R, t)
     R_o, s_rot, s_epi, ratio = sums
-    F = f_ratio(s_rot, 2.0 * (2 * n - 3), s_epi, n - 5, problem.weight_unit)
     # capped: with few pairs the noise estimate has n - 5 dof and the 99% quantile explodes; a
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
+    F = capped_parallax_F(*compiled_degeneracy.parallax_residuals(f1, f2, R_o, R, t), w, q, problem.weight_unit)
     if F <= q and n >= MIN_PAIRS:  # confirm on the epipolar model's own (Sampson) optimum
-        F, q = sampson_confirmation(*positive_pairs(problem), R, t, R_o, problem.weight_unit, alpha, (F, q))
+        F, q = sampson_confirmation(f1, f2, w, R, t, R_o, problem.weight_unit, alpha, (F, q))
     return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
             "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
             "pure_rotation": bool(F <= q)}
@@ -76,11 +76,8 @@ def sampson_confirmation(f1, f2, w, R, t, R_o, w_unit: float, alpha: float, fall
     m = int(keep.sum())
     if m < 10:
         return fallback
-    wk = w[keep]
-    s_rot = float(wk @ rotation_sq(f1[keep], f2[keep], R_o))
-    s_epi = float(wk @ fit.residuals[keep] ** 2)
-    F = f_ratio(s_rot, 2.0 * (2 * m - 3), s_epi, m - 5, w_unit)
     q = min(f_quantile(1 - alpha, 2 * m - 3, m - 5), PURE_ROTATION_F_CAP)
+    F = capped_parallax_F(rotation_sq(f1[keep], f2[keep], R_o), fit.residuals[keep] ** 2, w[keep], q, w_unit)
     return F, q * (1.0 + OVERFIT_ALLOWANCE / np.sqrt(m))
 
 

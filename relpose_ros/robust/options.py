@@ -13,8 +13,9 @@ class RobustOptions:
     max_iterations: int = 2000
     min_iterations: int = 20
     seed: int = 0
-    rotation_ratio: float = 0.95  # rotation-only consensus wins if >= this fraction of the epipolar one
+    rotation_gate: float = 0.5  # rotation-only consensus is tested if >= this fraction of the epipolar one
     rotation_threshold_factor: float = 1.7
+    rotation_outlier_factor: float = 4.0  # pairs beyond this x the rotation threshold leave the parallax test
     lo_iterations: int = 3
     reconsensus: int = 2  # extra solves re-selecting inliers with the solver's own solution
     gnc_factor: float = 1.4

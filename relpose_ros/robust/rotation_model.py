@@ -41,21 +41,31 @@ def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int,
 
 def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, window: float,
                          opt: RobustOptions, rng, info: dict):
-    """(result, mask) of the rotation-only consensus when it reaches rotation_ratio of the epipolar
-    one (mask_e: |e| <= window) and its solve is classified pure_rotation, else None. Only then can
-    the parallax test run on a set free of the outliers an arbitrary E = [t]x R admits. Both
-    consensus sets are taken at ~3 sigma of the noise (window: the epipolar one's; for the
-    rotation model's 2-dof residual with twice the variance, rotation_threshold_factor x window
-    keeps the same share of the inliers) so that they compare like with like. Updates info."""
+    """(result, mask) of the rotation-only model when the data are a pure rotation, else None.
+
+    The 2-point rotation consensus mask_r (threshold rotation_threshold_factor x window: for the
+    rotation model's 2-dof residual with twice the variance that keeps the share of inliers that
+    the window keeps of the epipolar one, mask_e: |e| <= window) is a candidate when it reaches
+    rotation_gate of mask_e. Neither set is fit to decide: the rotation set leaves out the pairs
+    whose parallax exceeds its threshold (a weak parallax would pass as noise); the epipolar set
+    leaves out the pairs far from its model's epipolar lines, which at a small baseline with a poorly
+    determined epipole are the pairs with the most parallax, and under pure rotation it also admits
+    outliers near arbitrary epipolar planes (every E = [t]x R fits). The solve and its parallax test
+    therefore run on all pairs within rotation_outlier_factor x the rotation threshold of the rotation
+    model (beyond, parallax is large enough to decide anyway or the pair is an outlier of both
+    models). The rotation model wins when that solve is classified pure_rotation. Updates info."""
     # enough 2-point samples to find a model of that size with the requested confidence
-    w_needed = opt.rotation_ratio * float(mask_e.mean())
+    w_needed = opt.rotation_gate * float(mask_e.mean())
     k_rot = min(opt.max_iterations, iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
     mask_r, it = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))), window)
     info.update(rotation_consensus=int(mask_r.sum()), rotation_iterations=it, consensus_model="essential")
-    if not (mask_r.sum() >= opt.rotation_ratio * mask_e.sum() and mask_r.sum() > 0):
+    if not (mask_r.sum() >= opt.rotation_gate * mask_e.sum() and mask_r.sum() > 0):
         return None
-    res = solve_subset(solve, problem, mask_r, weights)
+    R = kabsch(problem.f1[mask_r], problem.f2[mask_r], problem.weights[mask_r])
+    far = window * opt.rotation_threshold_factor * opt.rotation_outlier_factor
+    mask = rotation_sq(problem.f1, problem.f2, R) <= far * far
+    res = solve_subset(solve, problem, mask, weights)
     if res.status == "pure_rotation" or mask_e.sum() == 0:
         info["consensus_model"] = "rotation"
-        return res, mask_r
+        return res, mask
     return None
