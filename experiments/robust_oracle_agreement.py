@@ -22,6 +22,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 
 import robust_oracle as oracle  # noqa: E402
 from relpose_ros import single_threaded_blas  # noqa: E402
+from relpose_ros.compiled import rotation as compiled_rotation  # noqa: E402
 from relpose_ros.core import solve_relative_pose  # noqa: E402
 from relpose_ros.data.synthetic import make_instance  # noqa: E402
 from relpose_ros.geometry.so3 import direction_angle_deg  # noqa: E402
@@ -62,8 +63,9 @@ def _swap(which: str) -> None:
         ransac.five_point_batch = oracle.five_point_batch
         return
     ransac.msac_scores = oracle.msac_scores
-    for module in (ransac, consensus, support):
+    for module in (ransac, consensus):
         module.sampson_angular = oracle.sampson_angular
+    support.permuted_inliers, compiled_rotation.msac_batch = oracle.permuted_inliers, oracle.rotation_msac_batch
     sampson.refine, sampson.residuals, refinement.residuals = oracle.refine, oracle.residuals, oracle.residuals
     covariance.residuals_and_jacobian, covariance.loss = oracle.residuals_and_jacobian, oracle.loss
 

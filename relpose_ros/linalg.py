@@ -6,6 +6,8 @@ decomposition itself (docs/bench_fast.md). Same routines numpy uses
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import lapack
 
@@ -33,16 +35,18 @@ def pinv(A: np.ndarray, rcond: float = 1e-15) -> np.ndarray:
     return Vt.T @ (inv[:, None] * U.T)
 
 
-def eigh(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(w ascending, V) of a symmetric matrix (its upper triangle is read)."""
-    w, V, info = lapack.dsyevd(A, lower=0)
+def eigh(A: np.ndarray, lower: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(w ascending, V) of a symmetric matrix (its upper triangle is read; lower=True: the lower one,
+    as numpy.linalg.eigh)."""
+    w, V, info = lapack.dsyevd(A, lower=int(lower))
     _check(info, "dsyevd")
     return w, V
 
 
-def eigvalsh(A: np.ndarray) -> np.ndarray:
-    """Eigenvalues (ascending) of a symmetric matrix (its upper triangle is read)."""
-    w, _, info = lapack.dsyevd(A, compute_v=0, lower=0)
+def eigvalsh(A: np.ndarray, lower: bool = False) -> np.ndarray:
+    """Eigenvalues (ascending) of a symmetric matrix (its upper triangle is read; lower=True: the
+    lower one, as numpy.linalg.eigvalsh)."""
+    w, _, info = lapack.dsyevd(A, compute_v=0, lower=int(lower))
     _check(info, "dsyevd")
     return w
 
@@ -51,6 +55,12 @@ def spd_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
     """(A^-1 b, True) by Cholesky, or (undefined, False) when A is not positive definite."""
     _, x, info = lapack.dposv(A, b)
     return x, info == 0
+
+
+def norm(x: np.ndarray) -> float:
+    """Euclidean (vector) or Frobenius (matrix) norm, the same dot product as numpy.linalg.norm(x)."""
+    v = np.ravel(x)
+    return math.sqrt(float(v @ v))
 
 
 def det3(A: np.ndarray) -> float:

@@ -1,5 +1,5 @@
 """The pure-numpy versions of the robust path's compiled kernels (relpose_ros/compiled/five_point.py,
-scoring.py, sampson.py), kept as the test oracle only: test/unit/test_compiled_robust.py compares
+scoring.py, sampson.py, rotation.py), kept as the test oracle only: test/unit/test_compiled_robust.py compares
 the package (which runs the kernels) with these on seeded instances. Each function is the
 implementation the package ran before the kernels."""
 from __future__ import annotations
@@ -9,8 +9,8 @@ import math
 import numpy as np
 
 from relpose_ros.compiled.five_point import ACT_RED, ACT_UNIT, P11, P21
-from relpose_ros.geometry.residuals import cross_rows
-from relpose_ros.geometry.so3 import exp_so3, skew, tangent_basis
+from relpose_ros.geometry.residuals import cross_rows, rotation_sq
+from relpose_ros.geometry.so3 import exp_so3, kabsch, project_so3_batch, skew, tangent_basis
 from relpose_ros.local.lm import damped_step
 
 
@@ -91,6 +91,27 @@ def sampson_angular_sq_batch(f1T, f2T, Es):
 
 def msac_scores(f1, f2, Es, th):
     return np.minimum(sampson_angular_sq_batch(f1.T, f2.T, Es), th * th).sum(axis=1)
+
+
+def permuted_inliers(f1, f2, perms, E, th):
+    """compiled.scoring.permuted_inliers: inlier counts of each pairing row."""
+    return np.array([np.count_nonzero(sampson_angular(f1, f2[p], E) <= th) for p in perms])
+
+
+# ------------------------------------------------------------------ robust.rotation_model (one batch)
+def rotation_msac_batch(f1, f2, w, idx, th2, best):
+    """compiled.rotation.msac_batch: the batch of 2-point Kabsch samples, the best one refitted."""
+    n, b = len(f1), len(idx)
+    F12 = (f1[:, :, None] * f2[:, None, :]).reshape(n, 9)
+    Rs = project_so3_batch(F12[idx].sum(axis=1).reshape(b, 3, 3))
+    d2 = np.maximum(2.0 - 2.0 * Rs.reshape(b, 9) @ F12.T, 0.0)
+    sc = np.minimum(d2, th2).sum(axis=1)
+    j = int(np.argmin(sc))
+    if not sc[j] < best:
+        return False, best, np.zeros(n, bool)
+    mask = d2[j] <= th2
+    d2r = rotation_sq(f1, f2, kabsch(f1[mask], f2[mask], w[mask]))
+    return True, min(sc[j], np.minimum(d2r, th2).sum()), d2r <= th2
 
 
 # ------------------------------------------------------------------ local.sampson

@@ -91,7 +91,7 @@ def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
 
 def direction_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     """Angle between two (nonzero) direction vectors, degrees (sign matters)."""
-    c = a @ b / (np.linalg.norm(a) * np.linalg.norm(b))
+    c = a @ b / (linalg.norm(a) * linalg.norm(b))
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 

@@ -39,7 +39,7 @@ def epipolar_jacobian(f1, f2, R, t) -> tuple[np.ndarray, np.ndarray]:
 
 def safe_covariance(H: np.ndarray, sigma2: float, big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
     """σ² H⁻¹ for a PSD H; directions with (near-)zero curvature get variance `big`."""
-    lam, V = np.linalg.eigh(0.5 * (H + H.T))
+    lam, V = linalg.eigh(0.5 * (H + H.T), lower=True)
     ok = lam > _EIG_RTOL * max(float(lam.max()), 0.0)
     var = np.where(ok, sigma2 / np.where(ok, lam, 1.0), big)
     return (V * np.minimum(var, big)) @ V.T
@@ -76,7 +76,7 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     fitted residual is smaller than its error by about (1 − h), and the plain sandwich (or its
     n/(n − 5) version) was optimistic by that on the pairs the fit leans on (docs/accuracy.md)."""
     f1, f2, w = _prepare(f1, f2, weights)
-    t = np.asarray(t, float) / np.linalg.norm(t)
+    t = np.asarray(t, float) / linalg.norm(t)
     e, J = residuals_and_jacobian(f1, f2, np.asarray(R, float), t, metric)
     if scale is None:
         return gauss_newton_covariance(e, J, w, t, big)
@@ -125,8 +125,8 @@ def _embed(S5: np.ndarray, t: np.ndarray, big: float) -> np.ndarray:
 def direction_sigma_deg(cov: np.ndarray, t: np.ndarray) -> float:
     """1σ angle (degrees) of the translation direction: the larger principal standard deviation
     of the position block in the plane orthogonal to the unit t (the covariance of a unit vector)."""
-    B = tangent_basis(np.asarray(t, float) / np.linalg.norm(t))
-    lam = np.linalg.eigvalsh(B.T @ cov[:3, :3] @ B)
+    B = tangent_basis(np.asarray(t, float) / linalg.norm(t))
+    lam = linalg.eigvalsh(B.T @ cov[:3, :3] @ B, lower=True)
     return float(np.degrees(np.sqrt(max(float(lam[-1]), 0.0))))
 
 

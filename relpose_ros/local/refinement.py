@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from relpose_ros import linalg
 from relpose_ros.geometry.residuals import cross_rows
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 from relpose_ros.local.covariance import leverages
@@ -80,7 +81,7 @@ def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=No
     size of the squared residuals (docs/accuracy.md, "Translation starts: M(R) from the bearings")."""
     m = cross_rows(f1, f2 @ R.T)
     w = np.ones(len(f1)) if weights is None else weights
-    lam, V = np.linalg.eigh((m * w[:, None]).T @ m)
+    lam, V = linalg.eigh((m * w[:, None]).T @ m, lower=True)
     k = 1 if lam[1] >= max_ratio * max(lam[0], 1e-300) else 3
     return [(R, V[:, j].copy()) for j in range(k)]
 
@@ -90,7 +91,7 @@ def noise_scale(abs_residuals: np.ndarray, threshold: float, support_factor: flo
     threshold]; threshold when there are no residuals."""
     if abs_residuals.size == 0:
         return threshold
-    return float(np.clip(1.4826 * np.median(abs_residuals), threshold / support_factor, threshold))
+    return min(max(float(1.4826 * np.median(abs_residuals)), threshold / support_factor), threshold)
 
 
 def support_window(abs_residuals: np.ndarray, threshold: float, support_factor: float = SUPPORT_FACTOR) -> float:

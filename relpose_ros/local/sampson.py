@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from relpose_ros import linalg
 from relpose_ros.compiled import sampson as compiled_sampson
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import reflect_about, symmetric_candidates
@@ -138,9 +139,9 @@ def _distinct(starts, tol_deg: float = 1e-3):
     out, Es = [], []
     tol = 2.0 * math.sin(math.radians(tol_deg) / 2.0)
     for i, (R, t) in enumerate(starts):
-        t = np.asarray(t, float) / np.linalg.norm(t)
+        t = np.asarray(t, float) / linalg.norm(t)
         E = skew(t) @ np.asarray(R, float) / math.sqrt(2.0)
-        if any(min(np.linalg.norm(E - F), np.linalg.norm(E + F)) < tol for F in Es):
+        if any(min(linalg.norm(E - F), linalg.norm(E + F)) < tol for F in Es):
             continue
         Es.append(E)
         out.append((i, np.asarray(R, float), t))

@@ -130,6 +130,8 @@ def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: Robust
     """Solve the consensus set; re-select inliers with that solution and re-solve while the MSAC
     score improves (at most opt.reconsensus solves more). Returns (result, its mask, rounds)."""
     res = solve_subset(solve, problem, mask, weights)
+    if opt.reconsensus == 0:  # the refinement re-selects the inliers instead (core._options)
+        return res, mask, 0
     score = msac_score(problem, res, opt.threshold)
     for k in range(opt.reconsensus):
         e = residuals(problem, res)[0]

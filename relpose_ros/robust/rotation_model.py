@@ -3,8 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relpose_ros.geometry.residuals import rotation_sq
-from relpose_ros.geometry.so3 import kabsch, project_so3_batch
+from relpose_ros.compiled import rotation as compiled_rotation
 from relpose_ros.problem import Problem
 from relpose_ros.robust.consensus import BATCH, draw_samples, iterations_needed, solve_subset
 from relpose_ros.robust.options import RobustOptions
@@ -14,27 +13,20 @@ def ransac_rotation(problem: Problem, opt: RobustOptions, rng, iterations: int,
                     window: float) -> tuple[np.ndarray, int]:
     """(inlier mask, samples drawn) of the best 2-point rotation-only MSAC (threshold
     rotation_threshold_factor * window on |f1 - R f2|, window the epipolar consensus' cut).
-    Batched like ransac_essential; |f1 - R f2|^2 = 2 - 2 f1^T R f2 for unit bearings."""
+    Batched like ransac_essential; each batch is one compiled call (compiled.rotation.msac_batch:
+    the samples' Kabsch rotations, their scores, the best one refitted on its consensus)."""
     n = problem.num_pairs
     th = window * opt.rotation_threshold_factor
-    th2 = th * th
-    F12 = (problem.f1[:, :, None] * problem.f2[:, None, :]).reshape(n, 9)  # f1_i f2_j
+    f1, f2, w = (np.ascontiguousarray(a, dtype=float) for a in (problem.f1, problem.f2, problem.weights))
     best, best_mask = np.inf, np.zeros(n, bool)
     k, it = float(iterations), 0
     while it < min(k, iterations):
         left = int(np.ceil(min(k, iterations))) - it
         b = max(1, min(left, opt.min_iterations if it == 0 else BATCH))
         it += b
-        idx = draw_samples(rng, n, b, 2)
-        Rs = project_so3_batch(F12[idx].sum(axis=1).reshape(b, 3, 3))
-        d2 = np.maximum(2.0 - 2.0 * Rs.reshape(b, 9) @ F12.T, 0.0)  # (b, n)
-        sc = np.minimum(d2, th2).sum(axis=1)
-        j = int(np.argmin(sc))
-        if sc[j] < best:
-            mask = d2[j] <= th2
-            R = kabsch(problem.f1[mask], problem.f2[mask], problem.weights[mask])  # LO: refit
-            d2r = rotation_sq(problem.f1, problem.f2, R)
-            best, best_mask = min(sc[j], np.minimum(d2r, th2).sum()), d2r <= th2
+        improved, best, mask = compiled_rotation.msac_batch(f1, f2, w, draw_samples(rng, n, b, 2), th * th, best)
+        if improved:  # the batch's best, refitted on its consensus (LO)
+            best_mask = mask
             k = max(opt.min_iterations, iterations_needed(float(best_mask.mean()), 2, opt.confidence))
     return best_mask, it
 

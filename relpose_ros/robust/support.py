@@ -19,8 +19,9 @@ import math
 import numpy as np
 import scipy.special
 
+from relpose_ros.compiled.scoring import permuted_inliers
 from relpose_ros.geometry.essential import essential
-from relpose_ros.geometry.residuals import rotation_sq, sampson_angular
+from relpose_ros.geometry.residuals import rotation_sq
 from relpose_ros.problem import Problem
 from relpose_ros.result import RelPoseResult
 
@@ -28,11 +29,11 @@ EPSILON = 1e-3  # bound on the expected number of meaningless consensus sets acc
 PERMUTATIONS = 4
 
 
-def null_inlier_probability(problem: Problem, inlier_of, rng, permutations: int = PERMUTATIONS) -> float:
-    """Upper 2-sigma bound of the inlier fraction of shuffled pairs (f1_i, f2_pi(i))."""
+def null_inlier_probability(problem: Problem, count_inliers, rng, permutations: int = PERMUTATIONS) -> float:
+    """Upper 2-sigma bound of the inlier fraction of shuffled pairs (f1_i, f2_pi(i)); count_inliers
+    (model_inlier_counter) counts the inliers of each pairing row."""
     n = problem.num_pairs
-    hits = sum(int(np.count_nonzero(inlier_of(problem.f1, problem.f2[rng.permutation(n)])))
-               for _ in range(permutations))
+    hits = int(count_inliers(np.stack([rng.permutation(n) for _ in range(permutations)])).sum())
     m = n * permutations
     p = hits / m
     return float(min(1.0, p + 2.0 * np.sqrt(max(p * (1 - p), 1.0 / m) / m)))
@@ -68,12 +69,15 @@ def log10_nfa(k: int, n: int, p: float, n_tests: float, m: int = SAMPLE) -> floa
     return float(math.log10(max(n_tests, 1.0)) + (choose + log_binomial_tail(k - m, n - m, p)) / math.log(10.0))
 
 
-def model_residual_test(res: RelPoseResult, threshold: float, rotation_threshold: float):
-    """inlier_of(f1, f2) -> bool mask for the model of a result (rotation-only for pure_rotation)."""
+def model_inlier_counter(problem: Problem, res: RelPoseResult, threshold: float, rotation_threshold: float):
+    """count(perms) -> (k,) inliers of the result's model (rotation-only for pure_rotation) among the
+    pairs (f1_i, f2_perms[r, i]) of each row r (the identity row: the model's own inliers)."""
+    f1, f2 = (np.ascontiguousarray(a, dtype=float) for a in (problem.f1, problem.f2))
     if res.status == "pure_rotation":
-        return lambda f1, f2: rotation_sq(f1, f2, res.R) <= rotation_threshold ** 2
-    E = essential(res.R, res.t)
-    return lambda f1, f2: sampson_angular(f1, f2, E) <= threshold
+        return lambda perms: np.array([np.count_nonzero(rotation_sq(f1, f2[p], res.R) <= rotation_threshold ** 2)
+                                       for p in perms])
+    E = np.ascontiguousarray(essential(res.R, res.t), dtype=float)
+    return lambda perms: permuted_inliers(f1, f2, perms, E, threshold)
 
 
 def check_support(problem: Problem, res: RelPoseResult, n_tests: float, threshold: float,
@@ -82,13 +86,13 @@ def check_support(problem: Problem, res: RelPoseResult, n_tests: float, threshol
     consensus of its model (the pairs within threshold, as for the null) is not meaningful at EPSILON."""
     if res.R is None or res.t is None:
         return res
-    inlier_of = model_residual_test(res, threshold, rotation_threshold)
-    p = null_inlier_probability(problem, inlier_of, rng)
-    mask = inlier_of(problem.f1, problem.f2)
-    lnfa = log10_nfa(int(mask.sum()), problem.num_pairs, p, n_tests)
+    count_inliers = model_inlier_counter(problem, res, threshold, rotation_threshold)
+    p = null_inlier_probability(problem, count_inliers, rng)
+    k = int(count_inliers(np.arange(problem.num_pairs)[None])[0])
+    lnfa = log10_nfa(k, problem.num_pairs, p, n_tests)
     info = dict(res.info, support_log10_nfa=lnfa, support_null_probability=p)
     if lnfa <= np.log10(EPSILON):
         return dataclasses.replace(res, info=info)
-    info["degeneracy"] = (f"consensus of {int(mask.sum())}/{problem.num_pairs} is not significant "
+    info["degeneracy"] = (f"consensus of {k}/{problem.num_pairs} is not significant "
                           f"(NFA 10^{lnfa:.1f} > {EPSILON:g})")
     return dataclasses.replace(res, certified=False, status="no_consensus", info=info)

@@ -1,6 +1,7 @@
-"""The robust path's compiled kernels (relpose_ros/compiled/five_point.py, scoring.py, sampson.py)
-against their pure-numpy oracle (test/robust_oracle.py) on seeded instances, to 1e-9 relative:
-5-point roots, angular Sampson errors, MSAC scores, Sampson residuals / Jacobian / loss / LM, and
+"""The robust path's compiled kernels (relpose_ros/compiled/five_point.py, scoring.py, sampson.py,
+rotation.py) against their pure-numpy oracle (test/robust_oracle.py) on seeded instances, to 1e-9
+relative: 5-point roots, angular Sampson errors, MSAC scores, the support test's permuted inlier
+counts, the rotation-only MSAC batch, Sampson residuals / Jacobian / loss / LM, and
 the whole LO-MSAC search and robust solve with the oracle swapped in (same samples -> same
 hypotheses, scores and result)."""
 import numpy as np
@@ -8,10 +9,12 @@ import pytest
 
 import robust_oracle as oracle
 from relpose_ros.compiled import five_point as compiled_five_point
+from relpose_ros.compiled import rotation as compiled_rotation
 from relpose_ros.compiled import sampson as compiled_sampson
 from relpose_ros.compiled import scoring as compiled_scoring
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.geometry.essential import essential
 from relpose_ros.geometry.residuals import sampson_angular
 from relpose_ros.geometry.so3 import exp_so3
 from relpose_ros.local import covariance, refinement, sampson
@@ -89,6 +92,37 @@ def test_msac_scores_and_sampson_errors_match_oracle(cfg):
         assert np.abs(ours - theirs).max() <= REL * np.abs(theirs).max()
 
 
+@pytest.mark.parametrize("cfg", SETTINGS)
+def test_permuted_inlier_counts_match_oracle(cfg):
+    """Counts of each shuffled pairing and of the identity one (the model's own inliers)."""
+    inst = make_instance(9, 200, **cfg)
+    rng = np.random.default_rng(9)
+    perms = np.stack([np.arange(200)] + [rng.permutation(200) for _ in range(4)])
+    E = essential(inst.R, inst.t)
+    for th in (3e-2, 1e-3, 1e-2):
+        ours = compiled_scoring.permuted_inliers(inst.f1, inst.f2, perms, E, th)
+        assert np.array_equal(ours, oracle.permuted_inliers(inst.f1, inst.f2, perms, E, th))
+        assert ours[0] == np.count_nonzero(sampson_angular(inst.f1, inst.f2, E) <= th)
+    assert ours[1:].max() < ours[0]  # at 1e-2 rad the true pairing has the most inliers
+
+
+@pytest.mark.parametrize("translation", [0.0, 1.0])
+def test_rotation_msac_batch_matches_oracle(translation):
+    """One rotation-only batch: the same best-sample decision, refit score and consensus as numpy;
+    no improvement when the batch cannot beat `best`."""
+    inst = make_instance(5, 150, sigma_px=1.0, outlier_ratio=0.2, translation=translation)
+    w = np.ones(150)
+    idx = draw_samples(np.random.default_rng(5), 150, 40, 2)
+    th2 = (1.7 * 7.5e-3) ** 2
+    ours = compiled_rotation.msac_batch(inst.f1, inst.f2, w, idx, th2, np.inf)
+    theirs = oracle.rotation_msac_batch(inst.f1, inst.f2, w, idx, th2, np.inf)
+    assert ours[0] and theirs[0] and np.array_equal(ours[2], theirs[2])
+    assert abs(ours[1] - theirs[1]) <= REL * theirs[1]
+    if translation == 0.0:
+        assert ours[2].sum() >= 0.7 * 150  # pure rotation: the inliers agree with one rotation
+    assert compiled_rotation.msac_batch(inst.f1, inst.f2, w, idx, th2, 0.5 * ours[1])[:2] == (False, 0.5 * ours[1])
+
+
 def _perturbed(seed, n=200, **kw):
     inst = make_instance(seed, n, **kw)
     rng = np.random.default_rng(seed)
@@ -130,8 +164,10 @@ def test_sampson_lm_matches_oracle(kind, metric):
 def _use_oracle(monkeypatch):
     """Swap every robust-path kernel for its numpy oracle at the call sites."""
     monkeypatch.setattr(ransac, "five_point_batch", oracle.five_point_batch)
-    for module in (ransac, consensus, support):
+    for module in (ransac, consensus):
         monkeypatch.setattr(module, "sampson_angular", oracle.sampson_angular)
+    monkeypatch.setattr(support, "permuted_inliers", oracle.permuted_inliers)
+    monkeypatch.setattr(compiled_rotation, "msac_batch", oracle.rotation_msac_batch)
     monkeypatch.setattr(ransac, "msac_scores", oracle.msac_scores)
     monkeypatch.setattr(sampson, "refine", oracle.refine)
     monkeypatch.setattr(sampson, "residuals", oracle.residuals)
@@ -172,7 +208,8 @@ def test_robust_solve_matches_oracle(seed, monkeypatch):
 
 
 @pytest.mark.parametrize("module,name", [(compiled_five_point, "five_point_batch"),
-                                         (compiled_scoring, "msac_scores"), (compiled_sampson, "refine")])
+                                         (compiled_scoring, "msac_scores"), (compiled_sampson, "refine"),
+                                         (compiled_scoring, "permuted_inliers"), (compiled_rotation, "msac_batch")])
 def test_robust_kernels_are_nogil_and_cached(module, name):
     disp = getattr(module, name)
     assert disp.targetoptions.get("nogil")
