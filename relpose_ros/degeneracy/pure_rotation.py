@@ -35,7 +35,7 @@ from relpose_ros.problem import Problem
 
 PURE_ROTATION_F_CAP = 10.0  # binds only below n = 10 (the 99% quantile explodes with few dof)
 EPIPOLE_EXCLUSION_DEG = 10.0  # pairs this close to an epipole are left out of the Sampson confirmation
-OVERFIT_ALLOWANCE = 0.75  # confirmation threshold x (1 + this / sqrt(m)): measured in docs/robust.md
+OVERFIT_ALLOWANCE = 1.0  # confirmation threshold x (1 + this / sqrt(m)): measured in docs/robust.md
 
 
 def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float = ALPHA,

@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros.compiled import rotation as compiled_rotation
+from relpose_ros.geometry.residuals import rotation_sq
+from relpose_ros.geometry.so3 import kabsch
 from relpose_ros.problem import Problem
 from relpose_ros.robust.consensus import BATCH, draw_samples, iterations_needed, solve_subset
 from relpose_ros.robust.options import RobustOptions
@@ -46,8 +48,9 @@ def rotation_alternative(problem: Problem, solve, weights, mask_e: np.ndarray, w
     therefore run on all pairs within rotation_outlier_factor x the rotation threshold of the rotation
     model (beyond, parallax is large enough to decide anyway or the pair is an outlier of both
     models). The rotation model wins when that solve is classified pure_rotation. Updates info."""
-    # enough 2-point samples to find a model of that size with the requested confidence
-    w_needed = opt.rotation_gate * float(mask_e.mean())
+    # enough 2-point samples to find, with the requested confidence, the rotation consensus of a pure
+    # rotation (the epipolar one: every E = [t]x R fits it)
+    w_needed = float(mask_e.mean())
     k_rot = min(opt.max_iterations, iterations_needed(w_needed, 2, opt.confidence) if w_needed > 0 else 1)
     mask_r, it = ransac_rotation(problem, opt, rng, int(max(opt.min_iterations, np.ceil(k_rot))), window)
     info.update(rotation_consensus=int(mask_r.sum()), rotation_iterations=it, consensus_model="essential")

@@ -9,6 +9,7 @@ from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.degeneracy.classify import classify
 from relpose_ros.degeneracy.planar import planar_test
 from relpose_ros.degeneracy.pure_rotation import parallax_test
+from relpose_ros.degeneracy.stats import CAP_MARGIN, capped_parallax_F, f_quantile, tail_caps
 from relpose_ros.geometry.so3 import exp_so3, kabsch, rotation_angle_deg, skew
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
@@ -66,7 +67,8 @@ def test_generic_motion_not_flagged(seed):
     inst = make_instance(seed, 100)
     res = solve_relative_pose(inst.f1, inst.f2, method="8pt+eig")
     assert res.status == "uncertified"
-    assert res.info["parallax_F"] > 10 * res.info["parallax_F_threshold"]
+    # every pair's terms are clipped at the noise tail, which bounds F by ~CAP_MARGIN x the threshold
+    assert res.info["parallax_F"] > 0.5 * CAP_MARGIN * res.info["parallax_F_threshold"]
 
 
 def test_generic_sdp_still_certified():
@@ -142,3 +144,40 @@ def test_small_n_pure_rotation_rarely_certified_with_a_translation():
     flagged = sum(solve_relative_pose(i.f1, i.f2, method="fast").status == "pure_rotation"
                   for i in (make_instance(s, num_points=10) for s in range(40)))
     assert certified <= 2 and flagged <= 2
+
+
+def _rotation_residuals(rng, m, sigma=1e-3):
+    """r2, e2 of a pure rotation's inliers: 2-dof rotation residual with variance 2 sigma^2 per
+    axis, 1-dof Sampson error with variance sigma^2."""
+    return 2 * sigma**2 * rng.chisquare(2, m), sigma**2 * rng.chisquare(1, m)
+
+
+def test_capped_F_one_outlier_does_not_hide_a_pure_rotation():
+    rng = np.random.default_rng(0)
+    m = 200
+    r2, e2 = _rotation_residuals(rng, m)
+    r2[0] = (40e-3) ** 2  # one pair 40 sigma off the rotation model, absorbed by the Sampson fit
+    q = f_quantile(0.99, 2 * m - 3, m - 5)
+    w = np.ones(m)
+    plain = (r2.sum() / (2 * (2 * m - 3))) / (e2.sum() / (m - 5))
+    assert plain > q  # the plain ratio calls it parallax
+    assert capped_parallax_F(r2, e2, w, q, 1.0) <= q
+
+
+def test_capped_F_keeps_spread_parallax_and_noise_free_motion():
+    rng = np.random.default_rng(1)
+    m = 100
+    q = f_quantile(0.99, 2 * m - 3, m - 5)
+    r2, e2 = _rotation_residuals(rng, m)
+    r2 += (3e-3) ** 2  # 3 sigma of parallax on every pair
+    assert capped_parallax_F(r2, e2, np.ones(m), q, 1.0) > 2 * q
+    # noise-free generic motion: every term clipped at the noise floor, F stays far above q
+    assert capped_parallax_F(np.full(m, 1e-4), np.zeros(m), np.ones(m), q, 1.0) > 0.5 * CAP_MARGIN * q
+
+
+def test_tail_caps_margin_at_small_m():
+    for m in (8, 10, 30, 300):
+        q = f_quantile(0.99, 2 * m - 3, m - 5)
+        x_rot, x_epi = tail_caps(m, q)
+        assert m * x_rot / (2 * m - 3) >= CAP_MARGIN * q * (1 - 1e-12)
+        assert x_epi > 6.6  # above the 99% chi-square(1) quantile
