@@ -15,6 +15,7 @@ import numpy as np
 from relpose_ros.degeneracy.planar import planar_test, second_minimum
 from relpose_ros.degeneracy.pure_rotation import least_squares_translation, parallax_test
 from relpose_ros.degeneracy.stats import ALPHA
+from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.problem import Problem, epipolar_cost
 
@@ -41,12 +42,12 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     if n <= 5:
         return Degeneracy("ambiguous", {"degeneracy": f"{n} pairs <= 5: up to 10 exact solutions"})
     info = parallax_test(problem, R, t, alpha, sums)
-    R_o = info.pop("R_rot")
+    R_o, t_fit = info.pop("R_rot"), info.pop("t_fit")
     if info["pure_rotation"]:
         info.update(degeneracy="pure rotation: rotation-only model explains the data",
                     rotation_globally_optimal="Kabsch minimizer of sum w |f1 - R f2|^2 (closed form)",
                     translation_observable=False)
-        return Degeneracy("pure_rotation", info, R_o, least_squares_translation(problem, R_o))
+        return Degeneracy("pure_rotation", info, R_o, _rotation_translation(problem, R_o, t_fit))
     if solution_rank is not None and solution_rank > MAX_SOLUTION_RANK:
         info["degeneracy"] = f"certified optimal face of rank {solution_rank} > {MAX_SOLUTION_RANK}"
         return Degeneracy("ambiguous", info)
@@ -63,12 +64,23 @@ def classify(problem: Problem, R: np.ndarray, t: np.ndarray, solution_rank: int 
     return Degeneracy(None, info)
 
 
+def _rotation_translation(problem: Problem, R_o: np.ndarray, t_fit: np.ndarray | None) -> np.ndarray:
+    """The unit t reported with a pure rotation: the Sampson fit's (signed for the most pairs in front
+    of both cameras with R_o), else the algebraic least-squares one for R_o."""
+    if t_fit is None:
+        return least_squares_translation(problem, R_o)
+    t = t_fit / np.linalg.norm(t_fit)
+    front, back = cheirality_counts(problem.f1, problem.f2, R_o, t)
+    return t if front >= back else -t
+
+
 def relabelled(problem: Problem, fields: dict, stats: tuple | None = None) -> dict:
     """classify() applied to the fields (RelPoseResult keywords) of a solver result: never
     certified when degenerate. stats: as classify()'s, at (fields["R"], fields["t"]).
 
-    pure_rotation: R is replaced by the Kabsch rotation, t (unobservable) by the least-squares unit
-    vector for it; the certificate is kept (it still bounds the epipolar cost) but certified=False.
+    pure_rotation: R is replaced by the Kabsch rotation, t (unobservable) by the translation of the
+    least-squares Sampson fit the parallax test confirmed on (else the algebraic least-squares unit vector
+    for the Kabsch rotation); the certificate is kept (it still bounds the epipolar cost) but certified=False.
     ambiguous: (R, t) kept, the other candidate poses in alternatives, certified=False.
     """
     if fields["R"] is None or fields["status"] in ("insufficient_data", "invalid_input", "solver_failure"):

@@ -53,22 +53,24 @@ def parallax_test(problem: Problem, R: np.ndarray, t: np.ndarray, alpha: float =
     # missed pure rotation returns a meaningless t, so the cap errs towards flagging
     q = min(f_quantile(1 - alpha, 2 * n - 3, n - 5), PURE_ROTATION_F_CAP) if n > 5 else float("nan")
     F = capped_parallax_F(*compiled_degeneracy.parallax_residuals(f1, f2, R_o, R, t), w, q, problem.weight_unit)
+    t_fit = None
     if F <= q and n >= MIN_PAIRS:  # confirm on the epipolar model's own (Sampson) optimum
-        F, q = sampson_confirmation(f1, f2, w, R, t, R_o, problem.weight_unit, alpha, (F, q))
-    return {"R_rot": R_o, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
+        F, q, t_fit = sampson_confirmation(f1, f2, w, R, t, R_o, problem.weight_unit, alpha, (F, q, None))
+    return {"R_rot": R_o, "t_fit": t_fit, "rotation_only_cost": s_rot, "epipolar_sampson_cost": s_epi,
             "parallax_F": F, "parallax_F_threshold": q, "m_eig_ratio": ratio,
             "pure_rotation": bool(F <= q)}
 
 
 def sampson_confirmation(f1, f2, w, R, t, R_o, w_unit: float, alpha: float, fallback):
-    """(F, threshold) of the same test with S_epi at the least-squares Sampson minimum (local/sampson.py,
+    """(F, threshold, t) of the same test with S_epi at the least-squares Sampson minimum (local/sampson.py,
     from (R, t) and from R_o with each eigenvector of M(R_o) as translation), on the pairs more than
     EPIPOLE_EXCLUSION_DEG from the refined epipoles +-t. The algebraic optimum sits higher than the
     epipolar model's best fit at small baselines (a weak parallax then looks like noise); the pairs near
     the epipole carry no parallax, and there the Sampson error fits noise by moving the epipole onto
     them, which would bias the test against pure rotation. Under pure rotation the minimized S_epi still
     sits below its dof count (the epipole is a nonlinear parameter), so the threshold gets the
-    empirical allowance (1 + OVERFIT_ALLOWANCE / sqrt(m)). fallback when too few pairs remain."""
+    empirical allowance (1 + OVERFIT_ALLOWANCE / sqrt(m)). t: that minimum's translation (the
+    best-fitting one, reported for a pure rotation). fallback when too few pairs remain."""
     starts = [(R, t)] + translation_starts(f1, f2, R_o, w)
     fit = refine_best(f1, f2, starts, 1.0, w, kind="squared", max_iter=15)
     cos_far = np.cos(np.radians(EPIPOLE_EXCLUSION_DEG))
@@ -78,7 +80,7 @@ def sampson_confirmation(f1, f2, w, R, t, R_o, w_unit: float, alpha: float, fall
         return fallback
     q = min(f_quantile(1 - alpha, 2 * m - 3, m - 5), PURE_ROTATION_F_CAP)
     F = capped_parallax_F(rotation_sq(f1[keep], f2[keep], R_o), fit.residuals[keep] ** 2, w[keep], q, w_unit)
-    return F, q * (1.0 + OVERFIT_ALLOWANCE / np.sqrt(m))
+    return F, q * (1.0 + OVERFIT_ALLOWANCE / np.sqrt(m)), fit.t
 
 
 def m_matrix(problem: Problem, R: np.ndarray) -> np.ndarray:
