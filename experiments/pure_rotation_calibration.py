@@ -1,13 +1,14 @@
 """Where the pure-rotation test's threshold sits: its statistic on true pure rotations and on small baselines.
 
-    .venv/bin/python experiments/pure_rotation_calibration.py [--instances 100] [--allowance 1.5]
+    .venv/bin/python experiments/pure_rotation_calibration.py [--instances 100] [--allowance 0]
 
 The test (degeneracy/pure_rotation.py) flags when F <= q (1 + c / sqrt(m)), q the 99% quantile of
-F(2m - 3, m - 5) and c the overfit allowance. The run sets c = 0 and records, for every published
-result, F / q of the decisive test (info["parallax_F"] / info["parallax_F_threshold"]), so one run
-shows the flag rate any allowance would give: a solve is flagged when F / q <= 1 + c / sqrt(m), m ~ N.
-(The rotation-only competitor's decision depends on the label, so the rates at c > 0 are approximate;
---allowance runs the pipeline with that c instead and prints the labels.)
+F(2m - 3, m - 5) and c the overfit allowance (OVERFIT_ALLOWANCE unless --allowance is given). For
+every published result the run records F / q' of the decisive test (info["parallax_F"] /
+info["parallax_F_threshold"], q' = q (1 + c / sqrt(m)) of this run): with --allowance 0 it is F / q, and
+one run shows the flag rate any allowance would give (flagged when F / q <= 1 + c / sqrt(m), m ~ N; the
+rotation-only competitor's decision depends on the label, so those rates are approximate). The labels
+column is the pipeline's own at this run's c.
 
 Null (|t| = 0.5 mm at 3.5-4.5 m): N 30 / 100 / 300 x FOV 20 (f 1500 px) / 60 / 100 (f 800 px), 1 px
 noise; without robust on clean data, and robust="ransac" with 30% outliers at a 1 px threshold.
@@ -62,12 +63,13 @@ def run_setting(inst_kw: dict, solve_kw: dict, k: int):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--instances", type=int, default=100)
-    ap.add_argument("--allowance", type=float, default=0.0, help="overfit allowance c for this run")
+    ap.add_argument("--allowance", type=float, default=None, help="overfit allowance c for this run")
     a = ap.parse_args(argv)
-    pure_rotation.OVERFIT_ALLOWANCE = a.allowance
+    if a.allowance is not None:
+        pure_rotation.OVERFIT_ALLOWANCE = a.allowance
     cs = (0.0, 0.75, 1.5)
-    print(f"allowance in this run: {a.allowance}; flag rate at c = " + " / ".join(f"{c:g}" for c in cs)
-          + " is the share with F/q <= 1 + c/sqrt(N) (test run on the result's set)")
+    print(f"allowance in this run: {pure_rotation.OVERFIT_ALLOWANCE}; flag rate at c = "
+          + " / ".join(f"{c:g}" for c in cs) + " is the share with F/q <= 1 + c/sqrt(N) (test run on the result's set)")
     print("| setting | F/q 5 / 50 / 95 / 99% | flagged at c " + " / ".join(f"{c:g}" for c in cs)
           + " | labels (this run) |")
     print("|---|---|---|---|")
