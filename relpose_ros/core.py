@@ -37,7 +37,7 @@ from relpose_ros.problem import MIN_PAIRS, Problem, epipolar_cost, validate_bear
 from relpose_ros.result import RelPoseResult
 from relpose_ros.robust import dispatch as robust_dispatch
 from relpose_ros.robust.options import RobustOptions
-from relpose_ros.robust.support import check_support
+from relpose_ros.robust.support import check_support, support_thresholds
 
 METHODS = ("sdp", "fast", "auto", "8pt", "8pt+eig")
 ROBUST_MODES = (None, "ransac", "gnc")
@@ -223,8 +223,9 @@ def _support(problem: Problem, res: RelPoseResult, opt: RobustOptions) -> RelPos
     if not res.refined or res.status == "no_consensus":
         return res
     rng = np.random.default_rng(opt.seed + 1)
-    return check_support(problem, res, res.info.get("support_tests", 1), opt.threshold,
-                         opt.threshold * opt.rotation_threshold_factor, rng)
+    ths = support_thresholds(opt.threshold, res.info.get("consensus_window_rad", opt.threshold),
+                             opt.rotation_threshold_factor)
+    return check_support(problem, res, res.info.get("support_tests", 1), ths, rng)
 
 
 def _check_arguments(method, robust, abs_tol, rel_tol, min_pairs) -> None:

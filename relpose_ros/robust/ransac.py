@@ -42,7 +42,7 @@ from relpose_ros.robust.consensus import (BATCH, PREVIEW, draw_samples, finish, 
 from relpose_ros.robust.five_point import five_point_batch
 from relpose_ros.robust.options import RobustOptions
 from relpose_ros.robust.rotation_model import rotation_alternative
-from relpose_ros.robust.support import check_support
+from relpose_ros.robust.support import check_support, support_thresholds
 
 
 def _local_opt(problem: Problem, E: np.ndarray, th: float, iters: int):
@@ -122,7 +122,8 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions | None 
         info.update(consensus_model="essential", reconsensus_rounds=rounds)
     n_tests = 10 * iters + info.get("rotation_iterations", 0)  # up to 10 five-point roots per sample
     info.update(support_tests=n_tests, consensus_E=E)  # for a later stage (refinement, support test)
-    res = check_support(problem, res, n_tests, opt.threshold, opt.threshold * opt.rotation_threshold_factor, rng)
+    res = check_support(problem, res, n_tests, support_thresholds(opt.threshold, window, opt.rotation_threshold_factor),
+                        rng)
     return finish(res, mask, t0, info)
 
 

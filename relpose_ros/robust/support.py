@@ -5,11 +5,13 @@ would almost never produce it (Moisan and Stival, IJCV 2004, ORSA; Moisan, Moulo
 2012): NFA = n_tests * C(k, m) * P[Binomial(n - m, p) >= k - m] <= EPSILON, with n_tests the
 number of models the search tried, m = 5 the pairs a minimal sample fits exactly (they are inliers
 by construction, and C(k, m) counts which of the k could have been the sample), and p the
-probability that an unrelated pair is an inlier of the final model. p is
-estimated for THESE bearings: each view's bearings are kept and the pairing is shuffled (a few
-seeded permutations), which keeps the field of view and feature layout of both images and breaks
-every true correspondence; the upper 2-sigma bound of that fraction is used, so the test errs
-towards "not significant". A result that fails gets status no_consensus (no pose to fuse).
+probability that an unrelated pair is an inlier of the final model. p is estimated for THESE
+bearings: each view's bearings are kept and the pairing is shuffled (a few seeded random cycles, so
+that no pair keeps its own partner), which keeps the field of view and feature layout of both images
+and breaks every true correspondence; the upper 2-sigma bound of that fraction is used, so the test
+errs towards "not significant". The test runs at the user's threshold and at the consensus window
+(support_thresholds), the smaller NFA counting twice. A result that fails gets status no_consensus
+(no pose to fuse).
 """
 from __future__ import annotations
 
@@ -29,12 +31,21 @@ EPSILON = 1e-3  # bound on the expected number of meaningless consensus sets acc
 PERMUTATIONS = 4
 
 
-def null_inlier_probability(problem: Problem, count_inliers, rng, permutations: int = PERMUTATIONS) -> float:
-    """Upper 2-sigma bound of the inlier fraction of shuffled pairs (f1_i, f2_pi(i)); count_inliers
-    (model_inlier_counter) counts the inliers of each pairing row."""
+def random_cycle(n: int, rng) -> np.ndarray:
+    """A uniformly random n-cycle (a permutation without fixed points): a plain shuffle keeps ~1 pair
+    on its own partner, a true correspondence, which at n = 30 alone adds ~2% to the null rate."""
+    order = rng.permutation(n)
+    perm = np.empty(n, dtype=np.int64)
+    perm[order] = np.roll(order, -1)
+    return perm
+
+
+def null_inlier_probability(problem: Problem, count_inliers, perms: np.ndarray) -> float:
+    """Upper 2-sigma bound of the inlier fraction of shuffled pairs (f1_i, f2_pi(i)), pi the rows of
+    perms; count_inliers (model_inlier_counter) counts the inliers of each pairing row."""
     n = problem.num_pairs
-    hits = int(count_inliers(np.stack([rng.permutation(n) for _ in range(permutations)])).sum())
-    m = n * permutations
+    hits = int(count_inliers(perms).sum())
+    m = n * perms.shape[0]
     p = hits / m
     return float(min(1.0, p + 2.0 * np.sqrt(max(p * (1 - p), 1.0 / m) / m)))
 
@@ -80,17 +91,32 @@ def model_inlier_counter(problem: Problem, res: RelPoseResult, threshold: float,
     return lambda perms: permuted_inliers(f1, f2, perms, E, threshold)
 
 
-def check_support(problem: Problem, res: RelPoseResult, n_tests: float, threshold: float,
-                  rotation_threshold: float, rng) -> RelPoseResult:
+def support_thresholds(threshold: float, window: float, rotation_factor: float) -> tuple:
+    """(epipolar, rotation-only) thresholds the support test tries: the user's threshold and, when
+    wider, the consensus window (~3 sigma of the noise): with a threshold near the noise level only
+    part of the inliers lie within it."""
+    ths = (threshold,) if not window > threshold else (threshold, window)
+    return tuple((th, th * rotation_factor) for th in ths)
+
+
+def check_support(problem: Problem, res: RelPoseResult, n_tests: float, thresholds: tuple, rng) -> RelPoseResult:
     """res with info["support_log10_nfa"]; relabelled no_consensus (never certified) when the
-    consensus of its model (the pairs within threshold, as for the null) is not meaningful at EPSILON."""
+    consensus of its model is not meaningful at EPSILON at any of the thresholds (support_thresholds:
+    the pairs within each, as for the null; the NFA is the smallest over them, times their number,
+    as in AC-RANSAC's search over thresholds)."""
     if res.R is None or res.t is None:
         return res
-    count_inliers = model_inlier_counter(problem, res, threshold, rotation_threshold)
-    p = null_inlier_probability(problem, count_inliers, rng)
-    k = int(count_inliers(np.arange(problem.num_pairs)[None])[0])
-    lnfa = log10_nfa(k, problem.num_pairs, p, n_tests)
-    info = dict(res.info, support_log10_nfa=lnfa, support_null_probability=p)
+    perms = np.stack([random_cycle(problem.num_pairs, rng) for _ in range(PERMUTATIONS)])
+    best = None
+    for th, rot_th in thresholds:
+        count_inliers = model_inlier_counter(problem, res, th, rot_th)
+        p = null_inlier_probability(problem, count_inliers, perms)
+        k = int(count_inliers(np.arange(problem.num_pairs)[None])[0])
+        lnfa = log10_nfa(k, problem.num_pairs, p, n_tests * len(thresholds))
+        if best is None or lnfa < best[0]:
+            best = (lnfa, p, k, th)
+    lnfa, p, k, th = best
+    info = dict(res.info, support_log10_nfa=lnfa, support_null_probability=p, support_threshold_rad=th)
     if lnfa <= np.log10(EPSILON):
         return dataclasses.replace(res, info=info)
     info["degeneracy"] = (f"consensus of {k}/{problem.num_pairs} is not significant "
