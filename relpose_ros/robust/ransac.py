@@ -16,9 +16,10 @@ best of each sample's roots picked on a random 50-pair preview when N > 200), lo
 (linear non-minimal refit on the consensus set, iterated) on a batch's best when it beats the best
 so far, adaptive stopping k = log(1 - p) / log(1 - w^5) checked per batch, seeded RNG.
 A rotation-only model (2-point Kabsch, batched likewise, angular threshold 1.7 x the consensus window on
-|f1 - R f2|, equal acceptance rate for 2 vs 1 dof) competes: it wins when it explains >= 95% of
-the epipolar consensus, because under pure rotation every E = [t]x R fits and an epipolar
-consensus also admits outliers near arbitrary epipolar planes.
+|f1 - R f2|, equal acceptance rate for 2 vs 1 dof) competes (rotation_model.rotation_alternative):
+under pure rotation every E = [t]x R fits and an epipolar consensus also admits outliers near
+arbitrary epipolar planes, so when its consensus reaches half the epipolar one, the pairs near the
+rotation model are solved and the rotation model wins if that solve is classified pure_rotation.
 Finally the user's method solves the consensus set (certified or not, exactly as without robust);
 its solution re-selects the inliers and the set is re-solved while the MSAC score improves (at most
 `reconsensus` = 2 more solves): res.inliers is the set of the returned solve. The consensus set is
