@@ -11,7 +11,9 @@ data as well as the epipolar model does, in noise units estimated from the epipo
                                                 5 fitted dof)
 
 Under pure rotation and isotropic bearing noise F ~ F(2n-3, n-5) (approximately); parallax p adds
-about p^2 / (4 sigma^2). We flag "pure_rotation" when F is below the (1 - alpha) quantile, capped
+about p^2 / (4 sigma^2). Each pair's terms enter clipped at the noise tail
+(degeneracy.stats.capped_parallax_F), so that one pair far from both models (an outlier left in the
+set) cannot pass for parallax. We flag "pure_rotation" when F is below the (1 - alpha) quantile, capped
 for small n (docs/robust.md), and still is with S_epi at the least-squares Sampson minimum
 (sampson_confirmation) instead of the solver's algebraic optimum. info["m_eig_ratio"] =
 lambda_2/lambda_1 of M(R*) (seed eq. 1) is reported, not used (it overlaps between pure rotation
