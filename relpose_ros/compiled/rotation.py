@@ -9,6 +9,7 @@ import numpy as np
 
 from relpose_ros.compiled.dense import det3, matmul
 from relpose_ros.compiled.jit import kernel
+from relpose_ros.compiled.pairs import rotation_sq
 
 
 @kernel
@@ -66,10 +67,7 @@ def msac_batch(f1, f2, w, idx, th2, best):
     R = _procrustes(M)
     refit = 0.0
     for i in range(n):
-        d2 = 0.0
-        for a in range(3):
-            d = f1[i, a] - (R[a, 0] * f2[i, 0] + R[a, 1] * f2[i, 1] + R[a, 2] * f2[i, 2])
-            d2 += d * d
+        d2 = rotation_sq(f1, f2, i, R)
         refit += min(d2, th2)
         mask[i] = d2 <= th2
     return True, min(top, refit), mask
