@@ -130,9 +130,11 @@ def _message(res) -> str:
         return f"{res.status}: {res.info['reason']}"
     if "error" in res.info:
         return f"{res.status}: {res.info['error']}"
+    degenerate = res.status in ("ambiguous", "pure_rotation") and "degeneracy" in res.info
+    why = f" ({res.info['degeneracy']})" if degenerate else ""
     if res.gap is None:
-        return f"{res.status}: method {res.method} gives no certificate"
-    return f"{res.status}: gap {res.gap:.3g} (cost {res.cost:.3g})"
+        return f"{res.status}{why}: method {res.method} gives no certificate"
+    return f"{res.status}{why}: gap {res.gap:.3g} (cost {res.cost:.3g})"
 
 
 def diagnostic_from_result(res, node_name: str, level: bytes, *, stamp: Time | None = None,

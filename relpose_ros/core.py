@@ -26,13 +26,16 @@ from relpose_ros.certificate.essential16.pipeline import solve_fast, solve_fast_
 from relpose_ros.certificate.outcome import Certified
 from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
+from relpose_ros.degeneracy.basins import basin_starts, second_basin
 from relpose_ros.degeneracy.classify import relabelled
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import decompose_essential, reflect_about, separation_deg, symmetric_candidates
+from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 from relpose_ros.local.covariance import direction_sigma_deg, sampson_covariance
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
 from relpose_ros.local.refinement import DEFAULT_LOSS, refine_certified
+from relpose_ros.local.sampson import residuals
 from relpose_ros.problem import MIN_PAIRS, Problem, epipolar_cost, validate_bearings
 from relpose_ros.result import RelPoseResult
 from relpose_ros.robust import dispatch as robust_dispatch
@@ -187,6 +190,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     if res.R is None or res.status in UNREFINED:
         return res
     w = problem.weights if user_weights else None
+    starts = []
     if robust:
         starts = [decompose_essential(res.info["consensus_E"])[0]] if res.info.get("consensus_E") is not None else []
         ref = refine_certified(problem.f1, problem.f2, res.R, res.t, scale, w, starts, DEFAULT_LOSS)
@@ -195,10 +199,13 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
                                rounds=0, support_factor=None)
     if ref is None:
         return res
-    sel = ref.support
     kind = DEFAULT_LOSS if robust else "squared"
-    cov = sampson_covariance(problem.f1[sel], problem.f2[sel], ref.R, ref.t, None if w is None else w[sel],
-                             ref.scale if robust else None, kind)
+    cov = _covariance(problem, ref, w, robust)
+    alt = None if res.status == "ambiguous" else _second_basin(problem, res.R, ref, cov, w, kind, starts)
+    if alt is not None and alt["delta_sigma2"] < 0.0:  # publish the lower of the two minima
+        ref, alt = _swapped(problem, res, ref, alt, scale)
+        cov = _covariance(problem, ref, w, robust)
+    sel = ref.support
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
                direction_sigma_deg=direction_sigma_deg(cov, ref.t), covariance=cov,
@@ -207,10 +214,38 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
                          refinement_support=int(sel.sum())))
     if res.status == "ambiguous":  # the refinement may have moved into an alternative's basin
         out["alternatives"] = _other_poses(ref.R, ref.t, [(res.R, res.t), *res.alternatives])
+    elif alt is not None:
+        out.update(status="ambiguous", certified=False, alternatives=((alt.pop("R"), alt.pop("t")),))
+        out["info"].update(degeneracy="a second minimum of the geometric cost within noise, outside the "
+                           "published covariance", second_basin=alt)
     if robust:
         out.update(inliers=ref.inliers, inliers_certified=res.inliers)
         out["info"].update(num_inliers=int(ref.inliers.sum()), num_inliers_certified=int(res.inliers.sum()))
     return dataclasses.replace(res, **out)
+
+
+def _swapped(problem: Problem, res: RelPoseResult, ref, alt: dict, threshold: float):
+    """(the refinement moved to the alternative's minimum, the former refined pose as the alternative)."""
+    e = residuals(problem.f1, problem.f2, alt["R"], alt["t"])
+    moved = dataclasses.replace(ref, R=alt["R"], t=alt["t"], geometric_cost=alt["cost"], inliers=np.abs(e) <= threshold,
+                                rotation_change_deg=rotation_angle_deg(res.R, alt["R"]),
+                                translation_change_deg=direction_angle_deg(res.t, alt["t"]))
+    return moved, dict(alt, R=ref.R, t=ref.t, cost=ref.geometric_cost, delta_sigma2=-alt["delta_sigma2"], swapped=True)
+
+
+def _covariance(problem: Problem, ref, w, robust: bool) -> np.ndarray:
+    """The published covariance (local/covariance.py) of the refined pose on its support."""
+    sel = ref.support
+    return sampson_covariance(problem.f1[sel], problem.f2[sel], ref.R, ref.t, None if w is None else w[sel],
+                              ref.scale if robust else None, DEFAULT_LOSS if robust else "squared")
+
+
+def _second_basin(problem: Problem, R_certified, ref, cov, w, kind: str, extra) -> dict | None:
+    """degeneracy/basins.py's competing minimum on the refinement's support, or None."""
+    sel = ref.support
+    f1, f2, ws = problem.f1[sel], problem.f2[sel], None if w is None else w[sel]
+    starts = basin_starts(f1, f2, R_certified, ref.R, ref.t, ws, extra)
+    return second_basin(f1, f2, ref.R, ref.t, cov, ref.scale, ref.geometric_cost, starts, ws, kind)
 
 
 def _other_poses(R, t, poses, min_deg: float = 1.0) -> tuple:

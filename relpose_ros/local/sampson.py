@@ -134,7 +134,7 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
     return R, t, float(f), e, int(it)
 
 
-def _distinct(starts, tol_deg: float = 1e-3):
+def distinct_starts(starts, tol_deg: float = 1e-3):
     """Starts whose essential matrix (up to sign) differs from every earlier one."""
     out, Es = [], []
     tol = 2.0 * math.sin(math.radians(tol_deg) / 2.0)
@@ -157,7 +157,7 @@ def refine_best(f1: np.ndarray, f2: np.ndarray, starts, scale: float, weights=No
     if len(f1) < MIN_PAIRS or not starts:
         return None
     best = None
-    distinct = _distinct(starts, SAME_START_DEG)
+    distinct = distinct_starts(starts, SAME_START_DEG)
     screen = max_iter if len(distinct) == 1 else min(SCREEN_ITERATIONS, max_iter)
     for i, R, t in distinct:
         R2, t2, f, e, it = refine(f1, f2, R, t, scale, weights, kind, metric, screen)

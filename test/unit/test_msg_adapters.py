@@ -245,6 +245,14 @@ def test_diagnostic_reports_the_refinement(result):
     assert (v["refined"], v["refinement_angle_deg"], v["direction_sigma_deg"]) == ("false", "nan", "nan")
 
 
+def test_diagnostic_message_names_the_degeneracy(result):
+    why = "a second minimum of the geometric cost within noise, outside the published covariance"
+    amb = dataclasses.replace(result, status="ambiguous", info=dict(result.info, degeneracy=why))
+    assert why in diagnostic_from_result(amb, "relpose", WARN).message
+    ok = dataclasses.replace(result, status="certified", info=dict(result.info, degeneracy=why))
+    assert why not in diagnostic_from_result(ok, "relpose", OK).message  # only a degenerate status says why
+
+
 def test_diagnostic_uncertified_has_nan_bounds(result):
     v = diagnostic_values(diagnostic_from_result(result, "relpose", WARN))
     assert v["certified"] == "false" and v["lower_bound"] == "nan" and v["gap"] == "nan"

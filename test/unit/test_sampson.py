@@ -58,7 +58,7 @@ def test_symmetric_candidates_share_the_geometric_cost():
     R, t = _perturbed(inst, np.random.default_rng(3))
     costs = [S.geometric_cost(inst.f1, inst.f2, Rk, tk, PX) for Rk, tk in symmetric_candidates(R, t)]
     assert np.ptp(costs) <= 1e-12 * max(costs)
-    assert len(S._distinct(symmetric_candidates(R, t))) == 1  # one refinement serves all four
+    assert len(S.distinct_starts(symmetric_candidates(R, t))) == 1  # one refinement serves all four
 
 
 @pytest.mark.parametrize("kind", ["cauchy", "huber", "squared"])  # truncated: no gradient 2 deg away

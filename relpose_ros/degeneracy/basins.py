@@ -1,0 +1,88 @@
+"""A second minimum of the geometric cost within noise: the refined pose is not determined.
+
+At small baselines the Sampson cost (local/sampson.py) over the translation direction can have
+several basins within noise of each other, each sharp: the Gauss-Newton covariance of the published
+minimum then describes that basin only and excludes a pose the data fit as well (docs/robust.md,
+"A second basin within noise"). After the refinement, second_basin() refines to convergence, on the
+refinement's support, the starts that can reach another basin: the three eigenvectors of
+M(R) = sum w m m^T, m = f1 x R f2 (seed eq. 1-2) at the certified and at the refined rotation (only
+where t is weakly determined, lambda_2 / lambda_1 < TRANSLATION_START_RATIO, the refinement's own gate)
+and any extra hypotheses (the consensus' model). A minimum competes with the published pose when
+
+- the data cannot reject it: its robust cost is at most chi2_5(LR_LEVEL) sigma^2 above the published
+  one (the likelihood-ratio test of a simple hypothesis on the 5 pose dof; sigma^2 = sum e^2 / (n - 5)
+  of the published fit),
+- the published covariance excludes it: every one of its 4 symmetric copies (seed eq. 21) lies beyond
+  the chi2_5(COVERED_LEVEL) (3 sigma) region of the published pose in the 5 tangent coordinates,
+- it is physically valid: at least MIN_CHEIRALITY_RATIO as many pairs in front of both cameras as the
+  published pose (the planar test's rule, degeneracy/planar.py).
+
+Any such minimum makes the result `ambiguous`. The lowest-cost one is returned; when its cost is below the
+published one (the refinement screens its starts for a few iterations and can keep the higher of two
+close minima), the caller publishes it instead and the former pose becomes the alternative.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.stats
+
+from relpose_ros.geometry.essential import symmetric_candidates
+from relpose_ros.local.covariance import pose_offset, tangent_covariance
+from relpose_ros.local.refinement import TRANSLATION_START_RATIO, translation_starts
+from relpose_ros.local.sampson import (MIN_PAIRS, SAME_START_DEG, distinct_starts, pick_cheirality, refine,
+                                      residuals)
+
+LR_LEVEL = 0.99  # the alternative is kept unless the data reject it at 1 %
+COVERED_LEVEL = 0.9973  # 3 sigma: a minimum inside this region of the published covariance is covered
+MIN_CHEIRALITY_RATIO = 0.9
+MAX_ITERATIONS = 50
+_LR_QUANTILE = float(scipy.stats.chi2.ppf(LR_LEVEL, 5))
+_COVERED_QUANTILE = float(scipy.stats.chi2.ppf(COVERED_LEVEL, 5))
+
+
+def basin_starts(f1, f2, R_certified, R, t, weights=None, extra=()) -> list:
+    """The starts second_basin() refines: M(R)'s eigenvectors at both rotations where t is weakly
+    determined, then the extra hypotheses, without those sharing a basin (E within SAME_START_DEG)
+    with each other or with the published (R, t); [] when the gate is closed at both (one basin)."""
+    starts = []
+    for Rk in (R_certified, R):
+        found = translation_starts(f1, f2, Rk, weights, TRANSLATION_START_RATIO)
+        starts += found if len(found) > 1 else []
+    if not starts:
+        return []
+    return [(Rk, tk) for i, Rk, tk in distinct_starts([(R, t), *starts, *extra], SAME_START_DEG) if i > 0]
+
+
+def second_basin(f1, f2, R, t, cov, scale, cost, starts, weights=None, kind: str = "huber",
+                 metric: str = "angular") -> dict | None:
+    """The competing minimum (module docstring) of the robust Sampson cost on these pairs, or None.
+
+    (R, t, cov, cost): the published pose, its 6x6 covariance and its robust cost sum w rho(e^2) at
+    loss scale `scale` on these pairs. Returns {"R", "t", "cost", "delta_sigma2" (cost above the
+    published in sigma^2; negative when the refinement's screening kept the higher minimum),
+    "mahalanobis2" (squared, 5 dof, nearest symmetric copy), "cheirality" (pairs in front of both
+    cameras, alternative / published)}."""
+    if len(f1) < MIN_PAIRS or not starts:
+        return None
+    e = residuals(f1, f2, R, t, metric)
+    w = np.ones(len(e)) if weights is None else weights
+    sigma2 = float(w @ (e * e)) / max(len(e) - 5, 1)
+    if sigma2 <= 0.0:
+        return None
+    front0 = pick_cheirality(f1, f2, R, t)[2]
+    S5_inv = np.linalg.pinv(tangent_covariance(cov, t))
+    best = None
+    for R0, t0 in starts:
+        Ra, ta, c, _, _ = refine(f1, f2, R0, t0, scale, weights, kind, metric, MAX_ITERATIONS)
+        delta = (c - cost) / sigma2
+        if delta > _LR_QUANTILE or (best is not None and delta >= best["delta_sigma2"]):
+            continue
+        m2 = min(float(x @ S5_inv @ x) for x in (pose_offset(R, t, Rc, tc) for Rc, tc in symmetric_candidates(Ra, ta)))
+        if m2 <= _COVERED_QUANTILE:
+            continue
+        Ra, ta, front = pick_cheirality(f1, f2, Ra, ta)
+        if front < MIN_CHEIRALITY_RATIO * front0:
+            continue
+        best = {"R": Ra, "t": ta, "cost": float(c), "delta_sigma2": float(delta), "mahalanobis2": m2,
+                "cheirality": f"{front}/{front0}"}
+    return best

@@ -1,0 +1,93 @@
+"""A second minimum of the geometric cost within noise makes the result ambiguous (degeneracy/basins.py)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from relpose_ros.core import solve_relative_pose
+from relpose_ros.data.synthetic import make_instance
+from relpose_ros.degeneracy.basins import basin_starts, second_basin
+from relpose_ros.geometry.so3 import exp_so3, rotation_angle_deg
+from relpose_ros.local.covariance import _embed, pose_offset, tangent_covariance
+from relpose_ros.local.refinement import DEFAULT_LOSS
+from relpose_ros.local.sampson import geometric_cost, residuals
+
+F = 800.0
+SMALL_BASELINE = dict(num_points=100, sigma_px=1.0, fov_deg=60, min_depth=1, max_depth=4, translation=0.015,
+                      focal_px=F)
+
+
+def test_pose_offset_is_the_log_map_and_antipodes_are_far():
+    rng = np.random.default_rng(0)
+    R0 = exp_so3(rng.normal(size=3))
+    t0 = rng.normal(size=3)
+    t0 /= np.linalg.norm(t0)
+    w = np.array([0.01, -0.02, 0.03])
+    d = pose_offset(R0, t0, exp_so3(w) @ R0, t0)
+    assert np.allclose(d[:3], w) and np.allclose(d[3:], 0)
+    assert np.isclose(np.linalg.norm(pose_offset(R0, t0, R0, -t0)[3:]), np.pi)
+    u = np.cross(t0, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    t = np.cos(0.3) * t0 + np.sin(0.3) * u  # 0.3 rad along the sphere
+    assert np.isclose(np.linalg.norm(pose_offset(R0, t0, R0, t)[3:]), 0.3)
+
+
+def test_tangent_covariance_inverts_the_embedding():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(5, 5))
+    S5 = A @ A.T
+    t = rng.normal(size=3)
+    t /= np.linalg.norm(t)
+    assert np.allclose(tangent_covariance(_embed(S5, t, 1e4), t), S5)
+
+
+def _flagged(seeds, threshold_px):
+    out = []
+    for s in seeds:
+        inst = make_instance(s, **SMALL_BASELINE)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=F, threshold_px=threshold_px)
+        if "second_basin" in res.info:
+            out.append((inst, res))
+    return out
+
+
+def test_small_baseline_second_minimum_is_ambiguous_and_recomputable():
+    """At 1.5 cm some instances have a second basin within noise: ambiguous, never certified, with the
+    alternative's cost and distance recomputable from the returned poses."""
+    flagged = _flagged(range(8), 1.0)
+    assert flagged, "no second basin found in 8 small-baseline instances"
+    q_lr, q_cov = scipy.stats.chi2.ppf(0.99, 5), scipy.stats.chi2.ppf(0.9973, 5)
+    for inst, res in flagged:
+        assert res.status == "ambiguous" and not res.certified and len(res.alternatives) == 1
+        info = res.info["second_basin"]
+        assert info["delta_sigma2"] >= 0.0  # the published pose is the lower of the two minima
+        assert info["delta_sigma2"] <= q_lr and info["mahalanobis2"] > q_cov
+        Ra, ta = res.alternatives[0]
+        sup = inst.f1, inst.f2
+        e = residuals(*sup, res.R, res.t)
+        # both minima explain all pairs alike: their robust costs within 20% of the residual sum
+        assert abs(geometric_cost(*sup, Ra, ta, 3.0 / F, kind=DEFAULT_LOSS)
+                   - geometric_cost(*sup, res.R, res.t, 3.0 / F, kind=DEFAULT_LOSS)) < 0.2 * float(e @ e)
+        assert rotation_angle_deg(res.R, inst.R) < 2.0  # rotation is determined, the direction is not
+
+
+@pytest.mark.parametrize("T", [0.2, 1.0])
+def test_generic_baselines_have_no_basin_starts_and_stay_certified(T):
+    inst = make_instance(0, **dict(SMALL_BASELINE, translation=T))
+    res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=F)
+    assert res.status == "certified" and "second_basin" not in res.info
+    sel = res.inliers
+    assert basin_starts(inst.f1[sel], inst.f2[sel], res.R_certified, res.R, res.t) == []
+
+
+def test_second_basin_rejects_a_covered_or_costly_start():
+    """A start in the published basin, and one whose minimum the data reject, give None."""
+    inst = make_instance(0, **dict(SMALL_BASELINE, translation=0.2))
+    res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=F)
+    sel = res.inliers
+    f1, f2 = inst.f1[sel], inst.f2[sel]
+    c = geometric_cost(f1, f2, res.R, res.t, 3.0 / F, kind=DEFAULT_LOSS)
+    near = (exp_so3(np.array([1e-4, 0, 0])) @ res.R, res.t)
+    far = (exp_so3(np.array([0.2, -0.1, 0.3])) @ res.R, res.t[[1, 2, 0]])
+    assert second_basin(f1, f2, res.R, res.t, res.covariance, 3.0 / F, c, [near, far]) is None
