@@ -26,7 +26,7 @@ from relpose_ros.certificate.essential16.pipeline import solve_fast, solve_fast_
 from relpose_ros.certificate.outcome import Certified
 from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.certificate.shor40.pipeline import solve_seed_sdp
-from relpose_ros.degeneracy.basins import basin_starts, second_basin
+from relpose_ros.degeneracy.basins import basin_minima, basin_starts, pose_minimum, second_basin
 from relpose_ros.degeneracy.classify import relabelled
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import decompose_essential, reflect_about, separation_deg, symmetric_candidates
@@ -201,10 +201,16 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
         return res
     kind = DEFAULT_LOSS if robust else "squared"
     cov = _covariance(problem, ref, w, robust)
-    alt = None if res.status == "ambiguous" else _second_basin(problem, res.R, ref, cov, w, kind, starts)
-    if alt is not None and alt["delta_sigma2"] < 0.0:  # publish the lower of the two minima
-        ref, alt = _swapped(problem, res, ref, alt, scale)
+    minima = [] if res.status == "ambiguous" else _basin_minima(problem, res.R, ref, w, kind, starts)
+    alt = _second_basin(problem, ref, cov, w, minima)
+    drop = None
+    if alt is not None and alt["delta_sigma2"] < 0.0:  # publish the lower minimum, test the rest against it
+        sel = ref.support
+        minima = [m for m in minima if m[0] is not alt["R"]] + [
+            pose_minimum(problem.f1[sel], problem.f2[sel], ref.R, ref.t, ref.geometric_cost)]
+        ref, drop = _moved(problem, res, ref, alt, scale), -alt["delta_sigma2"]
         cov = _covariance(problem, ref, w, robust)
+        alt = _second_basin(problem, ref, cov, w, minima)
     sel = ref.support
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
@@ -212,6 +218,8 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
                info=dict(res.info, refinement_start=ref.start, refinement_iterations=ref.iterations,
                          refinement_translation_change_deg=ref.translation_change_deg,
                          refinement_support=int(sel.sum())))
+    if drop is not None:
+        out["info"]["refinement_basin_drop_sigma2"] = drop
     if res.status == "ambiguous":  # the refinement may have moved into an alternative's basin
         out["alternatives"] = _other_poses(ref.R, ref.t, [(res.R, res.t), *res.alternatives])
     elif alt is not None:
@@ -224,13 +232,12 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     return dataclasses.replace(res, **out)
 
 
-def _swapped(problem: Problem, res: RelPoseResult, ref, alt: dict, threshold: float):
-    """(the refinement moved to the alternative's minimum, the former refined pose as the alternative)."""
+def _moved(problem: Problem, res: RelPoseResult, ref, alt: dict, threshold: float):
+    """The refinement moved to the lower minimum `alt` (basins.second_basin's figures)."""
     e = residuals(problem.f1, problem.f2, alt["R"], alt["t"])
-    moved = dataclasses.replace(ref, R=alt["R"], t=alt["t"], geometric_cost=alt["cost"], inliers=np.abs(e) <= threshold,
-                                rotation_change_deg=rotation_angle_deg(res.R, alt["R"]),
-                                translation_change_deg=direction_angle_deg(res.t, alt["t"]))
-    return moved, dict(alt, R=ref.R, t=ref.t, cost=ref.geometric_cost, delta_sigma2=-alt["delta_sigma2"], swapped=True)
+    return dataclasses.replace(ref, R=alt["R"], t=alt["t"], geometric_cost=alt["cost"], inliers=np.abs(e) <= threshold,
+                               rotation_change_deg=rotation_angle_deg(res.R, alt["R"]),
+                               translation_change_deg=direction_angle_deg(res.t, alt["t"]))
 
 
 def _covariance(problem: Problem, ref, w, robust: bool) -> np.ndarray:
@@ -240,12 +247,18 @@ def _covariance(problem: Problem, ref, w, robust: bool) -> np.ndarray:
                               ref.scale if robust else None, DEFAULT_LOSS if robust else "squared")
 
 
-def _second_basin(problem: Problem, R_certified, ref, cov, w, kind: str, extra) -> dict | None:
-    """degeneracy/basins.py's competing minimum on the refinement's support, or None."""
+def _basin_minima(problem: Problem, R_certified, ref, w, kind: str, extra) -> list:
+    """degeneracy/basins.py's other minima of the refinement's cost on its support."""
     sel = ref.support
     f1, f2, ws = problem.f1[sel], problem.f2[sel], None if w is None else w[sel]
-    starts = basin_starts(f1, f2, R_certified, ref.R, ref.t, ws, extra)
-    return second_basin(f1, f2, ref.R, ref.t, cov, ref.scale, ref.geometric_cost, starts, ws, kind)
+    return basin_minima(f1, f2, basin_starts(f1, f2, R_certified, ref.R, ref.t, ws, extra), ref.scale, ws, kind)
+
+
+def _second_basin(problem: Problem, ref, cov, w, minima) -> dict | None:
+    """degeneracy/basins.py's competing minimum of the published pose on the refinement's support, or None."""
+    sel = ref.support
+    return second_basin(problem.f1[sel], problem.f2[sel], ref.R, ref.t, cov, ref.geometric_cost, minima,
+                        None if w is None else w[sel])
 
 
 def _other_poses(R, t, poses, min_deg: float = 1.0) -> tuple:

@@ -3,7 +3,7 @@
 At small baselines the Sampson cost (local/sampson.py) over the translation direction can have
 several basins within noise of each other, each sharp: the Gauss-Newton covariance of the published
 minimum then describes that basin only and excludes a pose the data fit as well (docs/robust.md,
-"A second basin within noise"). After the refinement, second_basin() refines to convergence, on the
+"A second basin within noise"). After the refinement, basin_minima() refines to convergence, on the
 refinement's support, the starts that can reach another basin: the three eigenvectors of
 M(R) = sum w m m^T, m = f1 x R f2 (seed eq. 1-2) at the certified and at the refined rotation (only
 where t is weakly determined, lambda_2 / lambda_1 < TRANSLATION_START_RATIO, the refinement's own gate)
@@ -17,9 +17,11 @@ and any extra hypotheses (the consensus' model). A minimum competes with the pub
 - it is physically valid: at least MIN_CHEIRALITY_RATIO as many pairs in front of both cameras as the
   published pose (the planar test's rule, degeneracy/planar.py).
 
-Any such minimum makes the result `ambiguous`. The lowest-cost one is returned; when its cost is below the
-published one (the refinement screens its starts for a few iterations and can keep the higher of two
-close minima), the caller publishes it instead and the former pose becomes the alternative.
+Any such minimum makes the result `ambiguous`; the lowest-cost one is returned. When its cost is below
+the published one (the refinement screens its starts for a few iterations and can keep the higher of
+two close minima), the caller publishes it instead and tests the other minima, the former pose among
+them, against it: a former pose the data reject (more than chi2_5(LR_LEVEL) sigma^2 above) is no
+alternative.
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ LR_LEVEL = 0.99  # the alternative is kept unless the data reject it at 1 %
 COVERED_LEVEL = 0.9973  # 3 sigma: a minimum inside this region of the published covariance is covered
 MIN_CHEIRALITY_RATIO = 0.9
 MAX_ITERATIONS = 50
+TOLERANCE = 1e-6  # relative cost decrease: 1e-4 sigma^2 at a cost of 100 sigma^2, far below the quantiles
 _LR_QUANTILE = float(scipy.stats.chi2.ppf(LR_LEVEL, 5))
 _COVERED_QUANTILE = float(scipy.stats.chi2.ppf(COVERED_LEVEL, 5))
 
@@ -53,16 +56,30 @@ def basin_starts(f1, f2, R_certified, R, t, weights=None, extra=()) -> list:
     return [(Rk, tk) for i, Rk, tk in distinct_starts([(R, t), *starts, *extra], SAME_START_DEG) if i > 0]
 
 
-def second_basin(f1, f2, R, t, cov, scale, cost, starts, weights=None, kind: str = "huber",
-                 metric: str = "angular") -> dict | None:
-    """The competing minimum (module docstring) of the robust Sampson cost on these pairs, or None.
+def basin_minima(f1, f2, starts, scale, weights=None, kind: str = "huber", metric: str = "angular") -> list:
+    """Each start refined to convergence on the robust Sampson cost at loss scale `scale`:
+    [pose_minimum()]."""
+    out = []
+    for R0, t0 in starts:
+        Ra, ta, c, _, _ = refine(f1, f2, R0, t0, scale, weights, kind, metric, MAX_ITERATIONS, TOLERANCE)
+        out.append(pose_minimum(f1, f2, Ra, ta, c))
+    return out
 
-    (R, t, cov, cost): the published pose, its 6x6 covariance and its robust cost sum w rho(e^2) at
-    loss scale `scale` on these pairs. Returns {"R", "t", "cost", "delta_sigma2" (cost above the
-    published in sigma^2; negative when the refinement's screening kept the higher minimum),
-    "mahalanobis2" (squared, 5 dof, nearest symmetric copy), "cheirality" (pairs in front of both
-    cameras, alternative / published)}."""
-    if len(f1) < MIN_PAIRS or not starts:
+
+def pose_minimum(f1, f2, R, t, cost) -> tuple:
+    """(R, t, cost, front) of a converged pose as basin_minima() lists it."""
+    R, t, front = pick_cheirality(f1, f2, R, t)
+    return R, t, float(cost), front
+
+
+def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "angular") -> dict | None:
+    """The competing minimum (module docstring) among `minima` (basin_minima()), or None.
+
+    (R, t, cov, cost): the published pose, its 6x6 covariance and its robust cost on these pairs (the
+    minima's loss). Returns {"R", "t", "cost", "delta_sigma2" (cost above the published in sigma^2;
+    negative when the refinement's screening kept the higher minimum), "mahalanobis2" (squared, 5 dof,
+    nearest symmetric copy), "cheirality" (pairs in front of both cameras, alternative / published)}."""
+    if len(f1) < MIN_PAIRS or not minima:
         return None
     e = residuals(f1, f2, R, t, metric)
     w = np.ones(len(e)) if weights is None else weights
@@ -71,18 +88,12 @@ def second_basin(f1, f2, R, t, cov, scale, cost, starts, weights=None, kind: str
         return None
     front0 = pick_cheirality(f1, f2, R, t)[2]
     S5_inv = np.linalg.pinv(tangent_covariance(cov, t))
-    best = None
-    for R0, t0 in starts:
-        Ra, ta, c, _, _ = refine(f1, f2, R0, t0, scale, weights, kind, metric, MAX_ITERATIONS)
+    for Ra, ta, c, front in sorted(minima, key=lambda m: m[2]):
         delta = (c - cost) / sigma2
-        if delta > _LR_QUANTILE or (best is not None and delta >= best["delta_sigma2"]):
-            continue
+        if delta > _LR_QUANTILE:
+            break
         m2 = min(float(x @ S5_inv @ x) for x in (pose_offset(R, t, Rc, tc) for Rc, tc in symmetric_candidates(Ra, ta)))
-        if m2 <= _COVERED_QUANTILE:
-            continue
-        Ra, ta, front = pick_cheirality(f1, f2, Ra, ta)
-        if front < MIN_CHEIRALITY_RATIO * front0:
-            continue
-        best = {"R": Ra, "t": ta, "cost": float(c), "delta_sigma2": float(delta), "mahalanobis2": m2,
-                "cheirality": f"{front}/{front0}"}
-    return best
+        if m2 > _COVERED_QUANTILE and front >= MIN_CHEIRALITY_RATIO * front0:
+            return {"R": Ra, "t": ta, "cost": c, "delta_sigma2": float(delta), "mahalanobis2": m2,
+                    "cheirality": f"{front}/{front0}"}
+    return None

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from relpose_ros.core import solve_relative_pose
+from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.degeneracy.basins import basin_starts, second_basin
+from relpose_ros.degeneracy.basins import basin_minima, basin_starts, second_basin
 from relpose_ros.geometry.so3 import exp_so3, rotation_angle_deg
 from relpose_ros.local.covariance import _embed, pose_offset, tangent_covariance
 from relpose_ros.local.refinement import DEFAULT_LOSS
@@ -90,4 +90,16 @@ def test_second_basin_rejects_a_covered_or_costly_start():
     c = geometric_cost(f1, f2, res.R, res.t, 3.0 / F, kind=DEFAULT_LOSS)
     near = (exp_so3(np.array([1e-4, 0, 0])) @ res.R, res.t)
     far = (exp_so3(np.array([0.2, -0.1, 0.3])) @ res.R, res.t[[1, 2, 0]])
-    assert second_basin(f1, f2, res.R, res.t, res.covariance, 3.0 / F, c, [near, far]) is None
+    minima = basin_minima(f1, f2, [near, far], 3.0 / F)
+    assert second_basin(f1, f2, res.R, res.t, res.covariance, c, minima) is None
+
+
+def test_a_lower_minimum_is_published_and_a_rejected_former_pose_is_no_alternative():
+    """When the refinement kept the higher of two minima, the lower one is published; the former pose
+    is an alternative only if the data cannot reject it (here its cost is beyond the quantile above)."""
+    inst = make_instance(18, **dict(SMALL_BASELINE, outlier_ratio=0.3))
+    res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=F, threshold_px=1.0)
+    assert res.info["refinement_basin_drop_sigma2"] > scipy.stats.chi2.ppf(0.99, 5)
+    assert "second_basin" not in res.info and res.status == "certified"
+    # the certificate refers to the algebraic optimum, untouched by the move: its bound recomputes
+    assert np.isclose(verify_certificate(inst.f1, inst.f2, res), res.lower_bound, rtol=1e-9, atol=1e-14)
