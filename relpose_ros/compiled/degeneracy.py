@@ -8,7 +8,7 @@ from relpose_ros.compiled.dense import matmul, matmul_tn, project_so3, skew_time
 from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.data import cross_covariance
-from relpose_ros.compiled.pairs import homography_sq, rotation_sq, sampson_sq
+from relpose_ros.compiled.pairs import homography_sq, rotate, rotation_sq, sampson_sq
 
 
 @kernel
@@ -28,6 +28,26 @@ def m_matrix(CE, R):
     """M(R) = L^T C_E L (seed eq. 1)."""
     L = _skew_stack(R)
     return matmul_tn(L, matmul(CE, L))
+
+
+@kernel
+def m_from_pairs(f1, f2, R, w):
+    """M(R) = sum w m m^T, m = f1 x R f2 (seed eq. 1-2), summed from the bearings (upper triangle
+    mirrored): no cancellation, unlike L^T C_E L at small residuals."""
+    M = np.zeros((3, 3))
+    for i in range(f1.shape[0]):
+        g0, g1, g2 = rotate(R, f2, i)
+        m0 = f1[i, 1] * g2 - f1[i, 2] * g1
+        m1 = f1[i, 2] * g0 - f1[i, 0] * g2
+        m2 = f1[i, 0] * g1 - f1[i, 1] * g0
+        M[0, 0] += w[i] * m0 * m0
+        M[0, 1] += w[i] * m0 * m1
+        M[0, 2] += w[i] * m0 * m2
+        M[1, 1] += w[i] * m1 * m1
+        M[1, 2] += w[i] * m1 * m2
+        M[2, 2] += w[i] * m2 * m2
+    M[1, 0], M[2, 0], M[2, 1] = M[0, 1], M[0, 2], M[1, 2]
+    return M
 
 
 @kernel

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from relpose_ros import linalg
-from relpose_ros.geometry.residuals import cross_rows
+from relpose_ros.compiled import degeneracy as compiled_degeneracy
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 from relpose_ros.local.covariance import leverages
 from relpose_ros.local.sampson import MIN_PAIRS, loss, refine_best, residuals, residuals_and_jacobian
@@ -76,12 +76,13 @@ def translation_starts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, weights=No
     """(R, v_k) for the three eigenvectors v_k of M(R) (seed eq. 1), smallest first; only the first
     when lambda_2 / lambda_1 >= max_ratio (t well determined: no second translation basin nearby).
 
-    M is summed from the bearings, not taken as L^T C_E L (compiled/degeneracy.m_matrix): the
+    M is summed from the bearings (compiled/degeneracy.m_from_pairs), not taken as L^T C_E L: the
     refinement's support subset has no C_E, and L^T C_E L cancels O(1) terms down to entries of the
     size of the squared residuals (docs/accuracy.md, "Translation starts: M(R) from the bearings")."""
-    m = cross_rows(f1, f2 @ R.T)
-    w = np.ones(len(f1)) if weights is None else weights
-    lam, V = linalg.eigh((m * w[:, None]).T @ m, lower=True)
+    w = np.ones(len(f1)) if weights is None else np.ascontiguousarray(weights, dtype=float)
+    lam, V = linalg.eigh(compiled_degeneracy.m_from_pairs(np.ascontiguousarray(f1, dtype=float),
+                                                          np.ascontiguousarray(f2, dtype=float),
+                                                          np.ascontiguousarray(R, dtype=float), w))
     k = 1 if lam[1] >= max_ratio * max(lam[0], 1e-300) else 3
     return [(R, V[:, j].copy()) for j in range(k)]
 

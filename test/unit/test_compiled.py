@@ -94,6 +94,8 @@ def test_degeneracy_statistics_match_oracle():
         assert _close(got[1], want[1]) and _close(got[2], want[2])  # S_rot, S_epi
         assert _close(1.0 / got[3], 1.0 / want[3], 1.0)  # lambda_1 / lambda_2: ill-conditioned the other way up
         assert _close(m_matrix(p, R), oracle.m_matrix(CE, R))
+        m = np.cross(p.f1, p.f2 @ R.T)  # M(R) summed from the bearings (the refinement's translation starts)
+        assert _close(compiled_degeneracy.m_from_pairs(p.f1, p.f2, R, p.weights), (m * p.weights[:, None]).T @ m)
         H, Ho = homography_dlt(CE), oracle.homography_dlt(CE)
         H = H * np.sign(np.vdot(H, Ho))  # an eigenvector's sign is arbitrary
         assert _close(H, Ho, 1.0)
