@@ -14,8 +14,12 @@ and any extra hypotheses (the consensus' model). A minimum competes with the pub
   of the published fit),
 - the published covariance excludes it: every one of its 4 symmetric copies (seed eq. 21) lies beyond
   the chi2_5(COVERED_LEVEL) (3 sigma) region of the published pose in the 5 tangent coordinates,
-- it is physically valid: at least MIN_CHEIRALITY_RATIO as many pairs in front of both cameras as the
-  published pose (the planar test's rule, degeneracy/planar.py).
+- it is physically possible: it has at least MIN_CHEIRALITY_RATIO as many pairs not known to lie
+  behind a camera as the published pose (the planar test's 90% rule, degeneracy/planar.py), where a
+  pair counts against a pose only when its parallax exceeds PARALLAX_SIGMAS noise levels
+  (geometry.cheirality.determined_behind): where this test runs t is weakly determined, and the depth
+  sign of a low-parallax pair is noise (the minimum nearer the truth can have fewer pairs in front
+  than the published one), while at a real parallax a pair behind the cameras is evidence.
 
 Any such minimum makes the result `ambiguous`; the lowest-cost one is returned. When its cost is below
 the published one (the refinement screens its starts for a few iterations and can keep the higher of
@@ -28,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.stats
 
+from relpose_ros.geometry.cheirality import determined_behind
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.local.covariance import pose_offset, tangent_covariance
 from relpose_ros.local.refinement import TRANSLATION_START_RATIO, translation_starts
@@ -37,6 +42,7 @@ from relpose_ros.local.sampson import (MIN_PAIRS, SAME_START_DEG, distinct_start
 LR_LEVEL = 0.99  # the alternative is kept unless the data reject it at 1 %
 COVERED_LEVEL = 0.9973  # 3 sigma: a minimum inside this region of the published covariance is covered
 MIN_CHEIRALITY_RATIO = 0.9
+PARALLAX_SIGMAS = 3.0  # a depth sign is determined when the ray angle exceeds 3 sigma of its noise
 MAX_ITERATIONS = 50
 TOLERANCE = 1e-6  # relative cost decrease: 1e-4 sigma^2 at a cost of 100 sigma^2, far below the quantiles
 _LR_QUANTILE = float(scipy.stats.chi2.ppf(LR_LEVEL, 5))
@@ -67,9 +73,10 @@ def basin_minima(f1, f2, starts, scale, weights=None, kind: str = "huber", metri
 
 
 def pose_minimum(f1, f2, R, t, cost) -> tuple:
-    """(R, t, cost, front) of a converged pose as basin_minima() lists it."""
-    R, t, front = pick_cheirality(f1, f2, R, t)
-    return R, t, float(cost), front
+    """(R, t, cost) of a converged pose as basin_minima() lists it: the symmetric copy with most pairs in
+    front of both cameras."""
+    R, t, _ = pick_cheirality(f1, f2, R, t)
+    return R, t, float(cost)
 
 
 def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "angular") -> dict | None:
@@ -78,7 +85,7 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
     (R, t, cov, cost): the published pose, its 6x6 covariance and its robust cost on these pairs (the
     minima's loss). Returns {"R", "t", "cost", "delta_sigma2" (cost above the published in sigma^2;
     negative when the refinement's screening kept the higher minimum), "mahalanobis2" (squared, 5 dof,
-    nearest symmetric copy), "cheirality" (pairs in front of both cameras, alternative / published)}."""
+    nearest symmetric copy), "cheirality" (pairs not known to lie behind a camera, alternative / published)}."""
     if len(f1) < MIN_PAIRS or not minima:
         return None
     e = residuals(f1, f2, R, t, metric)
@@ -86,9 +93,11 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
     sigma2 = float(w @ (e * e)) / max(len(e) - 5, 1)
     if sigma2 <= 0.0:
         return None
-    front0 = pick_cheirality(f1, f2, R, t)[2]
+    min_parallax = PARALLAX_SIGMAS * np.sqrt(2.0 * sigma2)  # the ray angle's noise: both bearings' sigma
+    front0 = len(f1) - determined_behind(f1, f2, R, t, min_parallax)
     S5_inv = np.linalg.pinv(tangent_covariance(cov, t))
-    for Ra, ta, c, front in sorted(minima, key=lambda m: m[2]):
+    for Ra, ta, c in sorted(minima, key=lambda m: m[2]):
+        front = len(f1) - determined_behind(f1, f2, Ra, ta, min_parallax)
         delta = (c - cost) / sigma2
         if delta > _LR_QUANTILE:
             break

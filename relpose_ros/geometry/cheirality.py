@@ -32,3 +32,12 @@ def cheirality_counts(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarr
 def cheirality_count(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> int:
     """Number of pairs whose triangulated point is in front of both cameras."""
     return cheirality_counts(f1, f2, R, t)[0]
+
+
+def determined_behind(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, min_parallax: float) -> int:
+    """Pairs whose triangulated point is behind a camera although their parallax |f1 x R f2| (sine of
+    the ray angle) exceeds min_parallax: below it, bearing noise can flip the depth signs, so such a
+    pair says nothing about which pose is physically possible. Parallel rays are never counted."""
+    d1, d2 = triangulation_depths(f1, f2, R, t)
+    parallax = np.linalg.norm(np.cross(f1, f2 @ R.T), axis=1)
+    return int(np.count_nonzero(~((d1 > 0) & (d2 > 0)) & (parallax > min_parallax)))

@@ -5,7 +5,7 @@ import pytest
 
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.data.synthetic import make_instance, random_unit
-from relpose_ros.geometry.so3 import rotation_angle_deg
+from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
 from relpose_ros.robust.support import log10_nfa
 
 
@@ -19,7 +19,9 @@ def test_planar_scenes_are_ambiguous_not_certified_wrong():
             assert rotation_angle_deg(res.R, inst.R) < 1.0
         if res.status == "ambiguous":  # the pose and its alternatives: distinct, the truth among them
             assert not res.certified and len(res.alternatives) >= 1
-            assert all(rotation_angle_deg(R2, res.R) >= 1.0 for R2, _ in res.alternatives)
+            # the twisted pair differs in rotation; a second basin of the refined pose may differ in t only
+            assert all(rotation_angle_deg(R2, res.R) >= 1.0 or direction_angle_deg(t2, res.t) >= 1.0
+                       for R2, t2 in res.alternatives)
             errors = [rotation_angle_deg(Rk, inst.R) for Rk, _ in [(res.R, res.t), *res.alternatives]]
             assert min(errors) < 1.0, errors
             assert verify_certificate(inst.f1, inst.f2, res) == pytest.approx(res.lower_bound, abs=1e-12)

@@ -7,8 +7,9 @@ import scipy.stats
 
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.data.synthetic import make_instance
+from relpose_ros.geometry.cheirality import cheirality_count, determined_behind
 from relpose_ros.degeneracy.basins import basin_minima, basin_starts, second_basin
-from relpose_ros.geometry.so3 import exp_so3, rotation_angle_deg
+from relpose_ros.geometry.so3 import direction_angle_deg, exp_so3, rotation_angle_deg
 from relpose_ros.local.covariance import _embed, pose_offset, tangent_covariance
 from relpose_ros.local.refinement import DEFAULT_LOSS
 from relpose_ros.local.sampson import geometric_cost, residuals
@@ -96,10 +97,37 @@ def test_second_basin_rejects_a_covered_or_costly_start():
 
 def test_a_lower_minimum_is_published_and_a_rejected_former_pose_is_no_alternative():
     """When the refinement kept the higher of two minima, the lower one is published; the former pose
-    is an alternative only if the data cannot reject it (here its cost is beyond the quantile above)."""
+    is an alternative only if the data cannot reject it (here its cost is beyond the quantile above).
+    Here a third minimum, nearer the truth but with fewer pairs in front of the cameras than the
+    published one (low parallax), still fits within noise: ambiguous, with that minimum as alternative."""
     inst = make_instance(18, **dict(SMALL_BASELINE, outlier_ratio=0.3))
     res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=F, threshold_px=1.0)
-    assert res.info["refinement_basin_drop_sigma2"] > scipy.stats.chi2.ppf(0.99, 5)
-    assert "second_basin" not in res.info and res.status == "certified"
+    drop = res.info["refinement_basin_drop_sigma2"]
+    assert drop > scipy.stats.chi2.ppf(0.99, 5)
+    assert res.status == "ambiguous" and not res.certified and len(res.alternatives) == 1
+    info = res.info["second_basin"]
+    assert 0.0 <= info["delta_sigma2"] <= scipy.stats.chi2.ppf(0.99, 5) < drop  # not the former pose
+    (Ra, ta), = res.alternatives
+    assert direction_angle_deg(ta, inst.t) < direction_angle_deg(res.t, inst.t)
+    # fewer pairs in front than the published pose (a plain count would exclude it), but the pairs it
+    # loses have a parallax within noise: not known to lie behind, so they do not count against it
+    sel = res.inliers
+    assert cheirality_count(inst.f1[sel], inst.f2[sel], Ra, ta) < 0.9 * cheirality_count(inst.f1[sel], inst.f2[sel],
+                                                                                         res.R, res.t)
+    front, front0 = (int(x) for x in info["cheirality"].split("/"))
+    assert front >= 0.9 * front0
     # the certificate refers to the algebraic optimum, untouched by the move: its bound recomputes
     assert np.isclose(verify_certificate(inst.f1, inst.f2, res), res.lower_bound, rtol=1e-9, atol=1e-14)
+
+
+def test_determined_behind_counts_only_pairs_with_parallax_beyond_noise():
+    """A pose with t reversed puts every point behind the cameras: all pairs count against it at a
+    real parallax, none when the parallax threshold is above every ray angle."""
+    inst = make_instance(0, **dict(SMALL_BASELINE, translation=1.0))
+    f1, f2 = inst.f1, inst.f2
+    assert determined_behind(f1, f2, inst.R, inst.t, 0.0) <= 2  # noise at the far points only
+    flipped = determined_behind(f1, f2, inst.R, -inst.t, 0.0)
+    assert flipped >= len(f1) - 2
+    parallax = np.linalg.norm(np.cross(f1, f2 @ inst.R.T), axis=1)
+    assert determined_behind(f1, f2, inst.R, -inst.t, float(np.median(parallax))) == pytest.approx(flipped / 2, abs=2)
+    assert determined_behind(f1, f2, inst.R, -inst.t, float(parallax.max())) == 0
