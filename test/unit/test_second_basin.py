@@ -8,7 +8,8 @@ import scipy.stats
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.data.synthetic import make_instance
 from relpose_ros.geometry.cheirality import cheirality_count, determined_behind
-from relpose_ros.degeneracy.basins import basin_minima, basin_starts, second_basin
+from relpose_ros.degeneracy.basins import _COVERED_QUANTILE, _LR_QUANTILE, basin_minima, basin_starts, second_basin
+from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.geometry.so3 import direction_angle_deg, exp_so3, rotation_angle_deg
 from relpose_ros.local.covariance import _embed, pose_offset, tangent_covariance
 from relpose_ros.local.refinement import DEFAULT_LOSS
@@ -82,8 +83,9 @@ def test_generic_baselines_have_no_basin_starts_and_stay_certified(T):
     assert basin_starts(inst.f1[sel], inst.f2[sel], res.R_certified, res.R, res.t) == []
 
 
-def test_second_basin_rejects_a_covered_or_costly_start():
-    """A start in the published basin, and one whose minimum the data reject, give None."""
+def test_second_basin_rejects_a_covered_or_costly_minimum():
+    """Starts that converge into the published basin give minima inside its 3 sigma region: None. A
+    distant pose competes only while its cost is within the likelihood-ratio quantile."""
     inst = make_instance(0, **dict(SMALL_BASELINE, translation=0.2))
     res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=F)
     sel = res.inliers
@@ -92,7 +94,19 @@ def test_second_basin_rejects_a_covered_or_costly_start():
     near = (exp_so3(np.array([1e-4, 0, 0])) @ res.R, res.t)
     far = (exp_so3(np.array([0.2, -0.1, 0.3])) @ res.R, res.t[[1, 2, 0]])
     minima = basin_minima(f1, f2, [near, far], 3.0 / F)
+    S5_inv = np.linalg.pinv(tangent_covariance(res.covariance, res.t))
+    for Ra, ta, _ in minima:  # both starts end in the published basin
+        assert min(float(x @ S5_inv @ x) for x in (pose_offset(res.R, res.t, Rc, tc)
+                                                   for Rc, tc in symmetric_candidates(Ra, ta))) <= _COVERED_QUANTILE
     assert second_basin(f1, f2, res.R, res.t, res.covariance, c, minima) is None
+    e = residuals(f1, f2, res.R, res.t)
+    sigma2 = float(e @ e) / (len(e) - 5)
+    Rf, tf = exp_so3(np.array([0.0, 0.0, 0.05])) @ res.R, res.t  # 2.9 deg away: far outside the covariance
+    for delta, competes in ((0.5 * _LR_QUANTILE, True), (1.5 * _LR_QUANTILE, False)):
+        got = second_basin(f1, f2, res.R, res.t, res.covariance, c, [(Rf, tf, c + delta * sigma2)])
+        assert (got is not None) == competes
+        if competes:
+            assert np.isclose(got["delta_sigma2"], delta) and got["mahalanobis2"] > _COVERED_QUANTILE
 
 
 def test_a_lower_minimum_is_published_and_a_rejected_former_pose_is_no_alternative():
