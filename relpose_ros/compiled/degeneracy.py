@@ -8,7 +8,7 @@ from relpose_ros.compiled.dense import matmul, matmul_tn, project_so3, skew_time
 from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.data import cross_covariance
-from relpose_ros.compiled.pairs import homography_sq, rotate, rotation_sq, sampson_sq
+from relpose_ros.compiled.pairs import cross_row, homography_sq, rotate, rotation_sq, sampson_sq
 
 
 @kernel
@@ -37,9 +37,7 @@ def m_from_pairs(f1, f2, R, w):
     M = np.zeros((3, 3))
     for i in range(f1.shape[0]):
         g0, g1, g2 = rotate(R, f2, i)
-        m0 = f1[i, 1] * g2 - f1[i, 2] * g1
-        m1 = f1[i, 2] * g0 - f1[i, 0] * g2
-        m2 = f1[i, 0] * g1 - f1[i, 1] * g0
+        m0, m1, m2 = cross_row(f1, i, g0, g1, g2)
         M[0, 0] += w[i] * m0 * m0
         M[0, 1] += w[i] * m0 * m1
         M[0, 2] += w[i] * m0 * m2

@@ -43,10 +43,16 @@ def rotate(R, f, i):
 
 
 @inline
+def cross_row(f1, i, g0, g1, g2):
+    """m = f1_i x g, g = R f2_i (seed eq. 2), as three scalars."""
+    return f1[i, 1] * g2 - f1[i, 2] * g1, f1[i, 2] * g0 - f1[i, 0] * g2, f1[i, 0] * g1 - f1[i, 1] * g0
+
+
+@inline
 def epipolar_residual(f1, i, g0, g1, g2, t):
     """t . (f1_i x g), g = R f2_i (seed eq. 3)."""
-    return (t[0] * (f1[i, 1] * g2 - f1[i, 2] * g1) + t[1] * (f1[i, 2] * g0 - f1[i, 0] * g2)
-            + t[2] * (f1[i, 0] * g1 - f1[i, 1] * g0))
+    m0, m1, m2 = cross_row(f1, i, g0, g1, g2)
+    return t[0] * m0 + t[1] * m1 + t[2] * m2
 
 
 @inline
