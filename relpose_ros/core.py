@@ -204,7 +204,8 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     minima = [] if res.status == "ambiguous" else _basin_minima(problem, res.R, ref, w, kind, starts)
     alt = _second_basin(problem, ref, cov, w, minima)
     drop = None
-    if alt is not None and alt["delta_sigma2"] < 0.0:  # publish the lower minimum, test the rest against it
+    if alt is not None and alt["delta_sigma2"] < 0.0 and alt["behind"][0] <= alt["behind"][1]:
+        # publish the lower minimum unless it is less physical; test the rest against it
         sel = ref.support
         minima = [m for m in minima if m[0] is not alt["R"]] + [
             pose_minimum(problem.f1[sel], problem.f2[sel], ref.R, ref.t, ref.geometric_cost)]

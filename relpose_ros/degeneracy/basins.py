@@ -23,9 +23,10 @@ and any extra hypotheses (the consensus' model). A minimum competes with the pub
 
 Any such minimum makes the result `ambiguous`; the lowest-cost one is returned. When its cost is below
 the published one (the refinement screens its starts for a few iterations and can keep the higher of
-two close minima), the caller publishes it instead and tests the other minima, the former pose among
-them, against it: a former pose the data reject (more than chi2_5(LR_LEVEL) sigma^2 above) is no
-alternative.
+two close minima) and it puts no more pairs known to lie behind a camera, the caller publishes it
+instead and tests the other minima, the former pose among them, against it: a former pose the data
+reject (more than chi2_5(LR_LEVEL) sigma^2 above) is no alternative. A lower minimum with more pairs
+known to be behind stays the alternative of the published pose (negative delta_sigma2).
 """
 from __future__ import annotations
 
@@ -85,7 +86,8 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
     (R, t, cov, cost): the published pose, its 6x6 covariance and its robust cost on these pairs (the
     minima's loss). Returns {"R", "t", "cost", "delta_sigma2" (cost above the published in sigma^2;
     negative when the refinement's screening kept the higher minimum), "mahalanobis2" (squared, 5 dof,
-    nearest symmetric copy), "cheirality" (pairs not known to lie behind a camera, alternative / published)}."""
+    nearest symmetric copy), "cheirality" (pairs not known to lie behind a camera, alternative / published),
+    "behind" (pairs known to lie behind a camera: alternative, published)}."""
     if len(f1) < MIN_PAIRS or not minima:
         return None
     e = residuals(f1, f2, R, t, metric)
@@ -93,16 +95,20 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
     sigma2 = float(w @ (e * e)) / max(len(e) - 5, 1)
     if sigma2 <= 0.0:
         return None
-    min_parallax = PARALLAX_SIGMAS * np.sqrt(2.0 * sigma2)  # the ray angle's noise: both bearings' sigma
-    front0 = len(f1) - determined_behind(f1, f2, R, t, min_parallax)
+    # the ray angle's noise, both bearings' sigma: the weighted mean square, not the weights' scale
+    noise2 = float(w @ (e * e)) / max(float(w.sum()), 1e-300) * len(e) / max(len(e) - 5, 1)
+    min_parallax = PARALLAX_SIGMAS * np.sqrt(2.0 * noise2)
+    behind0 = determined_behind(f1, f2, R, t, min_parallax)
+    front0 = len(f1) - behind0
     S5_inv = np.linalg.pinv(tangent_covariance(cov, t))
     for Ra, ta, c in sorted(minima, key=lambda m: m[2]):
-        front = len(f1) - determined_behind(f1, f2, Ra, ta, min_parallax)
+        behind = determined_behind(f1, f2, Ra, ta, min_parallax)
+        front = len(f1) - behind
         delta = (c - cost) / sigma2
         if delta > _LR_QUANTILE:
             break
         m2 = min(float(x @ S5_inv @ x) for x in (pose_offset(R, t, Rc, tc) for Rc, tc in symmetric_candidates(Ra, ta)))
         if m2 > _COVERED_QUANTILE and front >= MIN_CHEIRALITY_RATIO * front0:
             return {"R": Ra, "t": ta, "cost": c, "delta_sigma2": float(delta), "mahalanobis2": m2,
-                    "cheirality": f"{front}/{front0}"}
+                    "cheirality": f"{front}/{front0}", "behind": (behind, behind0)}
     return None

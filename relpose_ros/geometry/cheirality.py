@@ -37,7 +37,9 @@ def cheirality_count(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarra
 def determined_behind(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, min_parallax: float) -> int:
     """Pairs whose triangulated point is behind a camera although their parallax |f1 x R f2| (sine of
     the ray angle) exceeds min_parallax: below it, bearing noise can flip the depth signs, so such a
-    pair says nothing about which pose is physically possible. Parallel rays are never counted."""
+    pair says nothing about which pose is physically possible. Parallel rays (no depths) are never
+    counted."""
     d1, d2 = triangulation_depths(f1, f2, R, t)
     parallax = np.linalg.norm(np.cross(f1, f2 @ R.T), axis=1)
-    return int(np.count_nonzero(~((d1 > 0) & (d2 > 0)) & (parallax > min_parallax)))
+    behind = np.isfinite(d1) & np.isfinite(d2) & ~((d1 > 0) & (d2 > 0))
+    return int(np.count_nonzero(behind & (parallax > min_parallax)))

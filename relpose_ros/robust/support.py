@@ -36,6 +36,8 @@ def random_cycle(n: int, rng) -> np.ndarray:
     on its own partner, a true correspondence, which at n = 30 alone adds ~2% to the null rate."""
     order = rng.permutation(n)
     perm = np.empty(n, dtype=np.int64)
+    if n == 0:
+        return perm
     perm[order[:-1]] = order[1:]  # each element maps to the next one in the shuffled order
     perm[order[-1]] = order[0]
     return perm

@@ -7,7 +7,7 @@ import scipy.stats
 
 from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.geometry.cheirality import cheirality_count, determined_behind
+from relpose_ros.geometry.cheirality import determined_behind
 from relpose_ros.degeneracy.basins import _COVERED_QUANTILE, _LR_QUANTILE, basin_minima, basin_starts, second_basin
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.geometry.so3 import direction_angle_deg, exp_so3, rotation_angle_deg
@@ -63,7 +63,8 @@ def test_small_baseline_second_minimum_is_ambiguous_and_recomputable():
     for inst, res in flagged:
         assert res.status == "ambiguous" and not res.certified and len(res.alternatives) == 1
         info = res.info["second_basin"]
-        assert info["delta_sigma2"] >= 0.0  # the published pose is the lower of the two minima
+        # the published pose is the lower of the two minima, unless the lower one is less physical
+        assert info["delta_sigma2"] >= 0.0 or info["behind"][0] > info["behind"][1]
         assert info["delta_sigma2"] <= q_lr and info["mahalanobis2"] > q_cov
         Ra, ta = res.alternatives[0]
         sup = inst.f1, inst.f2
@@ -103,10 +104,12 @@ def test_second_basin_rejects_a_covered_or_costly_minimum():
     sigma2 = float(e @ e) / (len(e) - 5)
     Rf, tf = exp_so3(np.array([0.0, 0.0, 0.05])) @ res.R, res.t  # 2.9 deg away: far outside the covariance
     for delta, competes in ((0.5 * _LR_QUANTILE, True), (1.5 * _LR_QUANTILE, False)):
-        got = second_basin(f1, f2, res.R, res.t, res.covariance, c, [(Rf, tf, c + delta * sigma2)])
-        assert (got is not None) == competes
-        if competes:
-            assert np.isclose(got["delta_sigma2"], delta) and got["mahalanobis2"] > _COVERED_QUANTILE
+        for k in (0.01, 1.0, 100.0):  # uniform weights change the units of the costs only
+            wk = np.full(len(f1), k)
+            got = second_basin(f1, f2, res.R, res.t, res.covariance, k * c, [(Rf, tf, k * (c + delta * sigma2))], wk)
+            assert (got is not None) == competes
+            if competes:
+                assert np.isclose(got["delta_sigma2"], delta) and got["mahalanobis2"] > _COVERED_QUANTILE
 
 
 def test_a_lower_minimum_is_published_and_a_rejected_former_pose_is_no_alternative():
@@ -123,13 +126,19 @@ def test_a_lower_minimum_is_published_and_a_rejected_former_pose_is_no_alternati
     assert 0.0 <= info["delta_sigma2"] <= scipy.stats.chi2.ppf(0.99, 5) < drop  # not the former pose
     (Ra, ta), = res.alternatives
     assert direction_angle_deg(ta, inst.t) < direction_angle_deg(res.t, inst.t)
-    # fewer pairs in front than the published pose (a plain count would exclude it), but the pairs it
-    # loses have a parallax within noise: not known to lie behind, so they do not count against it
-    sel = res.inliers
-    assert cheirality_count(inst.f1[sel], inst.f2[sel], Ra, ta) < 0.9 * cheirality_count(inst.f1[sel], inst.f2[sel],
-                                                                                         res.R, res.t)
+    # fewer pairs in front than the published pose, but those it loses have a parallax within noise:
+    # not known to lie behind, so they do not count against it
     front, front0 = (int(x) for x in info["cheirality"].split("/"))
     assert front >= 0.9 * front0
+    # the noise level behind "known to lie behind" does not depend on the scale of uniform weights
+    sel = res.inliers
+    f1, f2 = inst.f1[sel], inst.f2[sel]
+    c = geometric_cost(f1, f2, res.R, res.t, 1.0 / F, kind=DEFAULT_LOSS)
+    e = residuals(f1, f2, res.R, res.t)
+    sigma2 = float(e @ e) / (len(e) - 5)
+    got = [second_basin(f1, f2, res.R, res.t, res.covariance, k * c, [(Ra, ta, k * (c + sigma2))], np.full(len(e), k))
+           for k in (0.01, 1.0, 100.0)]
+    assert all(g is not None for g in got) and len({g["cheirality"] for g in got}) == 1
     # the certificate refers to the algebraic optimum, untouched by the move: its bound recomputes
     assert np.isclose(verify_certificate(inst.f1, inst.f2, res), res.lower_bound, rtol=1e-9, atol=1e-14)
 
