@@ -206,9 +206,8 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     drop = None
     if alt is not None and alt["delta_sigma2"] < 0.0 and alt["behind"][0] <= alt["behind"][1]:
         # publish the lower minimum unless it is less physical; test the rest against it
-        sel = ref.support
-        minima = [m for m in minima if m[0] is not alt["R"]] + [
-            pose_minimum(problem.f1[sel], problem.f2[sel], ref.R, ref.t, ref.geometric_cost)]
+        f1, f2, _ = _on_support(problem, ref, w)
+        minima = [m for m in minima if m[0] is not alt["R"]] + [pose_minimum(f1, f2, ref.R, ref.t, ref.geometric_cost)]
         ref, drop = _moved(problem, res, ref, alt, scale), -alt["delta_sigma2"]
         cov = _covariance(problem, ref, w, robust)
         alt = _second_basin(problem, ref, cov, w, minima)
@@ -241,25 +240,31 @@ def _moved(problem: Problem, res: RelPoseResult, ref, alt: dict, threshold: floa
                                translation_change_deg=direction_angle_deg(res.t, alt["t"]))
 
 
+def _on_support(problem: Problem, ref, w) -> tuple:
+    """(f1, f2, weights) of the pairs the refinement used."""
+    sel = ref.support
+    return problem.f1[sel], problem.f2[sel], None if w is None else w[sel]
+
+
 def _covariance(problem: Problem, ref, w, robust: bool) -> np.ndarray:
     """The published covariance (local/covariance.py) of the refined pose on its support."""
-    sel = ref.support
-    return sampson_covariance(problem.f1[sel], problem.f2[sel], ref.R, ref.t, None if w is None else w[sel],
-                              ref.scale if robust else None, DEFAULT_LOSS if robust else "squared")
+    f1, f2, ws = _on_support(problem, ref, w)
+    return sampson_covariance(f1, f2, ref.R, ref.t, ws, ref.scale if robust else None,
+                              DEFAULT_LOSS if robust else "squared")
 
 
 def _basin_minima(problem: Problem, R_certified, ref, w, kind: str, extra) -> list:
     """degeneracy/basins.py's other minima of the refinement's cost on its support."""
-    sel = ref.support
-    f1, f2, ws = problem.f1[sel], problem.f2[sel], None if w is None else w[sel]
+    f1, f2, ws = _on_support(problem, ref, w)
     return basin_minima(f1, f2, basin_starts(f1, f2, R_certified, ref.R, ref.t, ws, extra), ref.scale, ws, kind)
 
 
 def _second_basin(problem: Problem, ref, cov, w, minima) -> dict | None:
     """degeneracy/basins.py's competing minimum of the published pose on the refinement's support, or None."""
-    sel = ref.support
-    return second_basin(problem.f1[sel], problem.f2[sel], ref.R, ref.t, cov, ref.geometric_cost, minima,
-                        None if w is None else w[sel])
+    if not minima:  # the usual case: the gate found one basin
+        return None
+    f1, f2, ws = _on_support(problem, ref, w)
+    return second_basin(f1, f2, ref.R, ref.t, cov, ref.geometric_cost, minima, ws)
 
 
 def _other_poses(R, t, poses, min_deg: float = 1.0) -> tuple:

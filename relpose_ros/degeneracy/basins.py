@@ -96,17 +96,16 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
     if sigma2 <= 0.0:
         return None
     # the ray angle's noise, both bearings' sigma: the weighted mean square, not the weights' scale
-    noise2 = float(w @ (e * e)) / max(float(w.sum()), 1e-300) * len(e) / max(len(e) - 5, 1)
-    min_parallax = PARALLAX_SIGMAS * np.sqrt(2.0 * noise2)
+    min_parallax = PARALLAX_SIGMAS * np.sqrt(2.0 * sigma2 * len(e) / max(float(w.sum()), 1e-300))
     behind0 = determined_behind(f1, f2, R, t, min_parallax)
     front0 = len(f1) - behind0
     S5_inv = np.linalg.pinv(tangent_covariance(cov, t))
     for Ra, ta, c in sorted(minima, key=lambda m: m[2]):
-        behind = determined_behind(f1, f2, Ra, ta, min_parallax)
-        front = len(f1) - behind
         delta = (c - cost) / sigma2
         if delta > _LR_QUANTILE:
             break
+        behind = determined_behind(f1, f2, Ra, ta, min_parallax)
+        front = len(f1) - behind
         m2 = min(float(x @ S5_inv @ x) for x in (pose_offset(R, t, Rc, tc) for Rc, tc in symmetric_candidates(Ra, ta)))
         if m2 > _COVERED_QUANTILE and front >= MIN_CHEIRALITY_RATIO * front0:
             return {"R": Ra, "t": ta, "cost": c, "delta_sigma2": float(delta), "mahalanobis2": m2,
