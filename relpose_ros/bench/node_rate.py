@@ -168,14 +168,17 @@ def main(argv=None) -> int:
     ap.add_argument("--no-in-thread", action="store_true", help="skip the in-thread solver row")
     ap.add_argument("--robust", default="none", choices=("none", "ransac", "gnc"),
                     help="node parameter robust (default none: the solver alone on outlier-free data)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="make_instance seed of the input (0: a 3.3 cm baseline at depth 1-8 m, where t is "
+                         "weakly determined and the robust solve searches for a second basin; 1: 1.9 m)")
     args = ap.parse_args(argv)
     global ROBUST
     ROBUST = args.robust
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(0, num_points=n)),
+    msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(args.seed, num_points=n)),
                                   frame_id="cam1") for n in (100, 1000)}
     runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("auto", False)])
-    print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
+    print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, input seed {args.seed}")
     print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'rate N=100':>11s} {'rate N=1000':>12s}"
           f" {'(solve)':>10s}  checks at 80 % of the rate")
     for method, isolated in runs:

@@ -33,6 +33,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.stats
 
+from relpose_ros import linalg
+
 from relpose_ros.geometry.cheirality import determined_behind
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.local.covariance import pose_offset, tangent_covariance
@@ -97,17 +99,34 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
         return None
     # the ray angle's noise, both bearings' sigma: the weighted mean square, not the weights' scale
     min_parallax = PARALLAX_SIGMAS * np.sqrt(2.0 * sigma2 * len(e) / max(float(w.sum()), 1e-300))
-    behind0 = determined_behind(f1, f2, R, t, min_parallax)
-    front0 = len(f1) - behind0
-    S5_inv = np.linalg.pinv(tangent_covariance(cov, t))
+    S5_inv = linalg.pinv(tangent_covariance(cov, t))
+    behind0 = None
     for Ra, ta, c in sorted(minima, key=lambda m: m[2]):
         delta = (c - cost) / sigma2
         if delta > _LR_QUANTILE:
             break
+        m2 = _uncovered(R, t, S5_inv, Ra, ta)
+        if m2 is None:  # the usual case: the start converged back into the published basin
+            continue
+        if behind0 is None:
+            behind0 = determined_behind(f1, f2, R, t, min_parallax)
+        front0 = len(f1) - behind0
         behind = determined_behind(f1, f2, Ra, ta, min_parallax)
         front = len(f1) - behind
-        m2 = min(float(x @ S5_inv @ x) for x in (pose_offset(R, t, Rc, tc) for Rc, tc in symmetric_candidates(Ra, ta)))
-        if m2 > _COVERED_QUANTILE and front >= MIN_CHEIRALITY_RATIO * front0:
+        if front >= MIN_CHEIRALITY_RATIO * front0:
             return {"R": Ra, "t": ta, "cost": c, "delta_sigma2": float(delta), "mahalanobis2": m2,
                     "cheirality": f"{front}/{front0}", "behind": (behind, behind0)}
     return None
+
+
+def _uncovered(R, t, S5_inv, Ra, ta) -> float | None:
+    """The squared 5-dof Mahalanobis distance (inverse covariance S5_inv) from (R, t) of the nearest
+    symmetric copy (seed eq. 21) of (Ra, ta) when every copy lies beyond the COVERED_LEVEL region, else
+    None (stops at the first covered copy, (Ra, ta) itself first)."""
+    m2 = []
+    for Rc, tc in symmetric_candidates(Ra, ta):
+        x = pose_offset(R, t, Rc, tc)
+        m2.append(float(x @ S5_inv @ x))
+        if m2[-1] <= _COVERED_QUANTILE:
+            return None
+    return min(m2)
