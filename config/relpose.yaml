@@ -13,6 +13,7 @@
     max_pairs: 2000           # above it, evenly spaced pairs are kept (0 = no limit)
     publish_uncertified: true # publish a pose for WARN results (uncertified, pure rotation, ambiguous)
     solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)
+    solver_workers: 1         # read-only; concurrent solves, one worker thread (and child) each; answers may come out of order
     solve_timeout: 2.0        # per-solve deadline (s): the solver child is killed and replaced, ERROR solver_timeout
     max_input_age: 1.0        # s since publication: older inputs dropped when dequeued (counted); 0 = off
     state_period: 1.0         # read-only; s between "<node>: state" diagnostics

@@ -15,7 +15,7 @@ import yaml
 
 SOLVE_KEYS = ("method", "robust", "min_pairs", "abs_tol", "rel_tol", "max_pairs", "refine", "threshold_px")
 NODE_ONLY_KEYS = ("queue_size", "qos_depth", "reference_frame", "publish_uncertified", "solver_process",
-                  "solve_timeout", "max_input_age", "state_period",
+                  "solver_workers", "solve_timeout", "max_input_age", "state_period",
                   "focal_px", "camera_info_topic")  # the batch takes each pair's camera's focal length
 DEFAULT_FILE = "relpose.yaml"
 NONE = "none"  # how a parameter spells solve_relative_pose's None (no robust mode, no refinement)

@@ -3,7 +3,7 @@
 Per method: latency publish -> pose received (N = 100, one message in flight, median; next to it the
 median solve_time_ms the node reports, so latency - solve = node + DDS overhead), then the
 sustained input rate the node keeps up with at N = 100 and N = 1000: first the throughput under
-saturation (inputs published at twice the one-in-flight rate, queue_size 1, so the node always has
+saturation (inputs published at twice the one-in-flight rate per solver worker, queue_size 1, so the node always has
 work without the flood eating the CPU), then a check run at 80 % of it that
 reports how many inputs were dropped or got no pose. Figures are medians / rates on this machine.
 
@@ -82,12 +82,14 @@ class Client:
 
 
 ROBUST = "none"  # set by --robust
+WORKERS = 1  # set by --workers
 
 
 def start_node(domain_id: int, method: str, solver_process: bool) -> subprocess.Popen:
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     cmd = [str(NODE_EXE), "--ros-args", "-p", f"method:={method}", "-p", f"robust:={ROBUST}", "-p",
-           f"solver_process:={'true' if solver_process else 'false'}", "--log-level", "warn"]
+           f"solver_process:={'true' if solver_process else 'false'}", "-p", f"solver_workers:={WORKERS}",
+           "--log-level", "warn"]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, start_new_session=True)
 
 
@@ -145,7 +147,8 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
         for n in (100, 1000):
             warm_up(c, msgs[n])
             lat_n, _ = latency(c, msgs[n], 3, phase)
-            flood = min(args.max_rate, 2e3 / lat_n)  # 2x the one-in-flight rate: saturated, no waste
+            # 2x the one-in-flight rate per worker: saturated, no waste
+            flood = min(args.max_rate, 2e3 * WORKERS / lat_n)
             *_, capacity, solve = drive(c, msgs[n], rate=flood, duration=phase)
             sent, got, dropped, *_ = drive(c, msgs[n], rate=0.8 * capacity, duration=phase)
             row[f"rate_hz_N{n}"], row[f"solve_ms_N{n}"] = capacity, solve
@@ -168,17 +171,19 @@ def main(argv=None) -> int:
     ap.add_argument("--no-in-thread", action="store_true", help="skip the in-thread solver row")
     ap.add_argument("--robust", default="none", choices=("none", "ransac", "gnc"),
                     help="node parameter robust (default none: the solver alone on outlier-free data)")
+    ap.add_argument("--workers", type=int, default=1, help="node parameter solver_workers (concurrent solves)")
     ap.add_argument("--seed", type=int, default=0,
                     help="make_instance seed of the input (0: a 3.3 cm baseline at depth 1-8 m, where t is "
                          "weakly determined and the robust solve searches for a second basin; 1: 1.9 m)")
     args = ap.parse_args(argv)
-    global ROBUST
-    ROBUST = args.robust
+    global ROBUST, WORKERS
+    ROBUST, WORKERS = args.robust, args.workers
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(args.seed, num_points=n)),
                                   frame_id="cam1") for n in (100, 1000)}
     runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("auto", False)])
-    print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, input seed {args.seed}")
+    print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, input seed {args.seed}, "
+          f"solver_workers {args.workers}")
     print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'rate N=100':>11s} {'rate N=1000':>12s}"
           f" {'(solve)':>10s}  checks at 80 % of the rate")
     for method, isolated in runs:

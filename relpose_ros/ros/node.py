@@ -110,20 +110,23 @@ class RelPoseNode(Node):
         self._closed = False
         self._started = time.monotonic()
         self._last_answer: float | None = None
-        self._busy_since: float | None = None
+        self._busy_since: dict = {}  # worker thread ident -> monotonic start of its solve
+        self._local = threading.local()  # each worker thread's solver child
         self.add_on_set_parameters_callback(self._check_parameters)
         for name, (default, text, extra) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text, **extra))
-        self._solver_proc = None
+        workers = self._param("solver_workers")
+        self._solver_procs = []
         if solve_fn is None and self._param("solver_process"):
             from relpose_ros.ros.solver_process import ProcessSolver
 
-            self._solver_proc = ProcessSolver()
-            if not self._solver_proc.wait_ready():
-                self.get_logger().error("solver process did not start; every input will fail")
+            self._solver_procs = [ProcessSolver() for _ in range(workers)]
+            if not all([p.wait_ready() for p in self._solver_procs]):
+                self.get_logger().error("a solver process did not start; its inputs will fail")
+        self._free_procs = list(self._solver_procs)
         self._solve_fn = solve_fn or solve_relative_pose
-        self._worker = BoundedWorker(self._process, self._param("queue_size"),
-                                     on_error=self._on_worker_error, name=f"{node_name}-worker")
+        self._worker = BoundedWorker(self._process, self._param("queue_size"), on_error=self._on_worker_error,
+                                     name=f"{node_name}-worker", threads=workers)
         depth = self._param("qos_depth")
         out_qos = _reliable(max(depth, OUTPUT_DEPTH))
         self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, "relative_pose", out_qos)
@@ -147,7 +150,7 @@ class RelPoseNode(Node):
         w = self._worker.stats()
         with self._lock:
             c = dict(self._counts)
-        timeouts = 0 if self._solver_proc is None else self._solver_proc.timeouts
+        timeouts = sum(p.timeouts for p in self._solver_procs)
         return NodeStats(dropped=w.dropped + c.pop("discarded"), pending=w.pending, timeouts=timeouts, **c)
 
     def wait_idle(self, timeout: float | None = None) -> bool:
@@ -155,8 +158,10 @@ class RelPoseNode(Node):
         return self._worker.wait_idle(timeout)
 
     def solver_state(self):
-        """SolverState of the child process (None when solving in-thread)."""
-        return None if self._solver_proc is None else self._solver_proc.state()
+        """SolverState of the solver child whose call has waited longest, else the first (None when
+        solving in-thread)."""
+        states = [p.state() for p in self._solver_procs]
+        return max(states, key=lambda st: -1.0 if st.busy_s is None else st.busy_s) if states else None
 
     def destroy_node(self):
         """Bounded shutdown: queued inputs are dropped, a solve in progress gets SHUTDOWN_GRACE_S,
@@ -164,8 +169,8 @@ class RelPoseNode(Node):
         if not self._closed:
             self._closed = True
             self._worker.stop(timeout=SHUTDOWN_GRACE_S)
-            if self._solver_proc is not None:
-                self._solver_proc.close()
+            for p in self._solver_procs:
+                p.close()
             self._worker.stop(timeout=1.0)
         return super().destroy_node()
 
@@ -228,7 +233,7 @@ class RelPoseNode(Node):
             return
         stats, cfg = self.stats(), self._config()
         with self._lock:
-            busy, last = self._busy_since, self._last_answer
+            busy, last = min(self._busy_since.values(), default=None), self._last_answer
         now = time.monotonic()
         status = state_status(self.get_name(), stats, self._state_prev, self.solver_state(),
                               busy_s=None if busy is None else now - busy,
@@ -250,7 +255,7 @@ class RelPoseNode(Node):
             stamp, n = (None, 0) if msg is None else (msg.header.stamp, msg.width * msg.height)
             return self._publish_error(str(exc), stamp, "invalid_input", n, job.config.method)
         with self._lock:
-            self._busy_since = time.monotonic()
+            self._busy_since[threading.get_ident()] = time.monotonic()
         try:
             res = self._solve(inp, job.config)
         except SolverClosed:
@@ -263,7 +268,7 @@ class RelPoseNode(Node):
             return self._fail(inp, job.config, f"solver raised {exc!r}", "solver_failure")
         finally:
             with self._lock:
-                self._busy_since = None
+                self._busy_since.pop(threading.get_ident(), None)
         self._publish_result(inp, job.config, res)
 
     @staticmethod
@@ -287,9 +292,17 @@ class RelPoseNode(Node):
 
     def _solve(self, inp: Input, c: SolveConfig):
         kwargs = c.solve_kwargs(inp.weights, self._focal_px(inp, c))
-        if self._solver_proc is not None:
-            return self._solver_proc.solve(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs)
+        if self._solver_procs:
+            return self._worker_solver().solve(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs)
         return self._solve_fn(inp.f1, inp.f2, **kwargs)
+
+    def _worker_solver(self):
+        """The solver child of the calling worker thread (one per thread, bound at its first solve)."""
+        proc = getattr(self._local, "proc", None)
+        if proc is None:
+            with self._lock:
+                proc = self._local.proc = self._free_procs.pop()
+        return proc
 
     def _publish_result(self, inp: Input, cfg: SolveConfig, res) -> None:
         level = level_for_status(res.status)

@@ -35,6 +35,8 @@ PARAMETERS = {
     "publish_uncertified": (True, "publish a pose for WARN results (uncertified, degenerate)", {}),
     "solver_process": (True, "solve in a child process so the executor stays responsive",
                        {"read_only": True}),
+    "solver_workers": (1, "concurrent solves: worker threads, each with its own solver child (solver_process); "
+                       "answers may then arrive out of input order", {**_int_range(1, 64), "read_only": True}),
     "solve_timeout": (2.0, "seconds per solve (solver_process): on expiry the child is killed and "
                       "replaced, the input gets an ERROR solver_timeout", _float_range(0.01, 3600.0)),
     "max_input_age": (1.0, "seconds since publication: older inputs are dropped when the worker takes "

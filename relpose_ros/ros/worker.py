@@ -1,15 +1,18 @@
-"""Bounded keep-newest queue served by one worker thread (no ROS; callbacks injected).
+"""Bounded keep-newest queue served by worker threads (no ROS; callbacks injected).
 
-    w = BoundedWorker(process=solve_and_publish, queue_size=1, on_drop=count_drop)
+    w = BoundedWorker(process=solve_and_publish, queue_size=1, on_drop=count_drop, threads=1)
     w.start(); w.submit(job) ...; w.wait_idle(5.0); w.stop()
 
 submit() never blocks: when the queue is full the OLDEST queued item is dropped (counted, on_drop
-called), so queue_size=1 always keeps only the newest input. The item being processed is never
-interrupted. stop() discards what is still queued (counted as dropped) and joins the thread.
+called), so queue_size=1 always keeps only the newest input. An idle thread takes the oldest queued
+item; with several threads items are processed concurrently and may finish out of order. Items
+being processed are never interrupted. stop() discards what is still queued (counted as dropped)
+and joins the threads.
 """
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -23,24 +26,31 @@ class WorkerStats:
     processed: int  # process() returned or raised
     failed: int  # process() raised (on_error called)
     pending: int  # queued + in progress
+    threads: int = 1
 
 
 class BoundedWorker:
     def __init__(self, process: Callable[[Any], None], queue_size: int = 1,
                  on_drop: Callable[[Any], None] | None = None,
-                 on_error: Callable[[Any, BaseException], None] | None = None, name: str = "relpose-worker"):
+                 on_error: Callable[[Any, BaseException], None] | None = None, name: str = "relpose-worker",
+                 threads: int = 1):
         if queue_size < 1:
             raise ValueError("queue_size must be >= 1")
+        if threads < 1:
+            raise ValueError("threads must be >= 1")
         self._process, self._on_drop, self._on_error = process, on_drop, on_error
         self._queue: deque = deque()
         self._size = queue_size
         self._cond = threading.Condition()
-        self._busy = self._stopping = False
+        self._busy = 0  # items in progress
+        self._stopping = False
         self._counts = {"submitted": 0, "dropped": 0, "processed": 0, "failed": 0}
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._threads = [threading.Thread(target=self._run, name=name if threads == 1 else f"{name}-{k}", daemon=True)
+                         for k in range(threads)]
 
     def start(self) -> None:
-        self._thread.start()
+        for th in self._threads:
+            th.start()
 
     def submit(self, item) -> bool:
         """Queue item; returns False if an older item was dropped to make room (or if stopping)."""
@@ -60,7 +70,7 @@ class BoundedWorker:
 
     def stats(self) -> WorkerStats:
         with self._cond:
-            return WorkerStats(pending=len(self._queue) + int(self._busy), **self._counts)
+            return WorkerStats(pending=len(self._queue) + self._busy, threads=len(self._threads), **self._counts)
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until nothing is queued or in progress; False on timeout."""
@@ -68,7 +78,8 @@ class BoundedWorker:
             return self._cond.wait_for(lambda: not self._queue and not self._busy, timeout)
 
     def stop(self, timeout: float | None = 10.0) -> bool:
-        """Discard queued items (counted as dropped), let the current one finish, join. True if joined."""
+        """Discard queued items (counted as dropped), let the current ones finish, join (timeout for all
+        threads together). True if every thread joined."""
         with self._cond:
             self._stopping = True
             dropped = list(self._queue)
@@ -76,9 +87,11 @@ class BoundedWorker:
             self._counts["dropped"] += len(dropped)
             self._cond.notify_all()
         self._notify_drops(dropped)
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(timeout)
-        return not self._thread.is_alive()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        for th in self._threads:
+            if th.is_alive() and threading.current_thread() is not th:
+                th.join(None if deadline is None else max(0.0, deadline - time.monotonic()))
+        return not any(th.is_alive() for th in self._threads)
 
     # ------------------------------------------------------------------------------------ internals
     def _notify_drops(self, items) -> None:
@@ -98,7 +111,7 @@ class BoundedWorker:
             self._cond.wait_for(lambda: self._queue or self._stopping)
             if self._stopping:
                 return None, False
-            self._busy = True
+            self._busy += 1
             return self._queue.popleft(), True
 
     def _run(self) -> None:
@@ -114,7 +127,7 @@ class BoundedWorker:
                 self._report(item, exc)
             finally:
                 with self._cond:
-                    self._busy = False
+                    self._busy -= 1
                     self._counts["processed"] += 1
                     self._counts["failed"] += int(failed)
                     self._cond.notify_all()

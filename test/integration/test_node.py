@@ -325,6 +325,75 @@ def test_responsive_during_slow_solve_newest_kept_older_dropped(graph_factory, i
     assert (s.received, s.dropped, s.published, s.accounted) == (3, 1, 2, 3)
 
 
+def test_solver_workers_solve_concurrently_every_input_answered(graph_factory, inst):
+    """solver_workers 2 in-thread: a second input is solved while the first is still held."""
+    gate, calls = threading.Event(), []
+    both = threading.Barrier(2, timeout=TIMEOUT)
+
+    def held(f1, f2, **kw):
+        calls.append(threading.get_ident())
+        both.wait()  # raises (-> ERROR diagnostic, no pose) unless two solves run at once
+        gate.wait(TIMEOUT)
+        return solve_relative_pose(f1, f2, **{**kw, "method": "8pt"})
+
+    g = graph_factory(17, solve_fn=held, solver_workers=2)
+    try:
+        g.wait_connected()
+        g.send(inst.f1, inst.f2, sec=1)
+        assert g.spin_until(lambda: len(calls) == 1)
+        g.send(inst.f1, inst.f2, sec=2)
+        assert g.spin_until(lambda: len(calls) == 2)
+        assert g.node.stats().pending == 2 and len(set(calls)) == 2
+    finally:
+        gate.set()
+    assert g.spin_until(lambda: g.pose(1) is not None and g.pose(2) is not None)
+    s = g.node.stats()
+    assert (s.received, s.published, s.failed, s.dropped) == (2, 2, 0, 0)
+
+
+def test_solver_workers_each_have_a_solver_child(graph_factory, inst):
+    g = graph_factory(18, method="sdp", robust="none", solver_workers=2, solve_timeout=60.0)
+    g.wait_connected()
+    pids = {p.state().pid for p in g.node._solver_procs}
+    assert len(pids) == 2
+    g.send(inst.f1, inst.f2, sec=1)
+    assert g.spin_until(lambda: g.node.solver_state().busy_s is not None)  # the first child is solving
+    g.send(inst.f1, inst.f2, sec=2)  # taken by the idle worker and its own child
+    assert g.spin_until(lambda: all(g.pose(k) is not None and g.diag(k) is not None for k in (1, 2)),
+                        timeout=3 * TIMEOUT)
+    assert g.node._free_procs == []  # both children served a solve
+    assert all(diagnostic_values(g.diag(k))["certified"] == "true" for k in (1, 2))
+    s = g.node.stats()
+    assert (s.received, s.published, s.dropped) == (2, 2, 0)
+
+
+def test_worker_threads_take_items_concurrently():
+    started = {1: threading.Event(), 2: threading.Event()}
+    both = threading.Barrier(2, timeout=TIMEOUT)  # broken (error, item failed) unless 1 and 2 overlap
+    gate, passed, done = threading.Event(), [], []
+
+    def proc(x):
+        if x in started:
+            started[x].set()
+            both.wait()
+            passed.append(x)
+            gate.wait(TIMEOUT)
+        done.append(x)
+
+    w = BoundedWorker(proc, queue_size=1, threads=2)
+    w.start()
+    w.submit(1)
+    assert started[1].wait(TIMEOUT)  # taken by a thread: the queue is empty again
+    w.submit(2)
+    assert _poll(lambda: len(passed) == 2)  # both items in progress at once
+    assert w.stats().pending == 2 and w.stats().threads == 2
+    assert w.submit(3) and not w.submit(4)  # the queue still keeps only the newest
+    gate.set()
+    assert w.wait_idle(TIMEOUT) and w.stop()
+    assert sorted(done) == [1, 2, 4]
+    assert (w.stats().dropped, w.stats().failed) == (1, 0)
+
+
 def test_burst_every_input_accounted(graph_factory, inst):
     """What the bag replay relies on: each input ends in a pose, a counted drop or an ERROR."""
     g = graph_factory(16, method="8pt", solver_process=False, qos_depth=30)  # depth >= burst
@@ -620,7 +689,7 @@ def test_process_solver_close_does_not_wait_for_a_hung_call(inst):
 def test_node_watchdog_solver_timeout_then_serves(graph_factory, inst):
     g = graph_factory(66, method="sdp", robust="none", solve_timeout=1.0, state_period=0.2)
     g.wait_connected()
-    ps = g.node._solver_proc
+    ps = g.node._solver_procs[0]
     g.send(inst.f1, inst.f2, sec=1)
     assert g.spin_until(lambda: ps.state().busy_s is not None or g.diag(1) is not None)
     if g.diag(1) is None:
