@@ -1,9 +1,11 @@
-"""Per-solve geometry: the linear start from C_E and the cheirality counts."""
+"""Per-solve geometry: the linear start from C_E, the cheirality counts and pose offsets on SO(3) x S^2."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import det3, matmul
+from relpose_ros.compiled.dense import det3, frame, matmul
 from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.pairs import cheirality_sign, rotate
@@ -55,3 +57,63 @@ def cheirality_counts(f1, f2, R, t):
         elif sg < 0:
             n_neg += 1
     return n_pos, n_neg
+
+
+@kernel
+def log_so3(R):
+    """Rotation vector of R (geometry.so3.log_so3): the same three branches (near 0, near pi, general)."""
+    c = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    th = math.acos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-7:
+        return 0.5 * w
+    if math.pi - th < 1e-4:
+        k = 0
+        for j in range(1, 3):
+            if R[j, j] > R[k, k]:
+                k = j
+        axis = 0.5 * R[:, k].copy()
+        axis[k] += 0.5
+        axis /= math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+        if axis[0] * w[0] + axis[1] * w[1] + axis[2] * w[2] < 0:
+            axis = -axis
+        return th * axis
+    return th / (2.0 * math.sin(th)) * w
+
+
+@kernel
+def uncovered_mahalanobis2(R0, t0, S_inv, R, t, bound):
+    """min over the 4 symmetric copies (R, t), (R, -t), (P_t R, t), (P_t R, -t) (seed eq. 21) of
+    x^T S_inv x, x the (d theta, d tau) offset of the copy from (R0, t0) (local.covariance.pose_offset:
+    the left rotation vector of R R0^T, the log map of the unit t at t0 in its tangent basis); -1 as
+    soon as one copy lies within bound (covered)."""
+    u0 = t0 / math.sqrt(t0[0] * t0[0] + t0[1] * t0[1] + t0[2] * t0[2])
+    B = frame(R0, u0)[0]
+    u = t / math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+    P = 2.0 * np.outer(u, u) - np.eye(3)
+    best = np.inf
+    x = np.empty(5)
+    for Rc in (R, matmul(P, R)):
+        x[:3] = log_so3(matmul(Rc, np.ascontiguousarray(R0.T)))
+        for sign in (1.0, -1.0):
+            v = sign * u
+            cs = v[0] * u0[0] + v[1] * u0[1] + v[2] * u0[2]
+            d = v - cs * u0
+            nu = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            ang = math.atan2(nu, cs)
+            if nu > 1e-15:
+                d = d / nu * ang
+            elif ang < 1.0:
+                d = np.zeros(3)
+            else:
+                d = B[:, 0] * math.pi
+            for j in range(2):
+                x[3 + j] = B[0, j] * d[0] + B[1, j] * d[1] + B[2, j] * d[2]
+            m2 = 0.0
+            for a in range(5):
+                for b in range(5):
+                    m2 += x[a] * S_inv[a, b] * x[b]
+            if m2 <= bound:
+                return -1.0
+            best = min(best, m2)
+    return best

@@ -34,10 +34,9 @@ import numpy as np
 import scipy.stats
 
 from relpose_ros import linalg
-
+from relpose_ros.compiled import geometry as compiled_geometry
 from relpose_ros.geometry.cheirality import determined_behind
-from relpose_ros.geometry.essential import symmetric_candidates
-from relpose_ros.local.covariance import pose_offset, tangent_covariance
+from relpose_ros.local.covariance import tangent_covariance
 from relpose_ros.local.refinement import TRANSLATION_START_RATIO, translation_starts
 from relpose_ros.local.sampson import (MIN_PAIRS, SAME_START_DEG, distinct_starts, pick_cheirality, refine,
                                       residuals)
@@ -122,11 +121,7 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
 def _uncovered(R, t, S5_inv, Ra, ta) -> float | None:
     """The squared 5-dof Mahalanobis distance (inverse covariance S5_inv) from (R, t) of the nearest
     symmetric copy (seed eq. 21) of (Ra, ta) when every copy lies beyond the COVERED_LEVEL region, else
-    None (stops at the first covered copy, (Ra, ta) itself first)."""
-    m2 = []
-    for Rc, tc in symmetric_candidates(Ra, ta):
-        x = pose_offset(R, t, Rc, tc)
-        m2.append(float(x @ S5_inv @ x))
-        if m2[-1] <= _COVERED_QUANTILE:
-            return None
-    return min(m2)
+    None (compiled.geometry.uncovered_mahalanobis2; local.covariance.pose_offset is its definition)."""
+    arrays = (np.ascontiguousarray(a, dtype=float) for a in (R, t, S5_inv, Ra, ta))
+    m2 = compiled_geometry.uncovered_mahalanobis2(*arrays, _COVERED_QUANTILE)
+    return None if m2 < 0.0 else float(m2)

@@ -109,6 +109,7 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions | None 
     if n < 5:
         return finish(solve(problem.f1, problem.f2, weights=weights), np.ones(n, bool), t0,
                        {"robust": "ransac", "robust_note": "fewer than 5 pairs: no sampling"})
+    solve = _memoized(solve)  # the rotation competitor and the consensus often solve the same pairs
     E, e, iters = ransac_essential(problem, opt, rng)
     e = np.full(n, np.inf) if e is None else e
     window = support_window(e, opt.threshold)
@@ -126,6 +127,20 @@ def run_ransac(problem: Problem, solve, weights=None, opt: RobustOptions | None 
     res = check_support(problem, res, n_tests, support_thresholds(opt.threshold, window, opt.rotation_threshold_factor),
                         rng)
     return finish(res, mask, t0, info)
+
+
+def _memoized(solve):
+    """solve with a memo on its exact input (the solvers are deterministic): the same pairs are
+    solved once per robust solve."""
+    memo = {}
+
+    def call(f1, f2, weights=None):
+        key = (f1.tobytes(), f2.tobytes(), None if weights is None else weights.tobytes())
+        if key not in memo:
+            memo[key] = solve(f1, f2, weights=weights)
+        return memo[key]
+
+    return call
 
 
 def _reconsensus(problem: Problem, solve, weights, mask: np.ndarray, opt: RobustOptions):

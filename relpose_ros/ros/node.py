@@ -9,7 +9,8 @@ The subscription callback only counts the input and queues its serialized bytes 
 takes every message as it arrives, so the DDS history does not overflow behind a slow decode). A
 BoundedWorker (keep newest, drops counted) thread drops inputs older than max_input_age, decodes,
 validates, solves (by default in a child process with a deadline, see solver_process) and
-publishes; with solver_workers > 1, that many threads do so concurrently, each with its own child. Every input ends as exactly one of: answered (a certificate diagnostic, with or without
+publishes; with solver_workers > 1, that many threads do so concurrently, each with its own
+child. Every input ends as exactly one of: answered (a certificate diagnostic, with or without
 a pose), dropped and counted (queue_dropped), see NodeStats.
 """
 from __future__ import annotations

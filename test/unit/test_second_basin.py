@@ -35,6 +35,29 @@ def test_pose_offset_is_the_log_map_and_antipodes_are_far():
     assert np.isclose(np.linalg.norm(pose_offset(R0, t0, R0, t)[3:]), 0.3)
 
 
+def test_compiled_uncovered_distance_matches_pose_offset():
+    """compiled.geometry.uncovered_mahalanobis2 against its definition (pose_offset over the 4 symmetric
+    copies): the minimum to 1e-9 relative when no copy is covered, -1 as soon as one is."""
+    from relpose_ros.compiled.geometry import uncovered_mahalanobis2
+
+    rng = np.random.default_rng(3)
+    for k in range(200):
+        R0 = exp_so3(rng.normal(size=3))
+        t0 = rng.normal(size=3)
+        A = rng.normal(size=(5, 5))
+        S_inv = A @ A.T + 1e-3 * np.eye(5)
+        scale = [1e-4, 1e-2, 0.5, 3.0][k % 4]  # near the pose (its twisted copy is ~pi away) to far
+        R = exp_so3(scale * rng.normal(size=3)) @ R0
+        t = t0 / np.linalg.norm(t0) + scale * rng.normal(size=3)
+        if k % 10 == 0:
+            t = -t0  # the antipode itself: pi away along the tangent basis' first vector
+        t = t / np.linalg.norm(t)  # poses as the minima hold them (symmetric_candidates needs a unit t)
+        ref = [float(x @ S_inv @ x) for x in (pose_offset(R0, t0, Rc, tc) for Rc, tc in symmetric_candidates(R, t))]
+        assert uncovered_mahalanobis2(R0, t0, S_inv, R, t, -1.0) == pytest.approx(min(ref), rel=1e-9, abs=1e-18)
+        bound = float(np.median(ref))
+        assert (uncovered_mahalanobis2(R0, t0, S_inv, R, t, bound) == -1.0) == (min(ref) <= bound)
+
+
 def test_tangent_covariance_inverts_the_embedding():
     rng = np.random.default_rng(1)
     A = rng.normal(size=(5, 5))
