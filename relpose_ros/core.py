@@ -306,12 +306,12 @@ def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_
     if method == "fast":
         return res
     tight = (min(tol[0], DEFAULT_ABS_TOL * problem.weight_unit), min(tol[1], DEFAULT_REL_TOL))
-    if _settled(res, tight):
+    if _settled(problem, res, tight):
         return res
     out2 = solve_fast(CE, starts=_extra_starts(problem, out.R, out.t), abs_tol=tol[0], rel_tol=tol[1],
                       weights=w)
     res2 = _result(problem, out2.R, out2.t, out2, "fast+starts", t0, tol)
-    if _settled(res2, tight):
+    if _settled(problem, res2, tight):
         return res2
     try:
         sdp = solve_seed_sdp(data_matrix(problem), CE, extra_starts=[(out2.R, out2.t), (out.R, out.t)],
@@ -321,11 +321,15 @@ def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_
     return _result(problem, sdp.R, sdp.t, sdp, "sdp", t0, tol)
 
 
-def _settled(res: RelPoseResult, tight) -> bool:
+def _settled(problem: Problem, res: RelPoseResult, tight) -> bool:
     """Certified, or degenerate at an optimum certified at the default tolerances or tighter (a
     degenerate label on an uncertified local minimum is not final: a better minimum may be found;
-    a loose user tolerance must not stop the search there either)."""
-    return res.certified or (res.optimum_certified and is_certified(res.cost, res.lower_bound, *tight))
+    a loose user tolerance must not stop the search there either). The optimum's own cost decides:
+    a pure rotation reports the Kabsch rotation instead, whose epipolar cost is higher."""
+    if res.certified or not res.optimum_certified:
+        return res.certified
+    f = res.cost if res.status != "pure_rotation" else epipolar_cost(problem, res.R_certified, res.t_certified)
+    return is_certified(f, res.lower_bound, *tight)
 
 
 def _extra_starts(problem: Problem, R, t, n_random: int = 4):
