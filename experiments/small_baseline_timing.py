@@ -1,11 +1,12 @@
-"""Time of the default robust solve (robust="ransac", refined) where t is weakly determined, this
-checkout against a base commit: the node benchmark's input and small baselines.
+"""Time of the default robust solve (robust="ransac", refined) where t is weakly determined or absent,
+this checkout against a base commit: the node benchmark's input, small baselines and pure rotations.
 
     .venv/bin/python experiments/small_baseline_timing.py --base a7f2e37 [--instances 40] [--rounds 2]
 
 Inputs: make_instance(0) at N = 100 (relpose_bench node's default input: a 3.3 cm baseline at depth
 1-8 m), and T = 1.5 cm and 5 cm (N 100, sigma 1 px, f 800 px, FOV 60 deg, depth 1-4 m, seeds
-0..instances-1), where the robust solve also searches for a second basin of the geometric cost.
+0..instances-1), where the robust solve also searches for a second basin of the geometric cost, and
+T = 5 mm and 0 (pure rotations, labelled pure_rotation).
 Rounds alternate the trees, each tree in its own process (experiments/trees.py). Printed per round and
 tree: the median and mean per solve (the mean includes the rare solves whose certificate falls back to
 the SDP), then the ratio of the medians over all rounds.
@@ -30,7 +31,9 @@ n = int(sys.argv[1])
 common = dict(num_points=100, sigma_px=1.0, fov_deg=60, min_depth=1, max_depth=4, focal_px=800.0)
 cells = {"node input (seed 0)": [(make_instance(0, num_points=100), None)] * 10,
          "T 1.5 cm": [(make_instance(s, translation=0.015, **common), 800.0) for s in range(n)],
-         "T 5 cm": [(make_instance(s, translation=0.05, **common), 800.0) for s in range(n)]}
+         "T 5 cm": [(make_instance(s, translation=0.05, **common), 800.0) for s in range(n)],
+         "T 5 mm": [(make_instance(s, translation=0.005, **common), 800.0) for s in range(n)],
+         "pure rotation": [(make_instance(s, translation=0.0, **common), 800.0) for s in range(n)]}
 out = {"file": relpose_ros.__file__}
 for name, cases in cells.items():
     for inst, f in cases[:2]:
