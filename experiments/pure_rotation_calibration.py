@@ -12,8 +12,8 @@ column is the pipeline's own at this run's c.
 
 Null (|t| = 0.5 mm at 3.5-4.5 m): N 30 / 100 / 300 x FOV 20 (f 1500 px) / 60 / 100 (f 800 px), 1 px
 noise; without robust on clean data, and robust="ransac" with 30% outliers at a 1 px threshold.
-method="fast" throughout (the default "auto" adds an SDP solve, ~1 s, to every uncertified
-result, and the parallax test runs on its solution just the same). Alternative: the accuracy grid's
+method="fast" throughout (the default "auto" gives the same labels: the parallax test runs on the same
+certified optimum; it used to add an SDP solve, ~1 s, to every pure rotation). Alternative: the accuracy grid's
 small baselines (T 1.5 / 5 cm at 1-4 m, N 100, FOV 60, 1 px noise),
 0% / 30% outliers, robust="ransac" at 1 / 2 / 3 px. Prints quantiles of F / q and flag rates.
 """
