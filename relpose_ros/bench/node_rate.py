@@ -172,6 +172,8 @@ def main(argv=None) -> int:
     ap.add_argument("--robust", default="none", choices=("none", "ransac", "gnc"),
                     help="node parameter robust (default none: the solver alone on outlier-free data)")
     ap.add_argument("--workers", type=int, default=1, help="node parameter solver_workers (concurrent solves)")
+    ap.add_argument("--translation", type=float, default=None,
+                    help="baseline |c| of the input in metres (0: a pure rotation); default: the seed's")
     ap.add_argument("--seed", type=int, default=0,
                     help="make_instance seed of the input (0: a 3.3 cm baseline at depth 1-8 m, where t is "
                          "weakly determined and the robust solve searches for a second basin; 1: 1.9 m)")
@@ -179,11 +181,11 @@ def main(argv=None) -> int:
     global ROBUST, WORKERS
     ROBUST, WORKERS = args.robust, args.workers
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    msgs = {n: cloud_from_matches(*(lambda i: (i.f1, i.f2))(make_instance(args.seed, num_points=n)),
-                                  frame_id="cam1") for n in (100, 1000)}
+    insts = {n: make_instance(args.seed, num_points=n, translation=args.translation) for n in (100, 1000)}
+    msgs = {n: cloud_from_matches(i.f1, i.f2, frame_id="cam1") for n, i in insts.items()}
     runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("auto", False)])
     print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, input seed {args.seed}, "
-          f"solver_workers {args.workers}")
+          f"translation {args.translation}, solver_workers {args.workers}")
     print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'rate N=100':>11s} {'rate N=1000':>12s}"
           f" {'(solve)':>10s}  checks at 80 % of the rate")
     for method, isolated in runs:
