@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from relpose_ros.core import solve_relative_pose
+from relpose_ros.core import solve_relative_pose, verify_certificate
 from relpose_ros.certificate.shor40.lifting import data_matrix
 from relpose_ros.degeneracy.classify import classify
 from relpose_ros.degeneracy.planar import planar_test
@@ -51,6 +51,20 @@ def test_pure_rotation_sdp_never_certified_with_translation():
     res = solve_relative_pose(inst.f1, inst.f2, method="sdp")
     assert res.status == "pure_rotation" and not res.certified
     assert rotation_angle_deg(res.R, inst.R) < 0.1
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_auto_settles_on_a_certified_pure_rotation_without_the_sdp(seed):
+    """A pure rotation whose optimum the closed-form dual already certifies ends the auto search there
+    (the reported Kabsch rotation's higher cost must not send it on to the SDP): same label, rotation
+    and unobservable-translation figures as the SDP's."""
+    inst = make_instance(seed, 100, **PURE)
+    auto = solve_relative_pose(inst.f1, inst.f2, method="auto")
+    sdp = solve_relative_pose(inst.f1, inst.f2, method="sdp")
+    assert auto.method == "fast" and auto.optimum_certified
+    assert auto.status == sdp.status == "pure_rotation" and not auto.certified
+    assert rotation_angle_deg(auto.R, sdp.R) < 1e-6
+    assert verify_certificate(inst.f1, inst.f2, auto) == pytest.approx(auto.lower_bound, rel=0, abs=1e-12)
 
 
 def test_pure_rotation_with_outliers_via_ransac():
