@@ -15,6 +15,7 @@ a pose), dropped and counted (queue_dropped), see NodeStats.
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import time
@@ -38,7 +39,7 @@ from relpose_ros import single_threaded_blas
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.problem import subsample_indices, validate_bearings
 from relpose_ros.ros.lifecycle import run_node
-from relpose_ros.ros.node_state import state_status
+from relpose_ros.ros.node_state import FAILED_PROC_STATES, state_status
 from relpose_ros.ros.params import CONFIG_KEYS, PARAMETERS, SolveConfig, choice_error, solve_config
 from relpose_ros.ros.pose_covariance import pose_covariance
 from relpose_ros.ros.solver_process import SolverClosed, SolverTimeout
@@ -159,10 +160,16 @@ class RelPoseNode(Node):
         return self._worker.wait_idle(timeout)
 
     def solver_state(self):
-        """SolverState of the solver child whose call has waited longest, else the first (None when
-        solving in-thread)."""
+        """SolverState of the solver children (None when solving in-thread): the one to report (a
+        stopped or dead child first, else the one whose call has waited longest), with the
+        replacement counts summed over all of them."""
         states = [p.state() for p in self._solver_procs]
-        return max(states, key=lambda st: -1.0 if st.busy_s is None else st.busy_s) if states else None
+        if not states:
+            return None
+        failed = [st for st in states if st.proc_state in FAILED_PROC_STATES]
+        pick = failed[0] if failed else max(states, key=lambda st: -1.0 if st.busy_s is None else st.busy_s)
+        return dataclasses.replace(pick, **{k: sum(getattr(st, k) for st in states)
+                                            for k in ("respawns", "timeouts", "crashes")})
 
     def destroy_node(self):
         """Bounded shutdown: queued inputs are dropped, a solve in progress gets SHUTDOWN_GRACE_S,

@@ -10,6 +10,7 @@ import math
 
 from msg_adapters.ros_messages import ERROR, OK, WARN, state_diagnostic
 
+FAILED_PROC_STATES = ("T", "t", "Z", "X")  # stopped, traced, zombie, dead: the child cannot answer
 STATE_KEYS = ("received", "answered", "published", "unpublished", "rejected", "failed", "timeouts",
               "queue_dropped", "dropped_replaced", "dropped_stale", "dds_lost", "pending", "busy_s",
               "last_answer_age_s", "solver_pid", "solver_proc_state", "spare_pid", "solver_respawns",
@@ -38,7 +39,7 @@ def state_level(stats, prev, solver, busy_s, solve_timeout) -> tuple[bytes, str]
     busy = "idle" if busy_s is None else f"solving for {busy_s:.2f} s"
     if busy_s is not None and busy_s > solve_timeout:
         return ERROR, f"solve running for {busy_s:.2f} s > solve_timeout {solve_timeout:g} s"
-    if solver is not None and solver.proc_state in ("T", "t", "Z", "X"):
+    if solver is not None and solver.proc_state in FAILED_PROC_STATES:
         return ERROR, f"solver process {solver.pid} is in state {solver.proc_state} ({busy})"
     if prev is not None:
         news = [(stats.timeouts - prev.timeouts, "solver timeouts"),

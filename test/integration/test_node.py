@@ -365,6 +365,12 @@ def test_solver_workers_each_have_a_solver_child(graph_factory, inst):
     assert all(diagnostic_values(g.diag(k))["certified"] == "true" for k in (1, 2))
     s = g.node.stats()
     assert (s.received, s.published, s.dropped) == (2, 2, 0)
+    idle = g.node._solver_procs[1].state().pid
+    os.kill(idle, signal.SIGSTOP)  # an idle child that cannot answer is reported, whichever it is
+    try:
+        assert _poll(lambda: (g.node.solver_state().pid, g.node.solver_state().proc_state) == (idle, "T"))
+    finally:
+        os.kill(idle, signal.SIGCONT)
 
 
 def test_worker_threads_take_items_concurrently():
