@@ -324,12 +324,11 @@ def _solve_fast_or_fallback(problem: Problem, method: str, t0: float, tol, user_
 def _settled(problem: Problem, res: RelPoseResult, tight) -> bool:
     """Certified, or degenerate at an optimum certified at the default tolerances or tighter (a
     degenerate label on an uncertified local minimum is not final: a better minimum may be found;
-    a loose user tolerance must not stop the search there either). The optimum's own cost decides:
-    a pure rotation reports the Kabsch rotation instead, whose epipolar cost is higher."""
+    a loose user tolerance must not stop the search there either). The optimum's own cost decides,
+    not the reported pose's: a pure rotation reports the Kabsch rotation, whose cost is higher."""
     if res.certified or not res.optimum_certified:
         return res.certified
-    f = res.cost if res.status != "pure_rotation" else epipolar_cost(problem, res.R_certified, res.t_certified)
-    return is_certified(f, res.lower_bound, *tight)
+    return is_certified(epipolar_cost(problem, res.R_certified, res.t_certified), res.lower_bound, *tight)
 
 
 def _extra_starts(problem: Problem, R, t, n_random: int = 4):

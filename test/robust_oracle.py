@@ -1,7 +1,8 @@
 """The pure-numpy versions of the robust path's compiled kernels (relpose_ros/compiled/five_point.py,
-scoring.py, sampson.py, rotation.py), kept as the test oracle only: test/unit/test_compiled_robust.py compares
-the package (which runs the kernels) with these on seeded instances. Each function is the
-implementation the package ran before the kernels."""
+scoring.py, sampson.py, rotation.py, the pose offsets of geometry.py), kept as the test oracle only:
+test/unit/test_compiled_robust.py and test_second_basin.py compare the package (which runs the
+kernels) with these on seeded instances. Each function is the implementation the package ran before
+the kernels."""
 from __future__ import annotations
 
 import math
@@ -10,7 +11,8 @@ import numpy as np
 
 from relpose_ros.compiled.five_point import ACT_RED, ACT_UNIT, P11, P21
 from relpose_ros.geometry.residuals import cross_rows, rotation_sq
-from relpose_ros.geometry.so3 import exp_so3, kabsch, project_so3_batch, skew, tangent_basis
+from relpose_ros import linalg
+from relpose_ros.geometry.so3 import exp_so3, kabsch, log_so3, project_so3_batch, skew, tangent_basis
 from relpose_ros.local.lm import damped_step
 
 
@@ -209,3 +211,17 @@ def refine(f1, f2, R, t, scale, weights=None, kind="cauchy", metric="angular", m
         if rel < tol:
             break
     return R, t, f, e, it
+
+
+# ------------------------------------------------- degeneracy.basins (compiled.geometry.uncovered_mahalanobis2)
+def pose_offset(R0: np.ndarray, t0: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(dθ, dτ) of the pose (R, t) from (R0, t0) in the coordinates of the covariance: the left
+    rotation vector of R R0ᵀ and the log map of the unit t on the sphere at t0 (an antipodal t is π
+    away, not 0)."""
+    t0 = np.asarray(t0, float) / linalg.norm(t0)
+    t = np.asarray(t, float) / linalg.norm(t)
+    u = t - (t @ t0) * t0
+    nu = linalg.norm(u)
+    ang = float(np.arctan2(nu, t @ t0))
+    d = u / nu * ang if nu > 1e-15 else (np.zeros(3) if ang < 1.0 else tangent_basis(t0)[:, 0] * np.pi)
+    return np.concatenate([log_so3(np.asarray(R, float) @ np.asarray(R0, float).T), tangent_basis(t0).T @ d])

@@ -81,14 +81,10 @@ class Client:
         rclpy.shutdown(context=self.ctx)
 
 
-ROBUST = "none"  # set by --robust
-WORKERS = 1  # set by --workers
-
-
-def start_node(domain_id: int, method: str, solver_process: bool) -> subprocess.Popen:
+def start_node(domain_id: int, method: str, solver_process: bool, robust: str, workers: int) -> subprocess.Popen:
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    cmd = [str(NODE_EXE), "--ros-args", "-p", f"method:={method}", "-p", f"robust:={ROBUST}", "-p",
-           f"solver_process:={'true' if solver_process else 'false'}", "-p", f"solver_workers:={WORKERS}",
+    cmd = [str(NODE_EXE), "--ros-args", "-p", f"method:={method}", "-p", f"robust:={robust}", "-p",
+           f"solver_process:={'true' if solver_process else 'false'}", "-p", f"solver_workers:={workers}",
            "--log-level", "warn"]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, start_new_session=True)
 
@@ -135,7 +131,7 @@ def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, 
 
 
 def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
-    proc = start_node(args.domain, method, solver_process)
+    proc = start_node(args.domain, method, solver_process, args.robust, args.workers)
     c = Client(args.domain)
     row = {"method": method + ("" if solver_process else " (in-thread solver)")}
     try:
@@ -148,7 +144,7 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
             warm_up(c, msgs[n])
             lat_n, _ = latency(c, msgs[n], 3, phase)
             # 2x the one-in-flight rate per worker: saturated, no waste
-            flood = min(args.max_rate, 2e3 * WORKERS / lat_n)
+            flood = min(args.max_rate, 2e3 * args.workers / lat_n)
             *_, capacity, solve = drive(c, msgs[n], rate=flood, duration=phase)
             sent, got, dropped, *_ = drive(c, msgs[n], rate=0.8 * capacity, duration=phase)
             row[f"rate_hz_N{n}"], row[f"solve_ms_N{n}"] = capacity, solve
@@ -178,8 +174,6 @@ def main(argv=None) -> int:
                     help="make_instance seed of the input (0: a 3.3 cm baseline at depth 1-8 m, where t is "
                          "weakly determined and the robust solve searches for a second basin; 1: 1.9 m)")
     args = ap.parse_args(argv)
-    global ROBUST, WORKERS
-    ROBUST, WORKERS = args.robust, args.workers
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     insts = {n: make_instance(args.seed, num_points=n, translation=args.translation) for n in (100, 1000)}
     msgs = {n: cloud_from_matches(i.f1, i.f2, frame_id="cam1") for n, i in insts.items()}

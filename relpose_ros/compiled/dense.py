@@ -202,6 +202,28 @@ def exp_so3(w0, w1, w2):
 
 
 @kernel
+def log_so3(R):
+    """Rotation vector of R (geometry.so3.log_so3): the same three branches (near 0, near pi, general)."""
+    c = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    th = math.acos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-7:
+        return 0.5 * w
+    if math.pi - th < 1e-4:
+        k = 0
+        for j in range(1, 3):
+            if R[j, j] > R[k, k]:
+                k = j
+        axis = 0.5 * R[:, k].copy()
+        axis[k] += 0.5
+        axis /= math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+        if axis[0] * w[0] + axis[1] * w[1] + axis[2] * w[2] < 0:
+            axis = -axis
+        return th * axis
+    return th / (2.0 * math.sin(th)) * w
+
+
+@kernel
 def skew_times(t, R):
     """[t]x R."""
     tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])

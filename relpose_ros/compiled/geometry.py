@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import det3, frame, matmul
+from relpose_ros.compiled.dense import det3, frame, log_so3, matmul
 from relpose_ros.compiled.eigen import eigh_small
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.pairs import cheirality_sign, rotate
@@ -60,31 +60,9 @@ def cheirality_counts(f1, f2, R, t):
 
 
 @kernel
-def log_so3(R):
-    """Rotation vector of R (geometry.so3.log_so3): the same three branches (near 0, near pi, general)."""
-    c = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
-    th = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-7:
-        return 0.5 * w
-    if math.pi - th < 1e-4:
-        k = 0
-        for j in range(1, 3):
-            if R[j, j] > R[k, k]:
-                k = j
-        axis = 0.5 * R[:, k].copy()
-        axis[k] += 0.5
-        axis /= math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
-        if axis[0] * w[0] + axis[1] * w[1] + axis[2] * w[2] < 0:
-            axis = -axis
-        return th * axis
-    return th / (2.0 * math.sin(th)) * w
-
-
-@kernel
 def uncovered_mahalanobis2(R0, t0, S_inv, R, t, bound):
     """min over the 4 symmetric copies (R, t), (R, -t), (P_t R, t), (P_t R, -t) (seed eq. 21) of
-    x^T S_inv x, x the (d theta, d tau) offset of the copy from (R0, t0) (local.covariance.pose_offset:
+    x^T S_inv x, x the (d theta, d tau) offset of the copy from (R0, t0) (the test oracle pose_offset:
     the left rotation vector of R R0^T, the log map of the unit t at t0 in its tangent basis); -1 as
     soon as one copy lies within bound (covered)."""
     u0 = t0 / math.sqrt(t0[0] * t0[0] + t0[1] * t0[1] + t0[2] * t0[2])

@@ -121,7 +121,7 @@ def second_basin(f1, f2, R, t, cov, cost, minima, weights=None, metric: str = "a
 def _uncovered(R, t, S5_inv, Ra, ta) -> float | None:
     """The squared 5-dof Mahalanobis distance (inverse covariance S5_inv) from (R, t) of the nearest
     symmetric copy (seed eq. 21) of (Ra, ta) when every copy lies beyond the COVERED_LEVEL region, else
-    None (compiled.geometry.uncovered_mahalanobis2; local.covariance.pose_offset is its definition)."""
+    None (compiled.geometry.uncovered_mahalanobis2)."""
     arrays = (np.ascontiguousarray(a, dtype=float) for a in (R, t, S5_inv, Ra, ta))
     m2 = compiled_geometry.uncovered_mahalanobis2(*arrays, _COVERED_QUANTILE)
     return None if m2 < 0.0 else float(m2)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from relpose_ros import linalg
-from relpose_ros.geometry.so3 import log_so3, skew, tangent_basis
+from relpose_ros.geometry.so3 import skew, tangent_basis
 from relpose_ros.local.sampson import influence_slope, loss, residuals_and_jacobian
 
 UNOBSERVABLE_VARIANCE = 1.0e4  # m² in units of |t| = 1: "unknown", yet keeps the matrix well conditioned
@@ -129,19 +129,6 @@ def tangent_covariance(cov: np.ndarray, t: np.ndarray) -> np.ndarray:
     M[:3, 3:] = tangent_basis(np.asarray(t, float) / linalg.norm(t))
     M[3:, :3] = np.eye(3)
     return M.T @ cov @ M
-
-
-def pose_offset(R0: np.ndarray, t0: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(dθ, dτ) of the pose (R, t) from (R0, t0) in the coordinates of the covariance: the left
-    rotation vector of R R0ᵀ and the log map of the unit t on the sphere at t0 (an antipodal t is π
-    away, not 0)."""
-    t0 = np.asarray(t0, float) / linalg.norm(t0)
-    t = np.asarray(t, float) / linalg.norm(t)
-    u = t - (t @ t0) * t0
-    nu = linalg.norm(u)
-    ang = float(np.arctan2(nu, t @ t0))
-    d = u / nu * ang if nu > 1e-15 else (np.zeros(3) if ang < 1.0 else tangent_basis(t0)[:, 0] * np.pi)
-    return np.concatenate([log_so3(np.asarray(R, float) @ np.asarray(R0, float).T), tangent_basis(t0).T @ d])
 
 
 def direction_sigma_deg(cov: np.ndarray, t: np.ndarray) -> float:

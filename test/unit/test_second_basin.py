@@ -11,7 +11,8 @@ from relpose_ros.geometry.cheirality import determined_behind
 from relpose_ros.degeneracy.basins import _COVERED_QUANTILE, _LR_QUANTILE, basin_minima, basin_starts, second_basin
 from relpose_ros.geometry.essential import symmetric_candidates
 from relpose_ros.geometry.so3 import direction_angle_deg, exp_so3, rotation_angle_deg
-from relpose_ros.local.covariance import _embed, pose_offset, tangent_covariance
+from relpose_ros.local.covariance import _embed, tangent_covariance
+from robust_oracle import pose_offset
 from relpose_ros.local.refinement import DEFAULT_LOSS
 from relpose_ros.local.sampson import geometric_cost, residuals
 
