@@ -1,11 +1,15 @@
 """End-to-end benchmark of relpose_node over real DDS (node in its own process, as deployed).
 
 Per method: latency publish -> pose received (N = 100, one message in flight, median; next to it the
-median solve_time_ms the node reports, so latency - solve = node + DDS overhead), then the
-sustained input rate the node keeps up with at N = 100 and N = 1000: first the throughput under
-saturation (inputs published at twice the one-in-flight rate per solver worker, queue_size 1, so the node always has
-work without the flood eating the CPU), then a check run at 80 % of it that
-reports how many inputs were dropped or got no pose. Figures are medians / rates on this machine.
+median solve_time_ms the node reports, so latency - solve = node + DDS overhead), then at N = 100
+and N = 1000 the input rate the node sustains: first the throughput under saturation (inputs
+published at twice the one-in-flight rate per solver worker, queue_size 1, so the node always has
+work), then the sustained rate: input rates from 0.8x that throughput up in steps of SUSTAIN_STEP,
+each for one phase, the highest at which at least SUSTAINED_FRACTION of the inputs got a pose (the
+rest dropped and counted; the check column prints its counts). Saturation understates the
+sustained rate: the inputs the node drops still cost it their callback. The client stays cheap
+while driving (Client), so that the node's processes get the cores. Figures are medians / rates
+on this machine.
 
     relpose_bench node [--methods sdp auto 8pt] [--duration 5] [--domain 39]
 """
@@ -14,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -21,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 
 from msg_adapters.ros_messages import cloud_from_matches, diagnostic_values
@@ -34,10 +39,16 @@ from relpose_ros.core import METHODS
 from relpose_ros.data.synthetic import make_instance
 
 NODE_EXE = Path(sys.executable).parent / "relpose_node"
+SUSTAINED_FRACTION = 0.99  # of the inputs posed at a sustained rate
+SUSTAIN_STEP = 1.1  # ratio between the input rates tried
 
 
 class Client:
-    """Publishes matches, records when each pose (by stamp) arrives and the node's drop counter."""
+    """Publishes matches, records when each pose (by stamp) arrives and the node's drop counter.
+
+    Cheap while driving, so that the node gets the cores: inputs are published pre-serialized with
+    the stamp written into the CDR bytes, poses are taken raw and only their stamp is read, and the
+    diagnostics are kept raw and decoded after the phase (decode())."""
 
     def __init__(self, domain_id: int):
         self.ctx = Context()
@@ -48,37 +59,53 @@ class Client:
         self.arrived: dict[int, float] = {}
         self.solve_ms: dict[int, float] = {}
         self.dropped = 0
-        self.node.create_subscription(PoseWithCovarianceStamped, "relative_pose", self._on_pose, qos)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, qos)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self._diag_raw: list[bytes] = []
+        self.node.create_subscription(PoseWithCovarianceStamped, "relative_pose", self._on_pose, qos, raw=True)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diag_raw.append, qos, raw=True)
+        self.executor = EventsExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.seq = 0
 
-    def _on_pose(self, msg):
-        self.arrived[msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = time.perf_counter()
+    def _on_pose(self, raw: bytes):
+        self.arrived[stamp_key(raw)] = time.perf_counter()
 
-    def _on_diag(self, msg):
-        for st in msg.status:
-            v = diagnostic_values(st)
-            self.dropped = max(self.dropped, int(v.get("queue_dropped", 0)))
-            if v.get("stamp"):
-                sec, ns = v["stamp"].split(".")
-                self.solve_ms[int(sec) * 10**9 + int(ns)] = float(v["solve_time_ms"])
+    def decode(self) -> None:
+        """Decode the diagnostics received so far: solve times by input stamp, the drop counter."""
+        raws, self._diag_raw[:] = list(self._diag_raw), []
+        for raw in raws:
+            for st in deserialize_message(raw, DiagnosticArray).status:
+                v = diagnostic_values(st)
+                self.dropped = max(self.dropped, int(v.get("queue_dropped", 0)))
+                if v.get("stamp"):
+                    sec, ns = v["stamp"].split(".")
+                    self.solve_ms[int(sec) * 10**9 + int(ns)] = float(v["solve_time_ms"])
 
     def spin_for(self, seconds: float, until=lambda: False) -> None:
         end = time.perf_counter() + seconds
         while time.perf_counter() < end and not until():
             self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.perf_counter())))
 
-    def send(self, msg) -> int:
+    def send(self, raw: bytes) -> int:
+        """Publish a serialized matches message with the next sequence number as its stamp."""
         self.seq += 1
-        msg.header.stamp = Time(sec=self.seq // 10**9, nanosec=self.seq % 10**9)
-        self.pub.publish(msg)
+        self.pub.publish(with_stamp(raw, self.seq // 10**9, self.seq % 10**9))
         return self.seq
 
     def close(self):
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
+
+
+def stamp_key(raw: bytes) -> int:
+    """header.stamp (as sec * 1e9 + nanosec) of a serialized stamped message: CDR's 4-byte
+    encapsulation header, then int32 sec and uint32 nanosec in the byte order it names."""
+    sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    return sec * 10**9 + nsec
+
+
+def with_stamp(raw: bytes, sec: int, nanosec: int) -> bytes:
+    """A serialized stamped message with header.stamp replaced (see stamp_key)."""
+    return raw[:4] + struct.pack("<iI" if raw[1] == 1 else ">iI", sec, nanosec) + raw[12:]
 
 
 def start_node(domain_id: int, method: str, solver_process: bool, robust: str, workers: int) -> subprocess.Popen:
@@ -106,7 +133,7 @@ def latency(c: Client, msg, count: int, budget: float) -> tuple[float, float]:
     while len(samples) < count and time.perf_counter() < end:
         t0 = time.perf_counter()
         k = c.send(msg)
-        c.spin_for(30.0, until=lambda k=k: k in c.arrived and k in c.solve_ms)
+        c.spin_for(30.0, until=lambda k=k: k in c.arrived and (c.decode() or k in c.solve_ms))
         if k in c.arrived:
             samples.append(1e3 * (c.arrived[k] - t0))
             solve.append(c.solve_ms.get(k, float("nan")))
@@ -115,6 +142,7 @@ def latency(c: Client, msg, count: int, budget: float) -> tuple[float, float]:
 
 def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, float, float]:
     """Publish at `rate` for `duration`: (sent, posed, dropped, pose rate, median solve_time_ms)."""
+    c.decode()
     sent, d0, t_next = [], c.dropped, time.perf_counter()
     end = t_next + duration
     while time.perf_counter() < end:
@@ -124,10 +152,24 @@ def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, 
         c.spin_for(max(0.0, min(t_next, end) - time.perf_counter()))
     c.spin_for(30.0, until=lambda: sent[-1] in c.arrived)  # the newest input is never dropped
     c.spin_for(0.5)
+    c.decode()
     got = sorted(c.arrived[k] for k in sent if k in c.arrived)
     rate_out = (len(got) - 1) / (got[-1] - got[0]) if len(got) > 1 else float("nan")
     solve = [c.solve_ms[k] for k in sent if k in c.solve_ms]
     return len(sent), len(got), c.dropped - d0, rate_out, float(np.median(solve)) if solve else float("nan")
+
+
+def sustained(c: Client, msg, start: float, max_rate: float, phase: float):
+    """(rate, (sent, posed, dropped) at it): the highest input rate start x SUSTAIN_STEP^k (k = 0, 1, ...,
+    up to max_rate) at which at least SUSTAINED_FRACTION of the inputs got a pose; the first rate
+    itself when even it fails (its counts then show by how much)."""
+    best, rate = None, start
+    while rate <= max_rate:
+        sent, got, dropped, *_ = drive(c, msg, rate=rate, duration=phase)
+        if got < SUSTAINED_FRACTION * sent:
+            break
+        best, rate = (rate, (sent, got, dropped)), rate * SUSTAIN_STEP
+    return best or (start, (sent, got, dropped))
 
 
 def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
@@ -146,9 +188,9 @@ def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:
             # 2x the one-in-flight rate per worker: saturated, no waste
             flood = min(args.max_rate, 2e3 * args.workers / lat_n)
             *_, capacity, solve = drive(c, msgs[n], rate=flood, duration=phase)
-            sent, got, dropped, *_ = drive(c, msgs[n], rate=0.8 * capacity, duration=phase)
-            row[f"rate_hz_N{n}"], row[f"solve_ms_N{n}"] = capacity, solve
-            row[f"check_N{n}"] = f"{0.8 * capacity:.1f} Hz: {got}/{sent} posed, {dropped} dropped"
+            rate, (sent, got, dropped) = sustained(c, msgs[n], 0.8 * capacity, args.max_rate, phase)
+            row[f"saturated_hz_N{n}"], row[f"rate_hz_N{n}"], row[f"solve_ms_N{n}"] = capacity, rate, solve
+            row[f"check_N{n}"] = f"{rate:.1f} Hz: {got}/{sent} posed, {dropped} dropped"
     finally:
         c.close()
         os.killpg(proc.pid, signal.SIGINT)
@@ -176,17 +218,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     insts = {n: make_instance(args.seed, num_points=n, translation=args.translation) for n in (100, 1000)}
-    msgs = {n: cloud_from_matches(i.f1, i.f2, frame_id="cam1") for n, i in insts.items()}
+    msgs = {n: serialize_message(cloud_from_matches(i.f1, i.f2, frame_id="cam1")) for n, i in insts.items()}
     runs = [(m, True) for m in args.methods] + ([] if args.no_in_thread else [("auto", False)])
     print(f"relpose_node end-to-end, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, input seed {args.seed}, "
           f"translation {args.translation}, solver_workers {args.workers}")
-    print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'rate N=100':>11s} {'rate N=1000':>12s}"
-          f" {'(solve)':>10s}  checks at 80 % of the rate")
+    print(f"{'method':28s} {'latency N=100':>14s} {'(solve)':>10s} {'sustained N=100':>16s} {'(saturated)':>12s}"
+          f" {'sustained N=1000':>17s} {'(saturated)':>12s} {'(solve)':>10s}  posed at the sustained rate")
     for method, isolated in runs:
         r = bench_method(args, method, isolated, msgs)
         print(f"{r['method']:28s} {r['latency_ms_N100']:11.1f} ms {r['latency_solve_ms']:7.1f} ms "
-              f"{r['rate_hz_N100']:8.1f} Hz "
-              f"{r['rate_hz_N1000']:9.1f} Hz {r['solve_ms_N1000']:7.1f} ms  "
+              f"{r['rate_hz_N100']:13.1f} Hz {r['saturated_hz_N100']:9.1f} Hz "
+              f"{r['rate_hz_N1000']:14.1f} Hz {r['saturated_hz_N1000']:9.1f} Hz {r['solve_ms_N1000']:7.1f} ms  "
               f"N=100 {r['check_N100']}; N=1000 {r['check_N1000']}",
               flush=True)
     return 0

@@ -64,3 +64,38 @@ def test_errors_are_one_line_with_the_subcommand():
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [out.stderr.strip()]  # one line, no traceback
     assert out.stderr.startswith("relpose_bench table: ") and "/nonexistent/a.csv" in out.stderr
+
+
+def test_node_bench_client_rewrites_and_reads_the_stamp_of_serialized_messages():
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import PointCloud2
+
+    from msg_adapters.ros_messages import cloud_from_matches
+    from relpose_ros.bench.node_rate import stamp_key, with_stamp
+    from relpose_ros.data.synthetic import make_instance
+
+    inst = make_instance(1, num_points=12)
+    raw = serialize_message(cloud_from_matches(inst.f1, inst.f2, frame_id="cam1"))
+    msg = deserialize_message(with_stamp(raw, 7, 123456789), PointCloud2)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 123456789, "cam1")
+    assert bytes(msg.data) == bytes(deserialize_message(raw, PointCloud2).data)
+    pose = PoseWithCovarianceStamped()
+    pose.header.stamp = Time(sec=3, nanosec=42)
+    assert stamp_key(serialize_message(pose)) == 3 * 10**9 + 42
+
+
+def test_node_bench_sustained_rate_is_the_highest_rate_that_keeps_up(monkeypatch):
+    from relpose_ros.bench import node_rate
+
+    def drive(c, msg, rate, duration):  # a node that poses up to 115 inputs/s
+        sent = int(rate * duration)
+        got = min(sent, int(115 * duration))
+        return sent, got, sent - got, min(rate, 115.0), 1.0
+
+    monkeypatch.setattr(node_rate, "drive", drive)
+    rate, (sent, got, dropped) = node_rate.sustained(None, b"", 100.0, 1000.0, 10.0)
+    assert rate == pytest.approx(110.0) and got == sent and dropped == 0  # 121 Hz falls behind
+    rate, (sent, got, dropped) = node_rate.sustained(None, b"", 200.0, 1000.0, 10.0)
+    assert rate == 200.0 and got < sent  # even the first rate fails: reported with its counts
