@@ -31,7 +31,7 @@ from relpose_ros.degeneracy.classify import relabelled
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import decompose_essential, reflect_about, separation_deg, symmetric_candidates
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
-from relpose_ros.local.covariance import direction_sigma_deg, sampson_covariance
+from relpose_ros.local.covariance import direction_sigma_deg, profile_widened, sampson_covariance
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
 from relpose_ros.local.refinement import DEFAULT_LOSS, refine_certified
@@ -212,12 +212,13 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
         cov = _covariance(problem, ref, w, robust)
         alt = _second_basin(problem, ref, cov, w, minima)
     sel = ref.support
+    cov, widening = _widened(problem, ref, w, robust, cov)
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
                direction_sigma_deg=direction_sigma_deg(cov, ref.t), covariance=cov,
                info=dict(res.info, refinement_start=ref.start, refinement_iterations=ref.iterations,
                          refinement_translation_change_deg=ref.translation_change_deg,
-                         refinement_support=int(sel.sum())))
+                         refinement_support=int(sel.sum()), covariance_widening=widening.tolist()))
     if drop is not None:
         out["info"]["refinement_basin_drop_sigma2"] = drop
     if res.status == "ambiguous":  # the refinement may have moved into an alternative's basin
@@ -225,7 +226,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     elif alt is not None:
         out.update(status="ambiguous", certified=False, alternatives=((alt.pop("R"), alt.pop("t")),))
         out["info"].update(degeneracy="a second minimum of the geometric cost within noise, outside the "
-                           "published covariance", second_basin=alt)
+                           "local covariance", second_basin=alt)
     if robust:
         out.update(inliers=ref.inliers, inliers_certified=res.inliers)
         out["info"].update(num_inliers=int(ref.inliers.sum()), num_inliers_certified=int(res.inliers.sum()))
@@ -247,10 +248,19 @@ def _on_support(problem: Problem, ref, w) -> tuple:
 
 
 def _covariance(problem: Problem, ref, w, robust: bool) -> np.ndarray:
-    """The published covariance (local/covariance.py) of the refined pose on its support."""
+    """The local covariance (local/covariance.py) of the refined pose on its support: the published
+    one before _widened, and the second-basin test's."""
     f1, f2, ws = _on_support(problem, ref, w)
     return sampson_covariance(f1, f2, ref.R, ref.t, ws, ref.scale if robust else None,
                               DEFAULT_LOSS if robust else "squared")
+
+
+def _widened(problem: Problem, ref, w, robust: bool, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The published covariance: the local one (_covariance; the second-basin test's) with the
+    direction widened to the cost's profile (local/covariance.py profile_widened), and the factors."""
+    f1, f2, ws = _on_support(problem, ref, w)
+    return profile_widened(f1, f2, ref.R, ref.t, cov, ws, ref.scale if robust else None,
+                           DEFAULT_LOSS if robust else "squared")
 
 
 def _basin_minima(problem: Problem, R_certified, ref, w, kind: str, extra) -> list:

@@ -28,8 +28,10 @@ class RelPoseResult:
     non-degenerate status; optimum_certified: the bound certified the solver's optimum before any
     degeneracy relabelling. geometric_cost: the refinement's robust Sampson cost at (R, t);
     refinement_angle_deg: rotation angle from R_certified to R; direction_sigma_deg: 1-sigma angle of
-    the translation direction from the geometric cost's Gauss-Newton covariance, which is
-    `covariance` (6x6, position then rotation, the layout of local/covariance.py; None when not refined).
+    the translation direction from `covariance` (6x6, position then rotation, the layout of
+    local/covariance.py; None when not refined): the geometric cost's Gauss-Newton / sandwich
+    covariance with the direction widened where the cost's profile is flatter a few sigma out than
+    at the optimum (local.covariance.profile_widened; info["covariance_widening"] the factors).
     candidates: the 4 symmetric solutions (seed eq. 21) of (R, t), the returned one chosen by cheirality.
     alternatives: for status "ambiguous", the other physically valid poses (R, t) that fit the data
     as well within noise (e.g. the twisted pair of a planar scene): the pose is not determined.

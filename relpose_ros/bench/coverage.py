@@ -28,7 +28,7 @@ from relpose_ros.ros.pose_covariance import pose_covariance
 
 FOCAL = 800.0
 LEVELS = (0.6827, 0.9545, 0.9973)
-CELLS = [(T, o) for o in (0.0, 0.3) for T in (0.05, 0.2, 1.0)]
+CELLS = [(T, o) for o in (0.0, 0.3) for T in (0.015, 0.05, 0.2, 1.0)]
 
 
 def mahalanobis(cov: np.ndarray, R_est, t_est, R_gt, t_gt) -> tuple[float, float]:

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from relpose_ros.compiled.dense import exp_so3, frame, skew_times
+from relpose_ros.compiled.dense import exp_so3, frame, skew_times, spd_inverse
 from relpose_ros.compiled.jit import kernel
 from relpose_ros.compiled.lm import _damped_step
 
@@ -135,6 +135,30 @@ def _normal_equations(e, J, w, c, kind):
 
 
 @kernel
+def _descent(f1, f2, R, t, H, g, mu, f, w, c, kind, metric):
+    """(improved, R2, t2, cost, mu): the first damped step (mu x10 after each failure, while mu <
+    1e10) that lowers the robust cost f; H, g 5x5 over (rotation, direction) or 3x3 (rotation only)."""
+    while mu < 1e10:
+        step, ok = _damped_step(H, g, mu)
+        if not ok:
+            mu *= 10.0
+            continue
+        R2 = exp_so3(step[0], step[1], step[2]) @ R
+        t2 = t
+        if H.shape[0] == 5:
+            B = frame(R, t)[0]
+            t2 = np.empty(3)
+            for a in range(3):
+                t2[a] = t[a] + (B[a, 0] * step[3] + B[a, 1] * step[4])
+            t2 = t2 / math.sqrt(t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2])
+        f2c = _cost(f1, f2, R2, t2, w, c, kind, metric)
+        if f2c < f:
+            return True, R2, t2, f2c, mu
+        mu *= 10.0
+    return False, R, t, f, mu
+
+
+@kernel
 def refine(f1, f2, R, t, c, w, kind, metric, max_iter, tol):
     """(R, t, cost, e, iterations) of local.sampson.refine: LM with damping mu diag(H), a step
     taken only when the robust cost decreases, stop on a relative decrease below tol."""
@@ -149,24 +173,7 @@ def refine(f1, f2, R, t, c, w, kind, metric, max_iter, tol):
         H, g = _normal_equations(e, J, w, c, kind)
         if not np.all(np.isfinite(H)):
             break
-        improved = False
-        R2, t2, f2c = R, t, f
-        while mu < 1e10:
-            step, ok = _damped_step(H, g, mu)
-            if not ok:
-                mu *= 10.0
-                continue
-            R2 = exp_so3(step[0], step[1], step[2]) @ R
-            B = frame(R, t)[0]
-            t2 = np.empty(3)
-            for a in range(3):
-                t2[a] = t[a] + (B[a, 0] * step[3] + B[a, 1] * step[4])
-            t2 = t2 / math.sqrt(t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2])
-            f2c = _cost(f1, f2, R2, t2, w, c, kind, metric)
-            if f2c < f:
-                improved = True
-                break
-            mu *= 10.0
+        improved, R2, t2, f2c, mu = _descent(f1, f2, R, t, H, g, mu, f, w, c, kind, metric)
         if not improved:
             break
         rel = (f - f2c) / max(f, 1e-300)
@@ -176,3 +183,89 @@ def refine(f1, f2, R, t, c, w, kind, metric, max_iter, tol):
         if rel < tol:
             break
     return R, t, f, e, it
+
+
+@kernel
+def _profile_cost(f1, f2, R, t, c, w, kind, metric, f, max_iter, tol):
+    """min over R of sum w rho(e^2) at fixed unit t, from R whose cost is f: Gauss-Newton on the
+    rotation block of the normal equations, damped only when a step fails (_descent)."""
+    mu = 1e-8
+    for _ in range(max_iter):
+        e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+        H, g = _normal_equations(e, J, w, c, kind)
+        improved, R2, _, f2c, mu = _descent(f1, f2, R, t, H[:3, :3].copy(), g[:3].copy(), mu, f, w, c, kind, metric)
+        if not improved:
+            break
+        rel = (f - f2c) / max(f, 1e-300)
+        R, f = R2, f2c
+        mu = max(mu * 0.1, 1e-12)
+        if rel < tol:
+            break
+    return f
+
+
+@kernel
+def _eig2(S):
+    """(lam ascending, U columns) of a symmetric 2x2 matrix."""
+    a, b, d = S[0, 0], 0.5 * (S[0, 1] + S[1, 0]), S[1, 1]
+    m, r = 0.5 * (a + d), math.sqrt(0.25 * (a - d) * (a - d) + b * b)
+    lam = np.array([m - r, m + r])
+    U = np.empty((2, 2))
+    if r <= 1e-300 * max(abs(m), 1e-300) or r == 0.0:
+        U[0, 0], U[1, 0], U[0, 1], U[1, 1] = 1.0, 0.0, 0.0, 1.0
+        return lam, U
+    phi = 0.5 * math.atan2(2.0 * b, a - d)  # the larger eigenvalue's axis
+    U[0, 1], U[1, 1] = math.cos(phi), math.sin(phi)
+    U[0, 0], U[1, 0] = -math.sin(phi), math.cos(phi)
+    return lam, U
+
+
+@kernel
+def widen_direction(f1, f2, R, t, S, c, w, kind, metric, probe, max_factor, max_iter, tol):
+    """(S', factors) of local.covariance.profile_widened on the 5x5 (dtheta, dtau) covariance S:
+    the profile's rise at +-probe sigma along each principal axis of the direction block against
+    the quadratic model of A = J^T diag(w rho') J (its rotation block eliminated), the axis'
+    variance times max(1, model / rise), the rotation's distribution given the direction kept."""
+    t = t / math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+    lam, U = _eig2(S[3:, 3:])
+    factors = np.ones(2)
+    if not (lam[0] > 0.0 and math.isfinite(lam[1])):
+        return S.copy(), factors
+    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+    A = _normal_equations(e, J, w, c, kind)[0]
+    Ainv, ok = spd_inverse(np.ascontiguousarray(A[:3, :3]))
+    if not ok:
+        return S.copy(), factors
+    Art = np.ascontiguousarray(A[:3, 3:])
+    Hp = A[3:, 3:] - np.ascontiguousarray(Art.T) @ (Ainv @ Art)
+    f0 = _cost(f1, f2, R, t, w, c, kind, metric)
+    B = frame(R, t)[0]
+    td = np.empty(3)
+    for j in range(2):
+        for sign in (1.0, -1.0):
+            d0, d1 = sign * probe * math.sqrt(lam[j]) * U[0, j], sign * probe * math.sqrt(lam[j]) * U[1, j]
+            model = d0 * (Hp[0, 0] * d0 + Hp[0, 1] * d1) + d1 * (Hp[1, 0] * d0 + Hp[1, 1] * d1)
+            for a in range(3):
+                td[a] = t[a] + B[a, 0] * d0 + B[a, 1] * d1
+            td = td / math.sqrt(td[0] * td[0] + td[1] * td[1] + td[2] * td[2])
+            f = _cost(f1, f2, R, td, w, c, kind, metric)
+            rise = _profile_cost(f1, f2, R, td, c, w, kind, metric, f, max_iter, tol) - f0
+            ratio = model / rise if rise > model / max_factor else max_factor
+            factors[j] = max(factors[j], ratio)
+    if factors[0] == 1.0 and factors[1] == 1.0:
+        return S.copy(), factors
+    Stt = np.zeros((2, 2))
+    Sinv = np.zeros((2, 2))
+    for j in range(2):
+        for a in range(2):
+            for b in range(2):
+                Stt[a, b] += U[a, j] * lam[j] * factors[j] * U[b, j]
+                Sinv[a, b] += U[a, j] * U[b, j] / lam[j]
+    K = np.ascontiguousarray(S[:3, 3:]) @ Sinv
+    out = S.copy()
+    out[3:, 3:] = Stt
+    KS = K @ Stt
+    out[:3, 3:] = KS
+    out[3:, :3] = KS.T
+    out[:3, :3] = S[:3, :3] + K @ (Stt - np.ascontiguousarray(S[3:, 3:])) @ np.ascontiguousarray(K.T)
+    return out, factors

@@ -12,8 +12,10 @@ and any extra hypotheses (the consensus' model). A minimum competes with the pub
 - the data cannot reject it: its robust cost is at most chi2_5(LR_LEVEL) sigma^2 above the published
   one (the likelihood-ratio test of a simple hypothesis on the 5 pose dof; sigma^2 = sum e^2 / (n - 5)
   of the published fit),
-- the published covariance excludes it: every one of its 4 symmetric copies (seed eq. 21) lies beyond
-  the chi2_5(COVERED_LEVEL) (3 sigma) region of the published pose in the 5 tangent coordinates,
+- the local covariance excludes it: every one of its 4 symmetric copies (seed eq. 21) lies beyond
+  the chi2_5(COVERED_LEVEL) (3 sigma) region of the published pose in the 5 tangent coordinates (the
+  Gauss-Newton / sandwich covariance at the optimum; the published one widens it along flat
+  profiles, local.covariance.profile_widened, so this test is the stricter of the two),
 - it is physically possible: it has at least MIN_CHEIRALITY_RATIO as many pairs not known to lie
   behind a camera as the published pose (the planar test's 90% rule, degeneracy/planar.py), where a
   pair counts against a pose only when its parallax exceeds PARALLAX_SIGMAS noise levels
@@ -42,7 +44,7 @@ from relpose_ros.local.sampson import (MIN_PAIRS, SAME_START_DEG, distinct_start
                                       residuals)
 
 LR_LEVEL = 0.99  # the alternative is kept unless the data reject it at 1 %
-COVERED_LEVEL = 0.9973  # 3 sigma: a minimum inside this region of the published covariance is covered
+COVERED_LEVEL = 0.9973  # 3 sigma: a minimum inside this region of the local covariance is covered
 MIN_CHEIRALITY_RATIO = 0.9
 PARALLAX_SIGMAS = 3.0  # a depth sign is determined when the ray angle exceeds 3 sigma of its noise
 MAX_ITERATIONS = 50

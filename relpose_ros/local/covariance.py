@@ -21,11 +21,14 @@ import numpy as np
 
 from relpose_ros import linalg
 from relpose_ros.geometry.so3 import skew, tangent_basis
-from relpose_ros.local.sampson import influence_slope, loss, residuals_and_jacobian
+from relpose_ros.local.sampson import influence_slope, loss, residuals_and_jacobian, widen_direction
 
 UNOBSERVABLE_VARIANCE = 1.0e4  # m² in units of |t| = 1: "unknown", yet keeps the matrix well conditioned
 _EIG_RTOL = 1e-12
 MAX_LEVERAGE = 0.99  # hat values are clipped here in the sandwich's (1 - h)^2
+PROBE_SIGMAS = 2.0  # profile_widened probes the direction's cost on this sigma contour
+MAX_WIDENING = 1.0e4  # variance factor of a direction whose profile does not rise (not determined)
+PROFILE_STEPS = 2  # Gauss-Newton steps on the rotation per probe (two reach the profile to ~0.1%: docs/accuracy.md)
 
 
 def epipolar_jacobian(f1, f2, R, t) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +94,34 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     h = np.clip(leverages(J, slope, A), 0.0, MAX_LEVERAGE)
     S5 = A_inv @ (J.T @ ((psi * psi / (1.0 - h) ** 2)[:, None] * J)) @ A_inv
     return _embed(S5, t, big)
+
+
+def profile_widened(f1, f2, R, t, cov, weights=None, scale: float | None = None, kind: str = "cauchy",
+                    metric: str = "angular", big: float = UNOBSERVABLE_VARIANCE) -> tuple[np.ndarray, np.ndarray]:
+    """(cov', factors): the 6x6 covariance cov of sampson_covariance at (R, t), its translation
+    direction widened to the cost's profile over the uncertainty it claims.
+
+    cov takes the curvature of the cost at the optimum (a Wald region). At small baselines the
+    cost over the direction is much flatter a few sigma away than at the optimum, so the truth falls
+    outside the claimed regions far more often than their level says, while the likelihood-ratio
+    region (the set where the profile rises by the chi-square quantile) keeps closer to it (Bates
+    and Watts, *Nonlinear Regression Analysis and Its Applications*, 1988, ch. 6; docs/accuracy.md
+    measures both). Here, along each principal axis u_j of the direction block at +-PROBE_SIGMAS
+    sigma_j: the profile's rise dC (R re-optimized, local.sampson.profile_costs) against the
+    quadratic model's d^T H_p d (H_p the Schur complement of the rotation block in
+    A = J^T diag(w rho') J, the model cov's curvature comes from); the variance along u_j is
+    multiplied by max(1, model / actual) over both signs (never narrowed; MAX_WIDENING when the
+    profile does not rise). The rotation keeps its distribution given the direction (the
+    regression K = S_rt S_tt^-1 and the conditional covariance are unchanged), so it widens with
+    the direction it is coupled to. factors: the two variance factors (1 = the quadratic model held)."""
+    f1, f2, w = _prepare(f1, f2, weights)
+    t = np.asarray(t, float) / linalg.norm(t)
+    S = tangent_covariance(cov, t)
+    if not np.all(np.isfinite(S)) or S[3:, 3:].trace() >= 0.1 * big:  # the direction is not determined anyway
+        return cov, np.ones(2)
+    S2, factors = widen_direction(f1, f2, R, t, S, 1.0 if scale is None else scale, w, kind, metric, PROBE_SIGMAS,
+                                  MAX_WIDENING, PROFILE_STEPS)
+    return (cov, factors) if np.all(factors == 1.0) else (_embed(S2, t, big), factors)
 
 
 def leverages(J: np.ndarray, v: np.ndarray, A: np.ndarray | None = None) -> np.ndarray:

@@ -134,6 +134,21 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
     return R, t, float(f), e, int(it)
 
 
+def widen_direction(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, S: np.ndarray, scale: float,
+                    weights=None, kind: str = "cauchy", metric: str = "angular", probe: float = 2.0,
+                    max_factor: float = 1e4, steps: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(S', factors): the compiled kernel of local.covariance.profile_widened on the 5x5 (dtheta,
+    dtau) covariance S at (R, t), with the profile of this module's robust cost over the
+    translation direction (min over R at fixed t: `steps` Gauss-Newton steps on the rotation
+    from R: two reach it to ~0.1% from a converged pose, docs/accuracy.md)."""
+    w = np.ones(len(f1)) if weights is None else np.ascontiguousarray(weights, dtype=float)
+    f1, f2, R, t = _arrays(f1, f2, R, t)
+    return compiled_sampson.widen_direction(f1, f2, R, t, np.ascontiguousarray(S, dtype=float), float(scale), w,
+                                            _code(_LOSS, kind, "loss", LOSSES),
+                                            _code(_METRIC, metric, "metric", METRICS), float(probe),
+                                            float(max_factor), int(steps), 1e-6)
+
+
 def distinct_starts(starts, tol_deg: float = 1e-3):
     """Starts whose essential matrix (up to sign) differs from every earlier one."""
     out, Es = [], []

@@ -39,6 +39,35 @@ def test_covariance_coverage(kind):
     assert 0 < direction_sigma_deg(cov, fit.t) < 5.0
 
 
+def test_small_baseline_direction_regions_follow_the_profile(monkeypatch):
+    """At 1.5 cm the cost over the direction is far flatter a few sigma out than at the optimum: the
+    published (profile-widened) 2σ/3σ direction regions of the full pipeline hold the truth much
+    more often than the local covariance it widened (71/85% vs 55/71% on these seeds, docs/accuracy.md)."""
+    from relpose_ros import core
+    from relpose_ros.bench.coverage import coverage, mahalanobis
+
+    seen = {}
+    widened = core._widened
+
+    def spy(problem, ref, w, robust, cov):
+        seen["local"] = cov
+        return widened(problem, ref, w, robust, cov)
+
+    monkeypatch.setattr(core, "_widened", spy)
+    wide, local = [], []
+    for s in range(100):
+        inst = make_instance(s, num_points=100, sigma_px=1.0, fov_deg=60, translation=0.015, min_depth=1,
+                             max_depth=4)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=800.0)
+        if res.R is None or res.status in ("pure_rotation", "ambiguous"):
+            continue
+        wide.append(mahalanobis(res.covariance, res.R, res.t, inst.R, inst.t)[1])
+        local.append(mahalanobis(seen["local"], res.R, res.t, inst.R, inst.t)[1])
+    assert len(wide) >= 40
+    cw, cl = coverage(wide, 2), coverage(local, 2)
+    assert cw[1] >= cl[1] + 0.08 and cw[2] >= cl[2] + 0.06 and cw[1] >= 0.62, (cw, cl)
+
+
 def test_refinement_stage_is_more_accurate_than_the_certified_optimum():
     gain, outl = [], []
     for s in range(8):

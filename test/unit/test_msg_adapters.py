@@ -246,7 +246,7 @@ def test_diagnostic_reports_the_refinement(result):
 
 
 def test_diagnostic_message_names_the_degeneracy(result):
-    why = "a second minimum of the geometric cost within noise, outside the published covariance"
+    why = "a second minimum of the geometric cost within noise, outside the local covariance"
     amb = dataclasses.replace(result, status="ambiguous", info=dict(result.info, degeneracy=why))
     assert why in diagnostic_from_result(amb, "relpose", WARN).message
     ok = dataclasses.replace(result, status="certified", info=dict(result.info, degeneracy=why))

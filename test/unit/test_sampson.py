@@ -101,7 +101,7 @@ def test_robust_loss_ignores_outliers():
 def test_published_covariance_is_the_refinements():
     """The node publishes the refined pose with the Sampson covariance computed for it, not the
     epipolar cost's; an unrefined result keeps the epipolar Gauss-Newton covariance."""
-    from relpose_ros.local.covariance import relative_pose_covariance, sampson_covariance
+    from relpose_ros.local.covariance import profile_widened, relative_pose_covariance, sampson_covariance
     from relpose_ros.ros.pose_covariance import pose_covariance
 
     inst = make_instance(2, num_points=100, sigma_px=1.0, fov_deg=60, translation=0.5, max_depth=4,
@@ -119,9 +119,12 @@ def test_published_covariance_is_the_refinements():
     np.testing.assert_allclose(pose_covariance(plain, inst.f1[~inst.outliers], inst.f2[~inst.outliers]),
                                relative_pose_covariance(inst.f1[~inst.outliers], inst.f2[~inst.outliers],
                                                         plain.R, plain.t))
-    full = solve_relative_pose(inst.f1[~inst.outliers], inst.f2[~inst.outliers])
-    np.testing.assert_allclose(full.covariance, sampson_covariance(
-        inst.f1[~inst.outliers], inst.f2[~inst.outliers], full.R, full.t, scale=None, kind="squared"))
+    f1, f2 = inst.f1[~inst.outliers], inst.f2[~inst.outliers]
+    full = solve_relative_pose(f1, f2)
+    local = sampson_covariance(f1, f2, full.R, full.t, scale=None, kind="squared")
+    wide, factors = profile_widened(f1, f2, full.R, full.t, local, None, None, "squared")
+    np.testing.assert_allclose(full.covariance, wide)  # least squares: the local one, widened to its profile
+    np.testing.assert_allclose(full.info["covariance_widening"], factors, rtol=1e-9)
 
 
 def test_linalg_pinv_is_numpys_on_leverage_matrices():
