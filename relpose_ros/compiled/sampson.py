@@ -221,24 +221,27 @@ def _eig2(S):
 
 
 @kernel
-def widen_direction(f1, f2, R, t, S, c, w, kind, metric, probe, max_factor, max_iter, tol):
+def widen_direction(f1, f2, R, t, S, A, g, c, w, kind, metric, probe, max_factor, max_iter, tol):
     """(S', factors) of local.covariance.profile_widened on the 5x5 (dtheta, dtau) covariance S:
-    the profile's rise at +-probe sigma along each principal axis of the direction block against
-    the quadratic model of A = J^T diag(w rho') J (its rotation block eliminated), the axis'
-    variance times max(1, model / rise), the rotation's distribution given the direction kept."""
+    the profile's rise from t (both ends with R re-optimized) at +-probe sigma along each principal
+    axis of the direction block, less its first-order term 2 g_p . d, against the quadratic model
+    d^T H_p d (g_p, H_p: the half gradient g and the curvature A of the cost with the rotation
+    eliminated), the axis' variance times max(1, model / rise), the rotation's distribution given
+    the direction kept."""
     t = t / math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
     lam, U = _eig2(S[3:, 3:])
     factors = np.ones(2)
     if not (lam[0] > 0.0 and math.isfinite(lam[1])):
         return S.copy(), factors
-    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
-    A = _normal_equations(e, J, w, c, kind)[0]
     Ainv, ok = spd_inverse(np.ascontiguousarray(A[:3, :3]))
     if not ok:
         return S.copy(), factors
     Art = np.ascontiguousarray(A[:3, 3:])
-    Hp = A[3:, 3:] - np.ascontiguousarray(Art.T) @ (Ainv @ Art)
-    f0 = _cost(f1, f2, R, t, w, c, kind, metric)
+    AinvArt = Ainv @ Art
+    Hp = A[3:, 3:] - np.ascontiguousarray(Art.T) @ AinvArt
+    gp0 = g[3] - (AinvArt[0, 0] * g[0] + AinvArt[1, 0] * g[1] + AinvArt[2, 0] * g[2])
+    gp1 = g[4] - (AinvArt[0, 1] * g[0] + AinvArt[1, 1] * g[1] + AinvArt[2, 1] * g[2])
+    f0 = _profile_cost(f1, f2, R, t, c, w, kind, metric, _cost(f1, f2, R, t, w, c, kind, metric), max_iter, tol)
     B = frame(R, t)[0]
     td = np.empty(3)
     for j in range(2):
@@ -249,7 +252,7 @@ def widen_direction(f1, f2, R, t, S, c, w, kind, metric, probe, max_factor, max_
                 td[a] = t[a] + B[a, 0] * d0 + B[a, 1] * d1
             td = td / math.sqrt(td[0] * td[0] + td[1] * td[1] + td[2] * td[2])
             f = _cost(f1, f2, R, td, w, c, kind, metric)
-            rise = _profile_cost(f1, f2, R, td, c, w, kind, metric, f, max_iter, tol) - f0
+            rise = _profile_cost(f1, f2, R, td, c, w, kind, metric, f, max_iter, tol) - f0 - 2.0 * (gp0 * d0 + gp1 * d1)
             ratio = model / rise if rise > model / max_factor else max_factor
             factors[j] = max(factors[j], ratio)
     if factors[0] == 1.0 and factors[1] == 1.0:

@@ -101,19 +101,23 @@ def profile_widened(f1, f2, R, t, cov, weights=None, scale: float | None = None,
     """(cov', factors): the 6x6 covariance cov of sampson_covariance at (R, t), its translation
     direction widened to the cost's profile over the uncertainty it claims.
 
-    cov takes the curvature of the cost at the optimum (a Wald region). At small baselines the
-    cost over the direction is much flatter a few sigma away than at the optimum, so the truth falls
-    outside the claimed regions far more often than their level says, while the likelihood-ratio
-    region (the set where the profile rises by the chi-square quantile) keeps closer to it (Bates
-    and Watts, *Nonlinear Regression Analysis and Its Applications*, 1988, ch. 6; docs/accuracy.md
-    measures both). Here, along each principal axis u_j of the direction block at +-PROBE_SIGMAS
-    sigma_j: the profile's rise dC (R re-optimized, local.sampson.profile_costs) against the
-    quadratic model's d^T H_p d (H_p the Schur complement of the rotation block in
-    A = J^T diag(w rho') J, the model cov's curvature comes from); the variance along u_j is
-    multiplied by max(1, model / actual) over both signs (never narrowed; MAX_WIDENING when the
-    profile does not rise). The rotation keeps its distribution given the direction (the
-    regression K = S_rt S_tt^-1 and the conditional covariance are unchanged), so it widens with
-    the direction it is coupled to. factors: the two variance factors (1 = the quadratic model held)."""
+    cov is built from the Gauss-Newton curvature of the cost at the optimum (a Wald region). At
+    small baselines that curvature overstates how fast the cost rises over the region it claims
+    (Gauss-Newton drops the residual-curvature term, and the cost is flatter still a few sigma
+    out), so the truth falls outside the claimed regions far more often than their level says,
+    while the likelihood-ratio region (where the profile rises by the chi-square quantile) keeps
+    closer to it (Bates and Watts, *Nonlinear Regression Analysis and Its Applications*, 1988,
+    ch. 6; docs/accuracy.md measures both). Here, along each principal axis u_j of the direction
+    block at +-PROBE_SIGMAS sigma_j: the profile's rise (R re-optimized,
+    local.sampson.widen_direction), less its first-order term 2 g_p . d (zero at a converged
+    optimum; it keeps a pose a few iterations short of it from reading as flat), against the
+    quadratic model d^T H_p d (H_p the Schur complement of the rotation block in
+    A = J^T diag(w psi') J, the curvature the sandwich uses); the variance along u_j is multiplied
+    by max(1, model / rise) over both signs (never narrowed; MAX_WIDENING when the profile does
+    not rise: the direction is not determined, or the pose is far short of the cost's minimum).
+    The rotation keeps its distribution given the direction (the regression K = S_rt S_tt^-1 and
+    the conditional covariance are unchanged), so it widens with the direction it is coupled to.
+    factors: the two variance factors (1 = the quadratic model held)."""
     f1, f2, w = _prepare(f1, f2, weights)
     t = np.asarray(t, float) / linalg.norm(t)
     S = tangent_covariance(cov, t)

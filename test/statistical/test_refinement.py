@@ -42,7 +42,7 @@ def test_covariance_coverage(kind):
 def test_small_baseline_direction_regions_follow_the_profile(monkeypatch):
     """At 1.5 cm the cost over the direction is far flatter a few sigma out than at the optimum: the
     published (profile-widened) 2σ/3σ direction regions of the full pipeline hold the truth much
-    more often than the local covariance it widened (71/85% vs 55/71% on these seeds, docs/accuracy.md)."""
+    more often than the local covariance it widened (about 71/84% vs 55/71%, docs/accuracy.md)."""
     from relpose_ros import core
     from relpose_ros.bench.coverage import coverage, mahalanobis
 

@@ -47,14 +47,17 @@ def _oracle_factors(f1, f2, R, t, cov):
     S5 = C.tangent_covariance(cov, t)
     lam, U = np.linalg.eigh(S5[3:, 3:])
     e, J = S.residuals_and_jacobian(f1, f2, R, t)
-    A = J.T @ (S.loss(e * e, SCALE, "huber")[1][:, None] * J)
+    A = J.T @ (S.influence_slope(e * e, SCALE, "huber")[:, None] * J)  # the cost's curvature (psi')
+    g = J.T @ (S.loss(e * e, SCALE, "huber")[1] * e)  # half its gradient
     Hp = A[3:, 3:] - A[3:, :3] @ np.linalg.solve(A[:3, :3], A[:3, 3:])
+    gp = g[3:] - A[3:, :3] @ np.linalg.solve(A[:3, :3], g[:3])
     f0, B, out = _cost(f1, f2, R, t), tangent_basis(t), np.ones(2)
     for j in range(2):
         for sign in (1.0, -1.0):
             d = sign * C.PROBE_SIGMAS * np.sqrt(lam[j]) * U[:, j]
             td = t + B @ d
-            out[j] = max(out[j], (d @ Hp @ d) / (_profile(f1, f2, R, td / np.linalg.norm(td)) - f0))
+            rise = _profile(f1, f2, R, td / np.linalg.norm(td)) - f0 - 2 * gp @ d
+            out[j] = max(out[j], (d @ Hp @ d) / rise)
     return out
 
 
@@ -101,3 +104,24 @@ def test_an_undetermined_direction_is_returned_unchanged():
     flat[:3, :3] += C.UNOBSERVABLE_VARIANCE * B @ B.T
     out, factors = C.profile_widened(inst.f1, inst.f2, R, t, flat, None, SCALE, "huber")
     assert out is flat and np.array_equal(factors, np.ones(2))
+
+
+def test_a_pose_short_of_the_optimum_does_not_read_as_a_flat_profile():
+    """Probes from a pose 0.5 sigma off the optimum along the direction (the rotation re-optimized
+    there, as a refinement a few iterations short leaves it, with its own covariance): the profile
+    rises less on one side and more on the other; without removing the first-order term the
+    flatter side would widen the direction's variance 2x here (6x at 1 sigma off)."""
+    inst, R, t, cov = _fitted(2, 1.0)
+    S5 = C.tangent_covariance(cov, t)
+    lam, U = np.linalg.eigh(S5[3:, 3:])
+    t_off = t + tangent_basis(t) @ (0.5 * np.sqrt(lam[1]) * U[:, 1])
+    t_off /= np.linalg.norm(t_off)
+    R_off = R
+    for _ in range(20):  # the rotation alone re-optimized at t_off (Gauss-Newton, as _profile)
+        e, J = S.residuals_and_jacobian(inst.f1, inst.f2, R_off, t_off)
+        v = S.loss(e * e, SCALE, "huber")[1]
+        R_off = exp_so3(-np.linalg.solve(J[:, :3].T @ (v[:, None] * J[:, :3]), J[:, :3].T @ (v * e))) @ R_off
+    at_optimum = C.profile_widened(inst.f1, inst.f2, R, t, cov, None, SCALE, "huber")[1]
+    cov_off = C.sampson_covariance(inst.f1, inst.f2, R_off, t_off, None, SCALE, "huber")
+    off = C.profile_widened(inst.f1, inst.f2, R_off, t_off, cov_off, None, SCALE, "huber")[1]
+    assert at_optimum.max() < 1.1 and off.max() < 1.25, (at_optimum, off)  # 2.0 without the correction
