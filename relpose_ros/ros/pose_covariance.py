@@ -13,7 +13,8 @@ def pose_covariance(res, f1, f2, weights=None) -> np.ndarray:
     variance UNOBSERVABLE_VARIANCE. pure_rotation (or no t): position block unobservable, rotation
     from the alignment residuals. A refined pose: the covariance of the geometric (Sampson) cost the
     refinement computed (res.covariance). Otherwise the Gauss-Newton estimate of the epipolar cost,
-    the magnitude along t unobservable in both.
+    the magnitude along t unobservable in both; that one describes the noise only, not the bias of
+    the algebraic optimum at small baselines (docs/accuracy.md).
     """
     if res.status == "ambiguous":
         return UNOBSERVABLE_VARIANCE * np.eye(6)
