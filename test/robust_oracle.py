@@ -12,7 +12,7 @@ import numpy as np
 from relpose_ros.compiled.five_point import ACT_RED, ACT_UNIT, P11, P21
 from relpose_ros.geometry.residuals import cross_rows, rotation_sq
 from relpose_ros import linalg
-from relpose_ros.geometry.so3 import exp_so3, kabsch, log_so3, project_so3_batch, skew, tangent_basis
+from relpose_ros.geometry.so3 import exp_so3, kabsch, project_so3_batch, skew, tangent_basis
 from relpose_ros.local.lm import damped_step
 
 
@@ -214,6 +214,23 @@ def refine(f1, f2, R, t, scale, weights=None, kind="cauchy", metric="angular", m
 
 
 # ------------------------------------------------- degeneracy.basins (compiled.geometry.uncovered_mahalanobis2)
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of R in numpy (the oracle of the compiled geometry.so3.log_so3), robust near 0 and pi."""
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = float(np.arccos(c))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-7:
+        return 0.5 * w
+    if np.pi - th < 1e-4:
+        B = 0.5 * (R + np.eye(3))
+        axis = B[:, int(np.argmax(np.diag(B)))]
+        axis = axis / np.linalg.norm(axis)
+        if axis @ w < 0:
+            axis = -axis
+        return th * axis
+    return th / (2.0 * np.sin(th)) * w
+
+
 def pose_offset(R0: np.ndarray, t0: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(dθ, dτ) of the pose (R, t) from (R0, t0) in the coordinates of the covariance: the left
     rotation vector of R R0ᵀ and the log map of the unit t on the sphere at t0 (an antipodal t is π

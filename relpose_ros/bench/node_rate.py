@@ -80,6 +80,11 @@ class Client:
                     sec, ns = v["stamp"].split(".")
                     self.solve_ms[int(sec) * 10**9 + int(ns)] = float(v["solve_time_ms"])
 
+    def has_solve_time(self, key: int) -> bool:
+        """Whether the diagnostic of the input stamped key has arrived (decodes what has come)."""
+        self.decode()
+        return key in self.solve_ms
+
     def spin_for(self, seconds: float, until=lambda: False) -> None:
         end = time.perf_counter() + seconds
         while time.perf_counter() < end and not until():
@@ -133,7 +138,7 @@ def latency(c: Client, msg, count: int, budget: float) -> tuple[float, float]:
     while len(samples) < count and time.perf_counter() < end:
         t0 = time.perf_counter()
         k = c.send(msg)
-        c.spin_for(30.0, until=lambda k=k: k in c.arrived and (c.decode() or k in c.solve_ms))
+        c.spin_for(30.0, until=lambda k=k: k in c.arrived and c.has_solve_time(k))
         if k in c.arrived:
             samples.append(1e3 * (c.arrived[k] - t0))
             solve.append(c.solve_ms.get(k, float("nan")))

@@ -186,9 +186,10 @@ def refine(f1, f2, R, t, c, w, kind, metric, max_iter, tol):
 
 
 @kernel
-def _profile_cost(f1, f2, R, t, c, w, kind, metric, f, max_iter, tol):
-    """min over R of sum w rho(e^2) at fixed unit t, from R whose cost is f: Gauss-Newton on the
-    rotation block of the normal equations, damped only when a step fails (_descent)."""
+def _profile_cost(f1, f2, R, t, c, w, kind, metric, max_iter, tol):
+    """min over R of sum w rho(e^2) at fixed unit t, from R: Gauss-Newton on the rotation block of
+    the normal equations, damped only when a step fails (_descent)."""
+    f = _cost(f1, f2, R, t, w, c, kind, metric)
     mu = 1e-8
     for _ in range(max_iter):
         e, J = residuals_and_jacobian(f1, f2, R, t, metric)
@@ -211,7 +212,7 @@ def _eig2(S):
     m, r = 0.5 * (a + d), math.sqrt(0.25 * (a - d) * (a - d) + b * b)
     lam = np.array([m - r, m + r])
     U = np.empty((2, 2))
-    if r <= 1e-300 * max(abs(m), 1e-300) or r == 0.0:
+    if r == 0.0:
         U[0, 0], U[1, 0], U[0, 1], U[1, 1] = 1.0, 0.0, 0.0, 1.0
         return lam, U
     phi = 0.5 * math.atan2(2.0 * b, a - d)  # the larger eigenvalue's axis
@@ -241,7 +242,7 @@ def widen_direction(f1, f2, R, t, S, A, g, c, w, kind, metric, probe, max_factor
     Hp = A[3:, 3:] - np.ascontiguousarray(Art.T) @ AinvArt
     gp0 = g[3] - (AinvArt[0, 0] * g[0] + AinvArt[1, 0] * g[1] + AinvArt[2, 0] * g[2])
     gp1 = g[4] - (AinvArt[0, 1] * g[0] + AinvArt[1, 1] * g[1] + AinvArt[2, 1] * g[2])
-    f0 = _profile_cost(f1, f2, R, t, c, w, kind, metric, _cost(f1, f2, R, t, w, c, kind, metric), max_iter, tol)
+    f0 = _profile_cost(f1, f2, R, t, c, w, kind, metric, max_iter, tol)
     B = frame(R, t)[0]
     td = np.empty(3)
     for j in range(2):
@@ -251,8 +252,7 @@ def widen_direction(f1, f2, R, t, S, A, g, c, w, kind, metric, probe, max_factor
             for a in range(3):
                 td[a] = t[a] + B[a, 0] * d0 + B[a, 1] * d1
             td = td / math.sqrt(td[0] * td[0] + td[1] * td[1] + td[2] * td[2])
-            f = _cost(f1, f2, R, td, w, c, kind, metric)
-            rise = _profile_cost(f1, f2, R, td, c, w, kind, metric, f, max_iter, tol) - f0 - 2.0 * (gp0 * d0 + gp1 * d1)
+            rise = _profile_cost(f1, f2, R, td, c, w, kind, metric, max_iter, tol) - f0 - 2.0 * (gp0 * d0 + gp1 * d1)
             ratio = model / rise if rise > model / max_factor else max_factor
             factors[j] = max(factors[j], ratio)
     if factors[0] == 1.0 and factors[1] == 1.0:

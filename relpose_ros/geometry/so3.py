@@ -41,20 +41,9 @@ def exp_so3_batch(w: np.ndarray) -> np.ndarray:
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:
-    """Rotation vector of R (inverse of exp_so3), robust near 0 and pi."""
-    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    th = float(np.arccos(c))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-7:
-        return 0.5 * w
-    if np.pi - th < 1e-4:
-        B = 0.5 * (R + np.eye(3))
-        axis = B[:, int(np.argmax(np.diag(B)))]
-        axis = axis / np.linalg.norm(axis)
-        if axis @ w < 0:
-            axis = -axis
-        return th * axis
-    return th / (2.0 * np.sin(th)) * w
+    """Rotation vector of R (inverse of exp_so3), robust near 0 and pi (the compiled kernel of
+    compiled/dense.py)."""
+    return dense.log_so3(np.ascontiguousarray(R, dtype=float))
 
 
 def project_so3(M: np.ndarray) -> np.ndarray:

@@ -88,7 +88,7 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     n_eff = float(np.count_nonzero(slope > 0))
     if n_eff <= 5:
         return big * np.eye(6)
-    A = J.T @ (slope[:, None] * J)
+    A = _curvature(J, slope)
     A_inv = safe_covariance(A, 1.0, big)
     psi = w * loss(s, scale, kind)[1] * e
     h = np.clip(leverages(J, slope, A), 0.0, MAX_LEVERAGE)
@@ -123,9 +123,18 @@ def profile_widened(f1, f2, R, t, cov, weights=None, scale: float | None = None,
     S = tangent_covariance(cov, t)
     if not np.all(np.isfinite(S)) or S[3:, 3:].trace() >= 0.1 * big:  # the direction is not determined anyway
         return cov, np.ones(2)
-    S2, factors = widen_direction(f1, f2, R, t, S, 1.0 if scale is None else scale, w, kind, metric, PROBE_SIGMAS,
-                                  MAX_WIDENING, PROFILE_STEPS)
+    c = 1.0 if scale is None else scale
+    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
+    s = e * e
+    A, g = _curvature(J, w * influence_slope(s, c, kind)), J.T @ (w * loss(s, c, kind)[1] * e)
+    S2, factors = widen_direction(f1, f2, R, t, S, A, g, c, w, kind, metric, PROBE_SIGMAS, MAX_WIDENING, PROFILE_STEPS)
     return (cov, factors) if np.all(factors == 1.0) else (_embed(S2, t, big), factors)
+
+
+def _curvature(J: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """A = J^T diag(slope) J: the Gauss-Newton curvature of sum w rho(e^2) with slope = w psi'(e) (the
+    sandwich's bread, and profile_widened's quadratic model)."""
+    return J.T @ (slope[:, None] * J)
 
 
 def leverages(J: np.ndarray, v: np.ndarray, A: np.ndarray | None = None) -> np.ndarray:

@@ -134,22 +134,18 @@ def refine(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, scale: 
     return R, t, float(f), e, int(it)
 
 
-def widen_direction(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, S: np.ndarray, scale: float,
-                    weights=None, kind: str = "cauchy", metric: str = "angular", probe: float = 2.0,
-                    max_factor: float = 1e4, steps: int = 2) -> tuple[np.ndarray, np.ndarray]:
+def widen_direction(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray, S: np.ndarray, A: np.ndarray,
+                    g: np.ndarray, scale: float, weights=None, kind: str = "cauchy", metric: str = "angular",
+                    probe: float = 2.0, max_factor: float = 1e4, steps: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """(S', factors): the compiled kernel of local.covariance.profile_widened on the 5x5 (dtheta,
-    dtau) covariance S at (R, t). The quadratic model: A = J^T diag(w psi') J (psi' the influence
-    slope, the cost's own curvature, as in the sandwich) and the half gradient g = J^T (w rho' e);
-    the profile of this module's robust cost over the translation direction: min over R at fixed t,
-    `steps` Gauss-Newton steps on the rotation from R (two reach it to ~0.1%, docs/accuracy.md)."""
+    dtau) covariance S at (R, t), with the cost's curvature A = J^T diag(w psi') J and half gradient
+    g = J^T (w rho' e) there; the profile of this module's robust cost over the translation
+    direction: min over R at fixed t, `steps` Gauss-Newton steps on the rotation from R (two reach
+    it to ~0.1%, docs/accuracy.md)."""
     w = np.ones(len(f1)) if weights is None else np.ascontiguousarray(weights, dtype=float)
-    f1, f2, R, t = _arrays(f1, f2, R, t)
-    e, J = residuals_and_jacobian(f1, f2, R, t, metric)
-    s = e * e
-    A = J.T @ ((w * influence_slope(s, scale, kind))[:, None] * J)
-    g = J.T @ (w * loss(s, scale, kind)[1] * e)
-    return compiled_sampson.widen_direction(f1, f2, R, t, np.ascontiguousarray(S, dtype=float), A, g, float(scale),
-                                            w, _code(_LOSS, kind, "loss", LOSSES),
+    c = np.ascontiguousarray
+    return compiled_sampson.widen_direction(*_arrays(f1, f2, R, t), c(S, dtype=float), c(A, dtype=float),
+                                            c(g, dtype=float), float(scale), w, _code(_LOSS, kind, "loss", LOSSES),
                                             _code(_METRIC, metric, "metric", METRICS), float(probe),
                                             float(max_factor), int(steps), 1e-6)
 

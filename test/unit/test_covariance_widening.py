@@ -43,12 +43,16 @@ def _profile(f1, f2, R, t, iters=50):
     return f
 
 
+def _model(f1, f2, R, t):
+    """The cost's curvature A = J^T diag(psi') J and half gradient g at (R, t)."""
+    e, J = S.residuals_and_jacobian(f1, f2, R, t)
+    return J.T @ (S.influence_slope(e * e, SCALE, "huber")[:, None] * J), J.T @ (S.loss(e * e, SCALE, "huber")[1] * e)
+
+
 def _oracle_factors(f1, f2, R, t, cov):
     S5 = C.tangent_covariance(cov, t)
     lam, U = np.linalg.eigh(S5[3:, 3:])
-    e, J = S.residuals_and_jacobian(f1, f2, R, t)
-    A = J.T @ (S.influence_slope(e * e, SCALE, "huber")[:, None] * J)  # the cost's curvature (psi')
-    g = J.T @ (S.loss(e * e, SCALE, "huber")[1] * e)  # half its gradient
+    A, g = _model(f1, f2, R, t)
     Hp = A[3:, 3:] - A[3:, :3] @ np.linalg.solve(A[:3, :3], A[:3, 3:])
     gp = g[3:] - A[3:, :3] @ np.linalg.solve(A[:3, :3], g[:3])
     f0, B, out = _cost(f1, f2, R, t), tangent_basis(t), np.ones(2)
@@ -65,11 +69,12 @@ def _oracle_factors(f1, f2, R, t, cov):
 def test_widening_factors_match_the_numpy_profile(seed, T):
     inst, R, t, cov = _fitted(seed, T)
     S5 = C.tangent_covariance(cov, t)
-    _, factors = S.widen_direction(inst.f1, inst.f2, R, t, S5, SCALE, None, "huber", "angular", C.PROBE_SIGMAS,
+    A, g = _model(inst.f1, inst.f2, R, t)
+    _, factors = S.widen_direction(inst.f1, inst.f2, R, t, S5, A, g, SCALE, None, "huber", "angular", C.PROBE_SIGMAS,
                                    C.MAX_WIDENING, 30)
     np.testing.assert_allclose(factors, _oracle_factors(inst.f1, inst.f2, R, t, cov), rtol=1e-5)
-    _, few = S.widen_direction(inst.f1, inst.f2, R, t, S5, SCALE, None, "huber", "angular", C.PROBE_SIGMAS,
-                                    C.MAX_WIDENING, C.PROFILE_STEPS)
+    _, few = S.widen_direction(inst.f1, inst.f2, R, t, S5, A, g, SCALE, None, "huber", "angular", C.PROBE_SIGMAS,
+                               C.MAX_WIDENING, C.PROFILE_STEPS)
     np.testing.assert_allclose(few, factors, rtol=0.01)  # the published setting: PROFILE_STEPS per probe
 
 

@@ -36,6 +36,22 @@ def test_pose_offset_is_the_log_map_and_antipodes_are_far():
     assert np.isclose(np.linalg.norm(pose_offset(R0, t0, R0, t)[3:]), 0.3)
 
 
+def test_compiled_log_so3_matches_the_numpy_oracle():
+    """geometry.so3.log_so3 (compiled) against the numpy oracle, generic angles, near 0 and near pi."""
+    from robust_oracle import log_so3 as oracle
+    from relpose_ros.geometry.so3 import log_so3
+
+    rng = np.random.default_rng(5)
+    for k in range(300):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        th = [rng.uniform(0.0, np.pi), 10.0 ** rng.uniform(-12, -7), np.pi - 10.0 ** rng.uniform(-9, -4)][k % 3]
+        R = exp_so3(th * axis)
+        np.testing.assert_allclose(log_so3(R), oracle(R), rtol=1e-9, atol=1e-12)
+        if th < np.pi - 1e-3:  # within 1e-4 of pi both take the axis from R + I, accurate to ~(pi - th)
+            np.testing.assert_allclose(exp_so3(log_so3(R)), R, atol=1e-9)
+
+
 def test_compiled_uncovered_distance_matches_pose_offset():
     """compiled.geometry.uncovered_mahalanobis2 against its definition (pose_offset over the 4 symmetric
     copies): the minimum to 1e-9 relative when no copy is covered, -1 as soon as one is."""
