@@ -6,7 +6,8 @@ and N = 1000 the input rate the node sustains: first the throughput under satura
 published at twice the one-in-flight rate per solver worker, queue_size 1, so the node always has
 work), then the sustained rate: input rates from 0.8x that throughput up in steps of SUSTAIN_STEP,
 each for one phase, the highest at which at least SUSTAINED_FRACTION of the inputs got a pose (the
-rest dropped and counted; the check column prints its counts). Saturation understates the
+rest dropped and counted; the check column prints its counts), or, when 0.8x already falls behind,
+the first rate below it that keeps up. Saturation understates the
 sustained rate: the inputs the node drops still cost it their callback. The client stays cheap
 while driving (Client), so that the node's processes get the cores. Figures are medians / rates
 on this machine.
@@ -41,6 +42,7 @@ from relpose_ros.data.synthetic import make_instance
 NODE_EXE = Path(sys.executable).parent / "relpose_node"
 SUSTAINED_FRACTION = 0.99  # of the inputs posed at a sustained rate
 SUSTAIN_STEP = 1.1  # ratio between the input rates tried
+SUSTAIN_FLOOR = 0.5  # lowest rate tried, x the first
 
 
 class Client:
@@ -166,15 +168,22 @@ def drive(c: Client, msg, rate: float, duration: float) -> tuple[int, int, int, 
 
 def sustained(c: Client, msg, start: float, max_rate: float, phase: float):
     """(rate, (sent, posed, dropped) at it): the highest input rate start x SUSTAIN_STEP^k (k = 0, 1, ...,
-    up to max_rate) at which at least SUSTAINED_FRACTION of the inputs got a pose; the first rate
-    itself when even it fails (its counts then show by how much)."""
+    up to max_rate) at which at least SUSTAINED_FRACTION of the inputs got a pose; when even the first
+    rate fails, the rates below it (k = -1, -2, ..., down to SUSTAIN_FLOOR x start) until one keeps up,
+    else the lowest tried with its counts (they show by how much it failed)."""
     best, rate = None, start
     while rate <= max_rate:
         sent, got, dropped, *_ = drive(c, msg, rate=rate, duration=phase)
         if got < SUSTAINED_FRACTION * sent:
             break
         best, rate = (rate, (sent, got, dropped)), rate * SUSTAIN_STEP
-    return best or (start, (sent, got, dropped))
+    rate = start
+    while best is None and rate / SUSTAIN_STEP >= SUSTAIN_FLOOR * start:
+        rate /= SUSTAIN_STEP
+        sent, got, dropped, *_ = drive(c, msg, rate=rate, duration=phase)
+        if got >= SUSTAINED_FRACTION * sent:
+            best = (rate, (sent, got, dropped))
+    return best or (rate, (sent, got, dropped))
 
 
 def bench_method(args, method: str, solver_process: bool, msgs: dict) -> dict:

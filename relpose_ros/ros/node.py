@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -112,7 +113,7 @@ class RelPoseNode(Node):
         self._closed = False
         self._started = time.monotonic()
         self._last_answer: float | None = None
-        self._busy_since: dict = {}  # worker thread ident -> monotonic start of its solve
+        self._busy_since: dict = {}  # one key per solve started -> its monotonic start
         self._local = threading.local()  # each worker thread's solver child
         self.add_on_set_parameters_callback(self._check_parameters)
         for name, (default, text, extra) in PARAMETERS.items():
@@ -251,7 +252,10 @@ class RelPoseNode(Node):
         self._publish_diag(status)
 
     # --------------------------------------------------------------------------- worker thread
-    def _process(self, job: Job) -> None:
+    def _process(self, job: Job):
+        """Decode and start the solve. With solver children the result is taken and published by the
+        returned completion, which the worker calls after starting the next input (so the child
+        solves it while this thread publishes); in-thread, solved and published here."""
         if self._too_old(job):
             return self._count("stale")
         msg = None
@@ -262,22 +266,42 @@ class RelPoseNode(Node):
             self._count("rejected")
             stamp, n = (None, 0) if msg is None else (msg.header.stamp, msg.width * msg.height)
             return self._publish_error(str(exc), stamp, "invalid_input", n, job.config.method)
+        key = object()  # this solve's entry in _busy_since
         with self._lock:
-            self._busy_since[threading.get_ident()] = time.monotonic()
+            self._busy_since[key] = time.monotonic()
         try:
-            res = self._solve(inp, job.config)
+            result = self._start_solve(inp, job.config)
+        except Exception as exc:  # noqa: BLE001 - reported by _complete like a solver exception
+            result = partial(_reraise, exc)
+        done = partial(self._complete, inp, job.config, result, key)
+        if self._solver_procs:
+            return done
+        done()
+
+    def _start_solve(self, inp: Input, c: SolveConfig):
+        """A zero-argument callable giving the result: the solver child's call (already queued to it)
+        or, in-thread, the solve itself."""
+        kwargs = c.solve_kwargs(inp.weights, self._focal_px(inp, c))
+        if self._solver_procs:
+            return self._worker_solver().submit(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs).result
+        return partial(self._solve_fn, inp.f1, inp.f2, **kwargs)
+
+    def _complete(self, inp: Input, cfg: SolveConfig, result, key) -> None:
+        """Take the solve's result (result()) and publish it, or the failure's ERROR diagnostic."""
+        try:
+            res = result()
         except SolverClosed:
             return self._count("discarded")
         except SolverTimeout as exc:
-            return self._fail(inp, job.config, str(exc), "solver_timeout")
+            return self._fail(inp, cfg, str(exc), "solver_timeout")
         except ValueError as exc:
-            return self._fail(inp, job.config, f"solver rejected the input: {exc}", "invalid_input")
+            return self._fail(inp, cfg, f"solver rejected the input: {exc}", "invalid_input")
         except Exception as exc:  # noqa: BLE001 - any solver exception is reported, node keeps serving
-            return self._fail(inp, job.config, f"solver raised {exc!r}", "solver_failure")
+            return self._fail(inp, cfg, f"solver raised {exc!r}", "solver_failure")
         finally:
             with self._lock:
-                self._busy_since.pop(threading.get_ident(), None)
-        self._publish_result(inp, job.config, res)
+                self._busy_since.pop(key, None)
+        self._publish_result(inp, cfg, res)
 
     @staticmethod
     def _too_old(job: Job) -> bool:
@@ -297,12 +321,6 @@ class RelPoseNode(Node):
         if idx is not None:
             f1, f2, w = f1[idx], f2[idx], None if w is None else w[idx]
         return Input(f1, f2, w, msg.header.stamp, cfg.reference_frame or msg.header.frame_id, focal)
-
-    def _solve(self, inp: Input, c: SolveConfig):
-        kwargs = c.solve_kwargs(inp.weights, self._focal_px(inp, c))
-        if self._solver_procs:
-            return self._worker_solver().solve(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs)
-        return self._solve_fn(inp.f1, inp.f2, **kwargs)
 
     def _worker_solver(self):
         """The solver child of the calling worker thread (one per thread, bound at its first solve)."""
@@ -346,6 +364,10 @@ class RelPoseNode(Node):
 
     def _publish_diag(self, status) -> None:
         self._diag_pub.publish(diagnostic_array(status, self.get_clock().now().to_msg()))
+
+
+def _reraise(exc: BaseException):
+    raise exc
 
 
 # ------------------------------------------------------------------------------------------- main

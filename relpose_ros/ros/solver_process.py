@@ -7,10 +7,17 @@ and a solver crash cannot take the node down. Each child is `python -c ...` runn
 speaking length-prefixed pickles over stdin/stdout (no __main__ re-import as with multiprocessing
 "spawn"). A child ignores SIGINT/SIGTERM (the parent owns shutdown) and exits on EOF.
 
+Pipelining: submit() queues a request behind the one being solved (written to the child's pipe as
+the pipe takes it, also while waiting for a reply), so the child starts on the next input the moment
+it has replied, instead of idling while the caller publishes and wakes up; replies come back in
+submission order and Call.result() takes one.
+
 Watchdog: solve(..., timeout=s) kills the child when no reply came within s seconds (a stopped or
 looping child), promotes the warm spare (a child that has already imported and warmed up the
 solver, so a replacement is ready at once) and raises SolverTimeout. A child that dies during a
-call is replaced the same way and the call is retried once on the replacement. close() never waits
+call is replaced the same way and the call is retried once on the replacement; the calls queued behind
+it are re-sent to the replacement, and a call's deadline counts from the moment the child starts on
+it. close() never waits
 for a call in progress: it kills the children, which makes a blocked call raise SolverClosed.
 """
 from __future__ import annotations
@@ -24,6 +31,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 # sys.path[0] (the cwd for -c) is replaced by the root this package was imported from, so the child
@@ -72,13 +80,17 @@ def proc_state(pid: int | None) -> str:
 
 
 class _Child:
-    """One solver child and its pipes; send/receive frames against a monotonic deadline."""
+    """One solver child and its pipes. Frames to the child are buffered and written whenever the
+    pipe takes them (also while waiting for a reply), so a request queued behind a running solve
+    never blocks the caller; replies are read frame by frame against a monotonic deadline."""
 
     def __init__(self):
         self.proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, close_fds=True)
         self._wfd, self._rfd = self.proc.stdin.fileno(), self.proc.stdout.fileno()
         os.set_blocking(self._wfd, False)
+        self._out = bytearray()  # frames not yet taken by the pipe
+        self._in = bytearray()  # bytes of replies not yet returned
         self.ready = False
 
     def wait_ready(self, deadline: float) -> None:
@@ -95,31 +107,39 @@ class _Child:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def send(self, obj, deadline: float) -> None:
-        payload = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-        view = memoryview(_HEADER.pack(len(payload)) + payload)
-        while view:
-            _wait(self._wfd, deadline, write=True)
-            try:
-                n = os.write(self._wfd, view)
-            except BlockingIOError:
-                continue
-            view = view[n:]
+    def queue(self, payload: bytes) -> None:
+        """Append one frame (a pickled request) and write as much as the pipe takes now."""
+        self._out += _HEADER.pack(len(payload)) + payload
+        self._flush()
 
     def recv(self, deadline: float):
-        (size,) = _HEADER.unpack(self._read(_HEADER.size, deadline))
-        return pickle.loads(self._read(size, deadline))
+        """The next reply frame, unpickled; queued frames are written meanwhile."""
+        while True:
+            if len(self._in) >= _HEADER.size:
+                end = _HEADER.size + _HEADER.unpack_from(self._in)[0]
+                if len(self._in) >= end:
+                    frame = bytes(self._in[_HEADER.size:end])
+                    del self._in[:end]
+                    return pickle.loads(frame)
+            readable, writable = _wait(self._rfd, self._wfd if self._out else None, deadline)
+            if writable:
+                self._flush()
+            if readable:
+                chunk = os.read(self._rfd, 1 << 20)
+                if not chunk:
+                    raise EOFError("solver process closed its output")
+                self._in += chunk
 
-    def _read(self, size: int, deadline: float) -> bytes:
-        parts, left = [], size
-        while left:
-            _wait(self._rfd, deadline, write=False)
-            chunk = os.read(self._rfd, min(left, 1 << 20))
-            if not chunk:
-                raise EOFError("solver process closed its output")
-            parts.append(chunk)
-            left -= len(chunk)
-        return b"".join(parts)
+    def _flush(self) -> None:
+        while self._out:
+            try:
+                n = os.write(self._wfd, self._out)
+            except BlockingIOError:
+                return
+            except OSError:  # the child is gone: its reply pipe reports it (EOF) to the waiting call
+                self._out.clear()
+                return
+            del self._out[:n]
 
     def kill(self) -> None:
         """SIGKILL (works on a stopped child too), reap, close the pipes."""
@@ -138,20 +158,53 @@ class _Child:
                 pass
 
 
-def _wait(fd: int, deadline: float, write: bool) -> None:
+def _wait(rfd: int, wfd: int | None, deadline: float) -> tuple[bool, bool]:
+    """select() on the reply pipe (and the request pipe when wfd) until deadline: (readable, writable)."""
     left = deadline - time.monotonic()
     if left <= 0:
         raise TimeoutError
-    r, w, _ = select.select([] if write else [fd], [fd] if write else [], [], left)
+    r, w, _ = select.select([rfd], [] if wfd is None else [wfd], [], left)
     if not (r or w):
         raise TimeoutError
+    return bool(r), bool(w)
+
+
+class Call:
+    """A request handed to ProcessSolver.submit(); result() blocks until its reply (or failure)."""
+
+    def __init__(self, solver: ProcessSolver, payload: bytes, timeout: float | None):
+        self._solver, self.payload, self.timeout = solver, payload, timeout
+        self.child: _Child | None = None  # the child it was queued to
+        self.started: float | None = None  # when the child started on it (start-up is not charged)
+        self.deadline: float | None = None
+        self.attempts = 0  # children that died on it
+        self.outcome: tuple | None = None  # (ok, value)
+
+    def result(self):
+        """solve_relative_pose's result; raises what it raised, or SolverTimeout, SolverClosed,
+        SolverProcessError."""
+        ok, value = self._solver._wait_for(self)
+        if not ok:
+            raise value
+        return value
+
+    def queue_on(self, child: _Child) -> None:
+        child.queue(self.payload)
+        self.child = child
+
+    def start(self, now: float) -> None:
+        self.started, self.deadline = now, now + (1e9 if self.timeout is None else self.timeout)
 
 
 class ProcessSolver:
-    """solve_relative_pose in a child process. spare=True keeps a second, warmed-up child ready."""
+    """solve_relative_pose in a child process. spare=True keeps a second, warmed-up child ready.
+
+    submit() queues a request and returns at once, so the next input can wait in the child's pipe
+    while the current one is solved (the child starts on it without waiting for the caller); replies
+    come back in submission order. solve() is submit().result()."""
 
     def __init__(self, spare: bool = True):
-        self._call_lock = threading.Lock()  # one call at a time; only ever held by the calling thread
+        self._call_lock = threading.RLock()  # guards the calls and the pipes; held while waiting on a reply
         self._state_lock = threading.Lock()  # guards the fields below; never held while blocking
         self._use_spare = spare
         self._closed = False
@@ -159,40 +212,29 @@ class ProcessSolver:
         self._counts = {"respawns": 0, "timeouts": 0, "crashes": 0}
         self._active = _Child()
         self._spare = _Child() if spare else None
+        self._calls: deque[Call] = deque()  # submitted, not answered, in the order the child serves them
 
     def __call__(self, f1, f2, **kwargs):
         return self.solve(f1, f2, timeout=None, **kwargs)
 
     def solve(self, f1, f2, *, timeout: float | None = None, **kwargs):
         """solve_relative_pose(f1, f2, **kwargs) in the child; SolverTimeout after timeout seconds."""
-        deadline = None  # set once a child is ready: start-up is not charged to the call
+        return self.submit(f1, f2, timeout=timeout, **kwargs).result()
+
+    def submit(self, f1, f2, *, timeout: float | None = None, **kwargs) -> Call:
+        """Queue solve_relative_pose(f1, f2, **kwargs) for the child and return at once; timeout
+        counts from the moment the child starts on it (after the calls submitted before)."""
+        call = Call(self, pickle.dumps((f1, f2, kwargs), protocol=pickle.HIGHEST_PROTOCOL), timeout)
         with self._call_lock:
-            for attempt in (0, 1):
-                child = self._ready_child()
-                if deadline is None:
-                    deadline = time.monotonic() + (1e9 if timeout is None else timeout)
-                with self._state_lock:
-                    self._busy_since = time.monotonic()
-                try:
-                    child.send((f1, f2, kwargs), deadline)
-                    ok, value = child.recv(deadline)
-                    break
-                except TimeoutError:
-                    self._replace(child, "timeouts")
-                    raise SolverTimeout(f"no reply within {timeout:g} s; solver process "
-                                        f"{child.pid} killed and replaced") from None
-                except (OSError, EOFError, pickle.UnpicklingError, struct.error) as exc:
-                    self._replace(child, "crashes")
-                    if self._closed:
-                        raise SolverClosed("solver process closed during the call") from None
-                    if attempt == 1 or time.monotonic() >= deadline:
-                        raise SolverProcessError(f"solver process failed: {exc!r}") from exc
-                finally:
-                    with self._state_lock:
-                        self._busy_since = None
-        if not ok:
-            raise value
-        return value
+            if self._closed:
+                call.outcome = (False, SolverClosed("solver process closed"))
+                return call
+            self._calls.append(call)
+            if len(self._calls) > 1 and self._calls[0].child is self._active:
+                call.queue_on(self._active)  # behind the call in progress, which is not disturbed
+            else:
+                self._send_pending()
+        return call
 
     def state(self) -> SolverState:
         """Non-blocking snapshot (never waits for a call in progress)."""
@@ -228,6 +270,63 @@ class ProcessSolver:
                 return True
             except SolverProcessError:
                 return False
+
+    def _wait_for(self, call: Call) -> tuple:
+        """Serve the calls ahead of `call` and `call` itself; its outcome (ok, value)."""
+        with self._call_lock:
+            while call.outcome is None:
+                self._serve_head()
+            return call.outcome
+
+    def _serve_head(self) -> None:
+        """Take the oldest call's reply, or settle it: timeout (child killed), crash (retried once on
+        the replacement, within its deadline), close. The calls behind it then go to the next child."""
+        head, child = self._calls[0], self._active
+        try:
+            head.outcome = child.recv(head.deadline)
+            self._calls.popleft()
+        except TimeoutError:
+            self._replace(child, "timeouts")
+            self._settle(SolverTimeout(f"no reply within {head.timeout:g} s; solver process "
+                                       f"{child.pid} killed and replaced"))
+        except (OSError, EOFError, pickle.UnpicklingError, struct.error) as exc:
+            self._replace(child, "crashes")
+            head.attempts += 1
+            if self._closed:
+                return self._fail_all(SolverClosed("solver process closed during the call"))
+            if head.attempts > 1 or time.monotonic() >= head.deadline:
+                self._settle(SolverProcessError(f"solver process failed: {exc!r}"))
+        self._send_pending()
+
+    def _settle(self, exc: Exception) -> None:
+        self._calls.popleft().outcome = (False, exc)
+
+    def _fail_all(self, exc: Exception) -> None:
+        while self._calls:
+            self._settle(exc)
+        self._set_busy(None)
+
+    def _send_pending(self) -> None:
+        """Every waiting call queued to the active child (a ready one, replaced first when it died or
+        is stopped, only when a call is not on it yet); the oldest call's clock starts if not yet."""
+        if not self._calls:
+            return self._set_busy(None)
+        if not self._active.ready or any(c.child is not self._active for c in self._calls):
+            try:
+                child = self._ready_child()
+            except SolverProcessError as exc:  # SolverClosed included
+                return self._fail_all(exc)
+            for c in self._calls:
+                if c.child is not child:
+                    c.queue_on(child)
+        head = self._calls[0]
+        if head.deadline is None:
+            head.start(time.monotonic())
+        self._set_busy(head.started)
+
+    def _set_busy(self, since: float | None) -> None:
+        with self._state_lock:
+            self._busy_since = since
 
     def _ready_child(self, deadline: float | None = None) -> _Child:
         """The active child, replaced first when it died, is stopped (SIGSTOP) or never got ready.

@@ -8,6 +8,11 @@ called), so queue_size=1 always keeps only the newest input. An idle thread take
 item; with several threads items are processed concurrently and may finish out of order. Items
 being processed are never interrupted. stop() discards what is still queued (counted as dropped)
 and joins the threads.
+
+Two-stage items: process(item) may return a callable that completes it (e.g. takes a result that
+is being computed elsewhere and publishes it). The thread then first starts the next queued item,
+if there is one, and completes the previous one after that, so a solver can start on the next
+input while the thread publishes; items are completed in the order they were taken.
 """
 from __future__ import annotations
 
@@ -106,28 +111,47 @@ class BoundedWorker:
             except Exception:  # noqa: BLE001 - an error reporter must not kill the worker
                 pass
 
-    def _next(self):
+    def _next(self, wait: bool = True):
+        """(item, True) from the queue; (None, True) when empty and not wait; (None, False) when stopping."""
         with self._cond:
-            self._cond.wait_for(lambda: self._queue or self._stopping)
-            if self._stopping:
-                return None, False
+            if wait:
+                self._cond.wait_for(lambda: self._queue or self._stopping)
+            if self._stopping or not self._queue:
+                return None, not self._stopping
             self._busy += 1
             return self._queue.popleft(), True
 
     def _run(self) -> None:
+        held = None  # the started item whose completion is still to be called: (item, complete)
         while True:
-            item, ok = self._next()
+            item, ok = self._next(wait=held is None)
+            started = None if item is None else self._start(item)
+            if held is not None:
+                self._complete(*held)
+            held = started
             if not ok:
                 return
-            failed = False
-            try:
-                self._process(item)
-            except BaseException as exc:  # noqa: BLE001 - the worker must survive any job
-                failed = True
-                self._report(item, exc)
-            finally:
-                with self._cond:
-                    self._busy -= 1
-                    self._counts["processed"] += 1
-                    self._counts["failed"] += int(failed)
-                    self._cond.notify_all()
+
+    def _start(self, item):
+        """process(item); (item, completion) when it returned one, else None (the item is done)."""
+        try:
+            more = self._process(item)
+        except BaseException as exc:  # noqa: BLE001 - the worker must survive any job
+            self._report(item, exc)
+            return self._done(failed=True)
+        return (item, more) if callable(more) else self._done(failed=False)
+
+    def _complete(self, item, complete) -> None:
+        try:
+            complete()
+        except BaseException as exc:  # noqa: BLE001
+            self._report(item, exc)
+            return self._done(failed=True)
+        self._done(failed=False)
+
+    def _done(self, failed: bool) -> None:
+        with self._cond:
+            self._busy -= 1
+            self._counts["processed"] += 1
+            self._counts["failed"] += int(failed)
+            self._cond.notify_all()

@@ -98,4 +98,6 @@ def test_node_bench_sustained_rate_is_the_highest_rate_that_keeps_up(monkeypatch
     rate, (sent, got, dropped) = node_rate.sustained(None, b"", 100.0, 1000.0, 10.0)
     assert rate == pytest.approx(110.0) and got == sent and dropped == 0  # 121 Hz falls behind
     rate, (sent, got, dropped) = node_rate.sustained(None, b"", 200.0, 1000.0, 10.0)
-    assert rate == 200.0 and got < sent  # even the first rate fails: reported with its counts
+    assert rate == pytest.approx(200.0 / 1.1**6) and got == sent  # the first rate fails: searched downwards
+    rate, (sent, got, dropped) = node_rate.sustained(None, b"", 500.0, 1000.0, 10.0)
+    assert rate == pytest.approx(500.0 / 1.1**7) and got < sent  # none down to half: the lowest, its counts

@@ -524,6 +524,34 @@ def test_worker_survives_exceptions_and_stop_discards():
     assert not w.submit("late") and w.stats().dropped == 1
 
 
+def test_worker_starts_the_next_item_before_completing_the_previous():
+    """Two-stage items: the next queued item is started before the previous one's completion, and
+    completions run in the order the items were taken."""
+    log, gate = [], threading.Event()
+
+    def proc(x):
+        log.append(("start", x))
+        if x == 1:
+            gate.wait(TIMEOUT)  # hold the thread so that 2 and 3 are queued meanwhile
+        if x == "bad":
+            raise RuntimeError(x)
+        return lambda: log.append(("done", x))
+
+    w = BoundedWorker(proc, queue_size=2)
+    w.start()
+    w.submit(1)
+    assert _poll(lambda: log == [("start", 1)])
+    w.submit(2)
+    w.submit("bad")
+    gate.set()
+    assert w.wait_idle(TIMEOUT)
+    assert log == [("start", 1), ("start", 2), ("done", 1), ("start", "bad"), ("done", 2)]
+    s = w.stats()
+    assert (s.processed, s.failed, s.pending) == (3, 1, 0)
+    w.submit(4)  # alone in the queue: started, then completed at once (nothing to start before)
+    assert w.wait_idle(TIMEOUT) and log[-2:] == [("start", 4), ("done", 4)] and w.stop()
+
+
 def _poll(cond, timeout=TIMEOUT):
     end = time.monotonic() + timeout
     while not cond() and time.monotonic() < end:
@@ -609,6 +637,56 @@ def test_process_solver_reraises_and_restarts_after_crash(inst):
         assert ps(inst.f1, inst.f2, method="8pt").R is not None  # the warm spare
         new = ps.state()
         assert new.pid == old.spare_pid and (new.respawns, new.crashes, new.timeouts) == (1, 1, 0)
+    finally:
+        ps.close()
+
+
+def test_process_solver_pipelined_calls_answer_in_order(inst):
+    """Calls submitted behind one in progress come back in order, each with its own input's result."""
+    from relpose_ros.ros.solver_process import ProcessSolver
+
+    ps = ProcessSolver()
+    try:
+        sizes = [100, 60, 9, 0, 80]  # 0: mismatched shapes, a ValueError; the calls behind it unaffected
+        calls = [ps.submit(inst.f1[:n or 3], inst.f2[:n or None], method="8pt", timeout=TIMEOUT) for n in sizes]
+        for n, call in zip(sizes, calls):
+            if n == 0:
+                with pytest.raises(ValueError):
+                    call.result()
+            else:
+                res = call.result()
+                assert res.num_pairs == n
+                np.testing.assert_allclose(res.R, solve_relative_pose(inst.f1[:n], inst.f2[:n], method="8pt").R,
+                                           atol=1e-12)
+        assert ps.state().busy_s is None
+    finally:
+        ps.close()
+
+
+def test_process_solver_crash_and_timeout_with_calls_queued(inst):
+    """A call queued behind one that kills or hangs the child is re-sent to the replacement and
+    answered; the hung call gets SolverTimeout, the crashed one its retry."""
+    from relpose_ros.ros.solver_process import ProcessSolver, SolverTimeout
+
+    ps = ProcessSolver()
+    try:
+        assert ps.wait_ready()
+        first = ps.submit(inst.f1, inst.f2, method="sdp", robust=None, timeout=TIMEOUT)
+        queued = ps.submit(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT)
+        old = ps.state()
+        os.kill(old.pid, signal.SIGKILL)
+        assert first.result().R is not None and queued.result().R is not None  # retried / re-sent
+        st = ps.state()
+        assert st.pid == old.spare_pid and (st.crashes, st.timeouts) == (1, 0)
+
+        hung = ps.submit(inst.f1, inst.f2, method="sdp", robust=None, timeout=1.0)
+        queued = ps.submit(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT)
+        pid = ps.state().pid
+        os.kill(pid, signal.SIGSTOP)
+        with pytest.raises(SolverTimeout):
+            hung.result()
+        assert queued.result().R is not None and ps.state().pid != pid and ps.timeouts == 1
+        assert _poll(lambda: _zombie_or_gone(pid))
     finally:
         ps.close()
 
