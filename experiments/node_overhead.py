@@ -7,7 +7,9 @@ Rows (medians per input, microseconds): _on_matches (the executor's callback: ac
 snapshot, queue), _process with the child solver and in-thread, the solve alone
 (solve_relative_pose in this process), and _process with a trivial solve_fn returning a precomputed
 result (message conversion, covariance, publishing, diagnostics: everything but the solve), and
-the solver child's round trip (ProcessSolver.solve minus the solve_time_s the child measured).
+the solver child's round trip (ProcessSolver.solve minus the solve_time_s the child measured). Each
+_process row also gives the calling thread's CPU time per input (mean; wall time includes the wait
+for the solver child).
 --profile prints the cProfile top entries of the in-thread _process loop.
 """
 from __future__ import annotations
@@ -67,12 +69,16 @@ def _time_node(node: RelPoseNode, label: str, raw: bytes, args) -> dict:
     cfg = node._config()
 
     def process():
-        node._process(Job(raw, time.monotonic(), cfg))
+        done = node._process(Job(raw, time.monotonic(), cfg))  # a completion with the solver child
+        if done is not None:
+            done()
 
     try:
         for _ in range(20):
             process()
+        c0 = time.thread_time()
         rows = {label: _median_us(process, args.reps)}
+        rows[f"{label}: this thread's CPU"] = 1e6 * (time.thread_time() - c0) / args.reps
         if label.endswith("in-thread"):
             info = {"source_timestamp": time.time_ns(), "publication_sequence_number": None}
             node._worker.stop()

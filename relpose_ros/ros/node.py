@@ -115,7 +115,10 @@ class RelPoseNode(Node):
         self._last_answer: float | None = None
         self._busy_since: dict = {}  # one key per solve started -> its monotonic start
         self._local = threading.local()  # each worker thread's solver child
+        self._config_version = 0  # bumped after every parameter change
+        self._config_cache: tuple = (-1, None)  # (version, SolveConfig)
         self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._parameters_changed)
         for name, (default, text, extra) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text, **extra))
         workers = self._param("solver_workers")
@@ -195,7 +198,18 @@ class RelPoseNode(Node):
         return SetParametersResult(successful=True)
 
     def _config(self) -> SolveConfig:
-        return solve_config({p.name: p.value for p in self.get_parameters(CONFIG_KEYS)})
+        """The current parameters as one immutable snapshot, rebuilt only after a parameter changed
+        (a change racing with the rebuild leaves the cache one version behind, so it is rebuilt again)."""
+        version, cached = self._config_cache
+        if version == self._config_version:
+            return cached
+        version = self._config_version
+        cfg = solve_config({p.name: p.value for p in self.get_parameters(CONFIG_KEYS)})
+        self._config_cache = (version, cfg)
+        return cfg
+
+    def _parameters_changed(self, params) -> None:
+        self._config_version += 1
 
     # ------------------------------------------------------------------------- executor thread
     def _count(self, key: str, n: int = 1) -> None:

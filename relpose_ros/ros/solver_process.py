@@ -39,6 +39,7 @@ from dataclasses import dataclass
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _CHILD = f"import sys; sys.path[0] = {_ROOT!r}; from relpose_ros.ros.solver_process import _serve; _serve()"
 _HEADER = struct.Struct("<Q")  # frame = 8-byte little-endian length + pickle
+_PIPE_CHUNK = 1 << 16  # a pipe's default capacity: a larger read buffer only costs its allocation
 STARTUP_TIMEOUT_S = 60.0  # a new child imports and warms up the solver, then says "ready"
 
 
@@ -73,8 +74,11 @@ def proc_state(pid: int | None) -> str:
     if pid is None:
         return "?"
     try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            return fh.read().rsplit(b")", 1)[1].split()[0].decode()
+        fd = os.open(f"/proc/{pid}/stat", os.O_RDONLY)  # no file object: this runs before every idle call
+        try:
+            return os.read(fd, 4096).rsplit(b")", 1)[1].split()[0].decode()
+        finally:
+            os.close(fd)
     except (OSError, IndexError):
         return "?"
 
@@ -125,7 +129,7 @@ class _Child:
             if writable:
                 self._flush()
             if readable:
-                chunk = os.read(self._rfd, 1 << 20)
+                chunk = os.read(self._rfd, _PIPE_CHUNK)
                 if not chunk:
                     raise EOFError("solver process closed its output")
                 self._in += chunk
