@@ -15,7 +15,7 @@
     solver_process: true      # read-only; solve in a child process (Clarabel holds the GIL)
     solver_workers: 1         # read-only; concurrent solves, one worker thread (and child) each; answers may come out of order
     solve_timeout: 2.0        # per-solve deadline (s): the solver child is killed and replaced, ERROR solver_timeout
-    max_input_age: 1.0        # s since publication: older inputs dropped when dequeued (counted); 0 = off
+    max_input_age: 1.0        # s since publication: older inputs dropped when dequeued or reached by the solver (counted); 0 = off
     state_period: 1.0         # read-only; s between "<node>: state" diagnostics
     refine: sampson           # sampson: publish the Sampson refinement of the certified optimum | none: the optimum
     focal_px: 0.0             # camera focal length in pixels; 0 = the input's focal_px field, else camera_info_topic's, else unknown (angular threshold 2.5e-3 rad)

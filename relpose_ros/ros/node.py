@@ -43,7 +43,7 @@ from relpose_ros.ros.lifecycle import run_node
 from relpose_ros.ros.node_state import FAILED_PROC_STATES, state_status
 from relpose_ros.ros.params import CONFIG_KEYS, PARAMETERS, SolveConfig, choice_error, solve_config
 from relpose_ros.ros.pose_covariance import pose_covariance
-from relpose_ros.ros.solver_process import SolverClosed, SolverTimeout
+from relpose_ros.ros.solver_process import InputStale, SolverClosed, SolverTimeout
 from relpose_ros.ros.status_levels import level_for_status
 from relpose_ros.ros.worker import BoundedWorker
 
@@ -75,7 +75,7 @@ class NodeStats:
     received: int  # matches messages taken by the callback
     rejected: int  # invalid input: ERROR diagnostic, no pose
     dropped: int  # replaced in the queue by a newer input, or discarded at shutdown: no answer
-    stale: int  # older than max_input_age when the worker took it: no answer
+    stale: int  # older than max_input_age when the worker took it or the solver child reached it: no answer
     published: int  # a pose was published
     unpublished: int  # solved with a WARN result, publish_uncertified false: WARN diagnostic only
     failed: int  # solver exception, timeout or ERROR result: ERROR diagnostic, no pose
@@ -284,7 +284,7 @@ class RelPoseNode(Node):
         with self._lock:
             self._busy_since[key] = time.monotonic()
         try:
-            result = self._start_solve(inp, job.config)
+            result = self._start_solve(inp, job.config, job.received)
         except Exception as exc:  # noqa: BLE001 - reported by _complete like a solver exception
             result = partial(_reraise, exc)
         done = partial(self._complete, inp, job.config, result, key)
@@ -292,12 +292,14 @@ class RelPoseNode(Node):
             return done
         done()
 
-    def _start_solve(self, inp: Input, c: SolveConfig):
-        """A zero-argument callable giving the result: the solver child's call (already queued to it)
-        or, in-thread, the solve itself."""
+    def _start_solve(self, inp: Input, c: SolveConfig, job_received: float):
+        """A zero-argument callable giving the result: the solver child's call (already queued to it;
+        the child skips it if it gets there after the input's max_input_age) or, in-thread, the solve."""
         kwargs = c.solve_kwargs(inp.weights, self._focal_px(inp, c))
         if self._solver_procs:
-            return self._worker_solver().submit(inp.f1, inp.f2, timeout=c.solve_timeout, **kwargs).result
+            stale_at = job_received + c.max_input_age if c.max_input_age > 0 else None
+            return self._worker_solver().submit(inp.f1, inp.f2, timeout=c.solve_timeout, stale_at=stale_at,
+                                                **kwargs).result
         return partial(self._solve_fn, inp.f1, inp.f2, **kwargs)
 
     def _complete(self, inp: Input, cfg: SolveConfig, result, key) -> None:
@@ -306,6 +308,8 @@ class RelPoseNode(Node):
             res = result()
         except SolverClosed:
             return self._count("discarded")
+        except InputStale:  # queued behind a solve that outlasted its max_input_age: as at dequeue
+            return self._count("stale")
         except SolverTimeout as exc:
             return self._fail(inp, cfg, str(exc), "solver_timeout")
         except ValueError as exc:

@@ -40,7 +40,7 @@ PARAMETERS = {
     "solve_timeout": (2.0, "seconds per solve (solver_process): on expiry the child is killed and "
                       "replaced, the input gets an ERROR solver_timeout", _float_range(0.01, 3600.0)),
     "max_input_age": (1.0, "seconds since publication: older inputs are dropped when the worker takes "
-                      "them (counted in queue_dropped); 0 = no limit",
+                      "them or the solver child reaches them (counted in queue_dropped); 0 = no limit",
                       _float_range(0.0, 3600.0)),
     "state_period": (1.0, "seconds between '<node>: state' diagnostics",
                      {**_float_range(0.05, 60.0), "read_only": True}),

@@ -55,6 +55,10 @@ class SolverClosed(SolverProcessError):
     """close() was called while (or before) the call ran."""
 
 
+class InputStale(RuntimeError):
+    """The child reached the call after its stale_at time and did not solve it."""
+
+
 @dataclass(frozen=True)
 class SolverState:
     """Snapshot for the node's periodic diagnostic."""
@@ -225,10 +229,12 @@ class ProcessSolver:
         """solve_relative_pose(f1, f2, **kwargs) in the child; SolverTimeout after timeout seconds."""
         return self.submit(f1, f2, timeout=timeout, **kwargs).result()
 
-    def submit(self, f1, f2, *, timeout: float | None = None, **kwargs) -> Call:
+    def submit(self, f1, f2, *, timeout: float | None = None, stale_at: float | None = None, **kwargs) -> Call:
         """Queue solve_relative_pose(f1, f2, **kwargs) for the child and return at once; timeout
-        counts from the moment the child starts on it (after the calls submitted before)."""
-        call = Call(self, pickle.dumps((f1, f2, kwargs), protocol=pickle.HIGHEST_PROTOCOL), timeout)
+        counts from the moment the child starts on it (after the calls submitted before). stale_at
+        (time.monotonic(), system-wide): a child that reaches the call later raises InputStale instead
+        of solving it."""
+        call = Call(self, pickle.dumps((f1, f2, stale_at, kwargs), protocol=pickle.HIGHEST_PROTOCOL), timeout)
         with self._call_lock:
             if self._closed:
                 call.outcome = (False, SolverClosed("solver process closed"))
@@ -396,7 +402,10 @@ def _serve() -> None:
         head = inp.read(_HEADER.size)
         if len(head) < _HEADER.size:
             return  # EOF: the parent closed the pipe
-        f1, f2, kwargs = pickle.loads(inp.read(_HEADER.unpack(head)[0]))
+        f1, f2, stale_at, kwargs = pickle.loads(inp.read(_HEADER.unpack(head)[0]))
+        if stale_at is not None and time.monotonic() > stale_at:
+            _send(out, (False, InputStale(f"reached {time.monotonic() - stale_at:.3f} s after its stale_at")))
+            continue
         try:
             reply = (True, solve_relative_pose(f1, f2, **kwargs))
         except Exception as exc:  # noqa: BLE001 - sent back and re-raised in the parent

@@ -663,6 +663,24 @@ def test_process_solver_pipelined_calls_answer_in_order(inst):
         ps.close()
 
 
+def test_process_solver_skips_a_call_the_child_reaches_after_its_stale_at(inst):
+    """A call queued behind a long solve is not solved when the child gets to it after stale_at."""
+    from relpose_ros.ros.solver_process import InputStale, ProcessSolver
+
+    ps = ProcessSolver()
+    try:
+        assert ps.wait_ready()
+        slow = ps.submit(inst.f1, inst.f2, method="sdp", robust=None, timeout=TIMEOUT)
+        stale = ps.submit(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT, stale_at=time.monotonic() + 0.01)
+        fresh = ps.submit(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT, stale_at=time.monotonic() + 3600)
+        assert slow.result().R is not None
+        with pytest.raises(InputStale):
+            stale.result()
+        assert fresh.result().R is not None and ps.state().crashes == 0
+    finally:
+        ps.close()
+
+
 def test_process_solver_crash_and_timeout_with_calls_queued(inst):
     """A call queued behind one that kills or hangs the child is re-sent to the replacement and
     answered; the hung call gets SolverTimeout, the crashed one its retry."""
