@@ -258,8 +258,12 @@ class RelPoseNode(Node):
         with self._lock:
             busy, last = min(self._busy_since.values(), default=None), self._last_answer
         now = time.monotonic()
-        status = state_status(self.get_name(), stats, self._state_prev, self.solver_state(),
-                              busy_s=None if busy is None else now - busy,
+        solver = self.solver_state()
+        if solver is not None:  # from when the child started on the call (not while it was queued behind another)
+            busy_s = solver.busy_s
+        else:
+            busy_s = None if busy is None else now - busy
+        status = state_status(self.get_name(), stats, self._state_prev, solver, busy_s=busy_s,
                               last_answer_age_s=None if last is None else now - last,
                               uptime_s=now - self._started, solve_timeout=cfg.solve_timeout)
         self._state_prev = stats

@@ -128,7 +128,10 @@ class _Child:
                 if len(self._in) >= end:
                     frame = bytes(self._in[_HEADER.size:end])
                     del self._in[:end]
-                    return pickle.loads(frame)
+                    try:
+                        return pickle.loads(frame)
+                    except Exception as exc:  # noqa: BLE001 - e.g. an exception class that does not unpickle
+                        return False, SolverProcessError(f"undecodable reply from the solver process: {exc!r}")
             readable, writable = _wait(self._rfd, self._wfd if self._out else None, deadline)
             if writable:
                 self._flush()
@@ -149,12 +152,16 @@ class _Child:
                 return
             del self._out[:n]
 
-    def kill(self) -> None:
-        """SIGKILL (works on a stopped child too), reap, close the pipes."""
+    def signal_kill(self) -> None:
+        """SIGKILL only (works on a stopped child too): its pipes then report EOF to a waiting reader."""
         try:
             self.proc.kill()
         except OSError:
             pass
+
+    def kill(self) -> None:
+        """SIGKILL, reap, close the pipes."""
+        self.signal_kill()
         try:
             self.proc.wait(2.0)
         except subprocess.TimeoutExpired:
@@ -167,10 +174,9 @@ class _Child:
 
 
 def _wait(rfd: int, wfd: int | None, deadline: float) -> tuple[bool, bool]:
-    """select() on the reply pipe (and the request pipe when wfd) until deadline: (readable, writable)."""
-    left = deadline - time.monotonic()
-    if left <= 0:
-        raise TimeoutError
+    """select() on the reply pipe (and the request pipe when wfd) until deadline: (readable, writable).
+    Past the deadline it still looks once, so a reply that arrived in time is not taken for a timeout."""
+    left = max(0.0, deadline - time.monotonic())
     r, w, _ = select.select([rfd], [] if wfd is None else [wfd], [], left)
     if not (r or w):
         raise TimeoutError
@@ -221,6 +227,7 @@ class ProcessSolver:
         self._active = _Child()
         self._spare = _Child() if spare else None
         self._calls: deque[Call] = deque()  # submitted, not answered, in the order the child serves them
+        self._dead: list[_Child] = []  # killed by close(), pipes still to close
 
     def __call__(self, f1, f2, **kwargs):
         return self.solve(f1, f2, timeout=None, **kwargs)
@@ -263,13 +270,19 @@ class ProcessSolver:
             return self._counts["timeouts"]
 
     def close(self) -> None:
-        """Kill every child now (a call in progress raises SolverClosed); does not wait for a call."""
+        """Kill every child now (a call in progress raises SolverClosed); does not wait for a call.
+        The pipes are closed here when no call is in progress, else by the waiting call's thread."""
         with self._state_lock:
             self._closed = True
-            children = [c for c in (self._active, self._spare) if c is not None]
+            self._dead = [c for c in (self._active, self._spare) if c is not None]
             self._spare = None
-        for c in children:
-            c.kill()
+        for c in self._dead:
+            c.signal_kill()
+        if self._call_lock.acquire(blocking=False):
+            try:
+                self._closed_now()
+            finally:
+                self._call_lock.release()
 
     # ------------------------------------------------------------------------------------ internals
     def wait_ready(self, timeout: float = STARTUP_TIMEOUT_S) -> bool:
@@ -291,7 +304,10 @@ class ProcessSolver:
     def _serve_head(self) -> None:
         """Take the oldest call's reply, or settle it: timeout (child killed), crash (retried once on
         the replacement, within its deadline), close. The calls behind it then go to the next child."""
+        if self._closed:  # never touch the pipes of closed children (their fds may be reused)
+            return self._closed_now()
         head, child = self._calls[0], self._active
+        left = None  # a crashed head's time left: the replacement's start-up is not charged to it
         try:
             head.outcome = child.recv(head.deadline)
             self._calls.popleft()
@@ -299,14 +315,25 @@ class ProcessSolver:
             self._replace(child, "timeouts")
             self._settle(SolverTimeout(f"no reply within {head.timeout:g} s; solver process "
                                        f"{child.pid} killed and replaced"))
-        except (OSError, EOFError, pickle.UnpicklingError, struct.error) as exc:
+        except (OSError, EOFError, struct.error) as exc:
+            if self._closed:
+                return self._closed_now()
             self._replace(child, "crashes")
             head.attempts += 1
-            if self._closed:
-                return self._fail_all(SolverClosed("solver process closed during the call"))
-            if head.attempts > 1 or time.monotonic() >= head.deadline:
+            left = head.deadline - time.monotonic()
+            if head.attempts > 1 or left <= 0:
                 self._settle(SolverProcessError(f"solver process failed: {exc!r}"))
         self._send_pending()
+        if left is not None and self._calls and self._calls[0] is head:
+            head.deadline = time.monotonic() + left
+
+    def _closed_now(self) -> None:
+        """close() was called: every waiting call raises SolverClosed; the children's pipes are closed
+        here, by the thread that owns them (close() only killed the processes)."""
+        for c in self._dead:
+            c.kill()
+        self._dead = []
+        self._fail_all(SolverClosed("solver process closed during the call"))
 
     def _settle(self, exc: Exception) -> None:
         self._calls.popleft().outcome = (False, exc)
@@ -325,7 +352,7 @@ class ProcessSolver:
             try:
                 child = self._ready_child()
             except SolverProcessError as exc:  # SolverClosed included
-                return self._fail_all(exc)
+                return self._closed_now() if self._closed else self._fail_all(exc)
             for c in self._calls:
                 if c.child is not child:
                     c.queue_on(child)

@@ -5,6 +5,7 @@ executor, spun by the test with polling deadlines. Cross-process tests run .venv
 Domain ids 10-29 and 65-69 (other engineers use other ranges); discovery restricted to localhost.
 """
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -707,6 +708,70 @@ def test_process_solver_crash_and_timeout_with_calls_queued(inst):
         assert _poll(lambda: _zombie_or_gone(pid))
     finally:
         ps.close()
+
+
+class _ExitOnLoad:
+    """Unpickled in the solver child, it ends the child (a deterministic crash mid-call)."""
+
+    def __reduce__(self):
+        return os._exit, (3,)
+
+
+def test_process_solver_late_result_and_crash_retry_deadlines(inst):
+    """A reply that came in time is taken even when result() is called after the deadline; a crash
+    retry is not charged the replacement's start-up (spare=False: ~1-2 s, beyond the 0.5 s timeout),
+    so a call that crashes every child fails as a crash, not a timeout; the call behind it is answered."""
+    from relpose_ros.ros.solver_process import ProcessSolver, SolverProcessError, SolverTimeout
+
+    ps = ProcessSolver(spare=False)
+    try:
+        a = ps.submit(inst.f1, inst.f2, method="8pt", timeout=0.5)
+        b = ps.submit(inst.f1, inst.f2, method="8pt", timeout=0.5)
+        assert a.result().R is not None
+        time.sleep(1.0)
+        assert b.result().R is not None and ps.state().timeouts == 0
+        crash = ps.submit(_ExitOnLoad(), inst.f2, timeout=0.5)
+        behind = ps.submit(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT)
+        with pytest.raises(SolverProcessError) as err:
+            crash.result()
+        assert not isinstance(err.value, SolverTimeout), err.value
+        assert behind.result().R is not None
+        st = ps.state()
+        assert (st.crashes, st.timeouts) == (2, 0)
+    finally:
+        ps.close()
+
+
+def test_process_solver_close_leaves_pending_calls_closed_and_pipes_alone(inst, monkeypatch):
+    """After close(), a pending call raises SolverClosed without touching pipe fds that a new solver
+    may have reused; an undecodable reply fails its own call only."""
+    from relpose_ros.ros import solver_process
+    from relpose_ros.ros.solver_process import ProcessSolver, SolverClosed, SolverProcessError
+
+    ps = ProcessSolver(spare=False)
+    assert ps.wait_ready()
+    pending = ps.submit(inst.f1, inst.f2, method="sdp", robust=None, timeout=TIMEOUT)
+    ps.close()
+    ps2 = ProcessSolver(spare=False)  # may get the closed pipes' fd numbers
+    try:
+        with pytest.raises(SolverClosed):
+            pending.result()
+        assert ps2.wait_ready() and ps2.state().crashes == 0
+        first, second = (ps2.submit(inst.f1, inst.f2, method="8pt", timeout=TIMEOUT) for _ in range(2))
+        loads, calls = pickle.loads, []
+
+        def flaky_loads(data):  # the first reply does not unpickle (as an odd exception class would not)
+            calls.append(1)
+            if len(calls) == 1:
+                raise TypeError("__init__() missing 1 required positional argument")
+            return loads(data)
+
+        monkeypatch.setattr(solver_process.pickle, "loads", flaky_loads)
+        with pytest.raises(SolverProcessError, match="undecodable reply"):
+            first.result()
+        assert second.result().R is not None and ps2.state().crashes == 0
+    finally:
+        ps2.close()
 
 
 def _zombie_or_gone(pid) -> bool:
