@@ -40,7 +40,8 @@ _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__
 _CHILD = f"import sys; sys.path[0] = {_ROOT!r}; from relpose_ros.ros.solver_process import _serve; _serve()"
 _HEADER = struct.Struct("<Q")  # frame = 8-byte little-endian length + pickle
 _PIPE_CHUNK = 1 << 16  # a pipe's default capacity: a larger read buffer only costs its allocation
-STARTUP_TIMEOUT_S = 60.0  # a new child imports and warms up the solver, then says "ready"
+STARTUP_TIMEOUT_S = 600.0  # a new child imports and warms up the solver, then says "ready"; the first
+# start of a fresh install also compiles the kernels (minutes on a slow machine), later starts ~1-3 s
 
 
 class SolverProcessError(RuntimeError):

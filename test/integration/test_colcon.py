@@ -14,6 +14,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 TIMEOUT = 120.0
+START_TIMEOUT = 600.0  # the installed copy compiles its kernels on its first start (minutes on a slow machine)
 _SOURCES = ("setup.py", "setup.cfg", "package.xml", "resource", "config", "relpose_ros", "msg_adapters")
 
 
@@ -66,7 +67,7 @@ def test_colcon_build_installs_executable_and_it_starts(tmp_path):
                                 env=run_env, cwd=tmp_path, stdout=fh, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     try:
-        assert _wait_for(log, "ready", proc), log.read_text()
+        assert _wait_for(log, "ready", proc, START_TIMEOUT), log.read_text()
         os.killpg(proc.pid, signal.SIGINT)
         rc = proc.wait(TIMEOUT)
     finally:
