@@ -316,7 +316,7 @@ class ProcessSolver:
             self._replace(child, "timeouts")
             self._settle(SolverTimeout(f"no reply within {head.timeout:g} s; solver process "
                                        f"{child.pid} killed and replaced"))
-        except (OSError, EOFError, struct.error) as exc:
+        except (OSError, EOFError) as exc:
             if self._closed:
                 return self._closed_now()
             self._replace(child, "crashes")
@@ -380,7 +380,7 @@ class ProcessSolver:
                 try:
                     child.wait_ready(deadline)
                     return child
-                except (TimeoutError, OSError, EOFError, pickle.UnpicklingError, struct.error):
+                except (TimeoutError, OSError, EOFError):
                     pass
             self._replace(child, "crashes")
         raise SolverProcessError("solver process failed to start three times")
