@@ -17,7 +17,7 @@ from relpose_ros.progress import Progress
 DEFAULTS = {"sigma_px": 0.5, "num_points": 10, "fov_deg": 100.0, "max_t": 2.0}  # seed §6.1
 PARAM_LABELS = {"sigma_px": "noise sigma [px]", "num_points": "N (pairs)", "fov_deg": "FOV [deg]",
                 "max_t": "max |t| [m]"}
-SWEEPS = {  # issue 6 / seed Fig. 2 (sigma 1000 px: the seed's "virtually unbounded noise")
+SWEEPS = {  # seed Fig. 2 (sigma 1000 px: the seed's "virtually unbounded noise")
     "sigma_px": [0.0, 0.25, 0.5, 1.0, 2.0, 5.0, 1000.0],
     "num_points": [8, 10, 20, 50, 100, 1000],
     "fov_deg": [40.0, 60.0, 80.0, 100.0, 120.0],
