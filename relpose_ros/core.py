@@ -212,7 +212,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
         cov = _covariance(problem, ref, w, robust)
         alt = _second_basin(problem, ref, cov, w, minima)
     sel = ref.support
-    cov, widening = _widened(problem, ref, w, robust, cov)
+    cov, widening = _widened(problem, ref, w, robust, _covariance(problem, ref, w, robust, pooled_floor=True))
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
                direction_sigma_deg=direction_sigma_deg(cov, ref.t), covariance=cov,
@@ -247,17 +247,17 @@ def _on_support(problem: Problem, ref, w) -> tuple:
     return problem.f1[sel], problem.f2[sel], None if w is None else w[sel]
 
 
-def _covariance(problem: Problem, ref, w, robust: bool) -> np.ndarray:
-    """The local covariance (local/covariance.py) of the refined pose on its support: the published
-    one before _widened, and the second-basin test's."""
+def _covariance(problem: Problem, ref, w, robust: bool, pooled_floor: bool = False) -> np.ndarray:
+    """The local covariance (local/covariance.py) of the refined pose on its support: the second-basin
+    test's, and with pooled_floor the published one before _widened."""
     f1, f2, ws = _on_support(problem, ref, w)
     return sampson_covariance(f1, f2, ref.R, ref.t, ws, ref.scale if robust else None,
-                              DEFAULT_LOSS if robust else "squared")
+                              DEFAULT_LOSS if robust else "squared", pooled_floor=pooled_floor)
 
 
 def _widened(problem: Problem, ref, w, robust: bool, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The published covariance: the local one (_covariance; the second-basin test's) with the
-    direction widened to the cost's profile (local/covariance.py profile_widened), and the factors."""
+    """The published covariance: the local one (_covariance with its pooled floor) with the direction
+    widened to the cost's profile (local/covariance.py profile_widened), and the factors."""
     f1, f2, ws = _on_support(problem, ref, w)
     return profile_widened(f1, f2, ref.R, ref.t, cov, ws, ref.scale if robust else None,
                            DEFAULT_LOSS if robust else "squared")

@@ -66,7 +66,8 @@ def relative_pose_covariance(f1, f2, R, t, weights=None, big: float = UNOBSERVAB
 
 
 def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, kind: str = "cauchy",
-                       metric: str = "angular", big: float = UNOBSERVABLE_VARIANCE) -> np.ndarray:
+                       metric: str = "angular", big: float = UNOBSERVABLE_VARIANCE,
+                       pooled_floor: bool = False) -> np.ndarray:
     """6x6 covariance from the geometric cost of local/sampson.py at its optimum (R, t).
 
     Residuals: the Sampson errors e_i (radians for metric "angular"), Jacobian over the same
@@ -77,7 +78,14 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     the residual spread, and the loss' lower efficiency is accounted for. The (1 − h)² is the HC3
     correction (MacKinnon and White, J. Econometrics 1985; Long and Ervin, Am. Stat. 2000): a
     fitted residual is smaller than its error by about (1 − h), and the plain sandwich (or its
-    n/(n − 5) version) was optimistic by that on the pairs the fit leans on (docs/accuracy.md)."""
+    n/(n − 5) version) was optimistic by that on the pairs the fit leans on (docs/accuracy.md).
+    pooled_floor: never narrower, in any direction, than the same sandwich with B pooled over the
+    pairs, φ A with φ = Σ (w psi)² / (1 − h)² / Σ w psi' (σ² A⁻¹ for least squares; Huber's
+    E psi² / (E psi')² (JᵀJ)⁻¹ for his loss, *Robust Statistics*, 1981, §7.6): B weighs each pair's
+    residual by its own J Jᵀ, so along a direction few pairs determine (the rotation-translation
+    coupling of a narrow field of view) it rests on their few residuals and can come out several
+    times too small (docs/accuracy.md). The result is the smallest matrix above both along every
+    axis of φ A⁻¹ (loewner_max)."""
     f1, f2, w = _prepare(f1, f2, weights)
     t = np.asarray(t, float) / linalg.norm(t)
     e, J = residuals_and_jacobian(f1, f2, np.asarray(R, float), t, metric)
@@ -92,8 +100,26 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     A_inv = safe_covariance(A, 1.0, big)
     psi = w * loss(s, scale, kind)[1] * e
     h = np.clip(leverages(J, slope, A), 0.0, MAX_LEVERAGE)
-    S5 = A_inv @ (J.T @ ((psi * psi / (1.0 - h) ** 2)[:, None] * J)) @ A_inv
+    meat = psi * psi / (1.0 - h) ** 2
+    S5 = A_inv @ (J.T @ (meat[:, None] * J)) @ A_inv
+    if pooled_floor:
+        S5 = loewner_max(S5, float(meat.sum()) / float(slope.sum()) * A_inv)
     return _embed(S5, t, big)
+
+
+def loewner_max(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """A symmetric Z >= X and Z >= Y (positive semidefinite differences) for X, Y PSD with Y
+    positive definite: in the frame where Y is the identity, X's eigenvalues below 1 are raised to 1
+    (Y^1/2 max(I, Y^-1/2 X Y^-1/2) Y^1/2), so Z = X wherever X already covers Y."""
+    lam, V = linalg.eigh(0.5 * (Y + Y.T), lower=True)
+    if not lam.min() > 0.0:
+        return X
+    L = V * np.sqrt(lam)  # Y = L L^T
+    Li = V / np.sqrt(lam)  # L^-T
+    mu, U = linalg.eigh(Li.T @ X @ Li, lower=True)
+    M = L @ U
+    Z = (M * np.maximum(mu, 1.0)) @ M.T
+    return 0.5 * (Z + Z.T)
 
 
 def profile_widened(f1, f2, R, t, cov, weights=None, scale: float | None = None, kind: str = "cauchy",

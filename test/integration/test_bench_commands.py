@@ -101,3 +101,16 @@ def test_node_bench_sustained_rate_is_the_highest_rate_that_keeps_up(monkeypatch
     assert rate == pytest.approx(200.0 / 1.1**6) and got == sent  # the first rate fails: searched downwards
     rate, (sent, got, dropped) = node_rate.sustained(None, b"", 500.0, 1000.0, 10.0)
     assert rate == pytest.approx(500.0 / 1.1**7) and got < sent  # none down to half: the lowest, its counts
+
+
+def test_coverage_prints_one_pair_of_rows_per_grid_cell(tmp_path):
+    png = tmp_path / "coverage.png"
+    out = bench("coverage", "--instances", "2", "--grids", "narrow_fov", "--no-progress", "--plot", str(png))
+    assert out.returncode == 0, out.stderr
+    rows = re.findall(r"^\| (FOV \d+°, \d+% out) \| (\d) \((\d)\) \| (published|epipolar) \|", out.stdout, flags=re.M)
+    cells = [f"FOV {f}°, {o}% out" for o in (0, 30) for f in (20, 30, 40)]
+    assert [r[0] for r in rows] == [c for c in cells for _ in range(2)]
+    assert all(int(n) + int(k) == 2 for _, n, k, _ in rows)
+    assert png.stat().st_size > 1000
+    bad = bench("coverage", "--grids", "nope", "--instances", "1")
+    assert bad.returncode != 0 and "unknown accuracy grid" in bad.stderr

@@ -42,7 +42,8 @@ def test_covariance_coverage(kind):
 def test_small_baseline_direction_regions_follow_the_profile(monkeypatch):
     """At 1.5 cm the cost over the direction is far flatter a few sigma out than at the optimum: the
     published (profile-widened) 2σ/3σ direction regions of the full pipeline hold the truth much
-    more often than the local covariance it widened (about 71/84% vs 55/71%, docs/accuracy.md)."""
+    more often than the local covariance it widened (77/94% vs 61/77% on these seeds with the pooled
+    floor in the local one; 71/84% vs 55/71% before it, docs/accuracy.md)."""
     from relpose_ros import core
     from relpose_ros.bench.coverage import coverage, mahalanobis
 
@@ -66,6 +67,22 @@ def test_small_baseline_direction_regions_follow_the_profile(monkeypatch):
     assert len(wide) >= 40
     cw, cl = coverage(wide, 2), coverage(local, 2)
     assert cw[1] >= cl[1] + 0.08 and cw[2] >= cl[2] + 0.06 and cw[1] >= 0.62, (cw, cl)
+
+
+def test_narrow_fov_coverage_with_the_pooled_floor():
+    """FOV 20 deg at f 1500 px with 30% outliers, 100 seeds: the sandwich alone held the truth inside
+    the rotation 2σ / 3σ regions in 81 / 91% of the instances and the direction's in 83 / 92% (its
+    meat rests on the few pairs that fix the rotation-translation coupling); with the pooled floor
+    88 / 96% and 89 / 98% (docs/accuracy.md, ideal 95.4 / 99.7%)."""
+    from relpose_ros.bench.coverage import run_cell
+    from relpose_ros.bench.sweeps import accuracy_cells
+
+    (grid, setting), = [c for c in accuracy_cells(["narrow_fov"])
+                        if c[1]["fov_deg"] == 20.0 and c[1]["outlier_ratio"] == 0.3]
+    out = run_cell(grid, setting, 100, False)
+    rot, dirn = out["published"]["rotation"], out["published"]["direction"]
+    assert out["n"] >= 95
+    assert rot[1] >= 0.85 and dirn[1] >= 0.86 and min(rot[2], dirn[2]) >= 0.94, (rot, dirn)
 
 
 def test_refinement_stage_is_more_accurate_than_the_certified_optimum():
