@@ -22,7 +22,7 @@ import numpy as np
 import scipy.stats
 
 from relpose_ros import single_threaded_blas
-from relpose_ros.bench.coverage import mahalanobis
+from relpose_ros.bench.coverage import SKIPPED, mahalanobis
 from relpose_ros.bench.sweeps import accuracy_cells
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
@@ -44,7 +44,7 @@ def _std_along(cov: np.ndarray, d: np.ndarray) -> float:
 def diagnose(seed: int, setting: dict) -> dict | None:
     inst = make_instance(seed, **setting)
     res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=setting["focal_px"], threshold_px=1.0)
-    if res.R is None or res.status in ("pure_rotation", "ambiguous"):
+    if res.R is None or res.status in SKIPPED:  # as the coverage bench
         return None
     t_gt = inst.t / np.linalg.norm(inst.t)
     R_ls, t_ls, c_ls, _, _ = refine(inst.f1, inst.f2, res.R, res.t, 1.0, None, "squared")

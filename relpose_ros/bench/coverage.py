@@ -11,8 +11,9 @@ and of the translation-direction error in the tangent plane of t (2 dof), and th
 instances inside the chi-square 68.27 / 95.45 / 99.73 % quantiles. A calibrated covariance gives
 about those fractions; lower means optimistic. Also the same for the epipolar (algebraic) cost's
 Gauss-Newton covariance at the published pose, for comparison. Instances labelled pure_rotation,
-ambiguous, no_consensus or without a pose are counted and left out; so are certified ones, separately: how many of
-them lie more than 1 deg from the truth, and how many of those outside the published 3-sigma region.
+ambiguous, no_consensus or without a pose are counted and left out. Also counted: the certified
+results more than 1 deg from the truth, and how many of those lie outside the published rotation
+3-sigma region.
 """
 from __future__ import annotations
 
@@ -74,7 +75,7 @@ def run_cell(grid: str, setting: dict, instances: int, show: bool) -> dict:
         if res.certified and np.degrees(np.linalg.norm(log_so3(inst.R @ res.R.T))) > 1.0:
             far += 1
             far_outside += rows["published"][0][-1] > scipy.stats.chi2.ppf(LEVELS[2], 3)
-    out = {"label": label, "n": instances - skipped, "skipped": skipped, "certified_far": far,
+    out = {"grid": grid, "label": label, "n": instances - skipped, "skipped": skipped, "certified_far": far,
            "certified_far_outside_3sigma": int(far_outside), **{k: setting[k] for k in CELL_KEYS[grid]}}
     for name, (mr, md) in rows.items():
         out[name] = {"rotation": coverage(mr, 3), "direction": coverage(md, 2)} if mr else None
@@ -83,7 +84,7 @@ def run_cell(grid: str, setting: dict, instances: int, show: bool) -> dict:
 
 def format_rows(results: list[dict]) -> str:
     head = ("| cell | n (skipped) | covariance | rotation 1σ / 2σ / 3σ [%] | direction 1σ / 2σ / 3σ [%] "
-            "| certified > 1° off (of them beyond 3σ) |\n|---|---|---|---|---|---|")
+            "| certified > 1° off (of them beyond the rotation 3σ) |\n|---|---|---|---|---|---|")
     lines = [head]
     for r in results:
         for name in ("published", "epipolar"):
@@ -107,9 +108,11 @@ def plot(results: list[dict], path: str) -> None:
     for ax, block in zip(axes, ("rotation", "direction")):
         for k, (p, mark) in enumerate(zip(LEVELS, ("o", "s", "^"))):
             for name, style in (("published", "-"), ("epipolar", ":")):
-                y = [100 * r[name][block][k] if r[name] else np.nan for r in results]
-                ax.plot(x, y, style, marker=mark, color=f"C{k}",
-                        label=f"{name} {['1σ', '2σ', '3σ'][k]}")
+                y = np.array([100 * r[name][block][k] if r[name] else np.nan for r in results])
+                for g, grid in enumerate(dict.fromkeys(r["grid"] for r in results)):  # one line per grid
+                    sel = np.array([r["grid"] == grid for r in results])
+                    ax.plot(x[sel], y[sel], style, marker=mark, color=f"C{k}",
+                            label=None if g else f"{name} {['1σ', '2σ', '3σ'][k]}")
             ax.axhline(100 * p, color=f"C{k}", lw=0.8, alpha=0.5)
         ax.set_xticks(x, [r["label"].replace(", ", "\n").replace(" out", "") for r in results], fontsize=7)
         ax.set_title(f"{block}: truth inside the region [%]")

@@ -84,8 +84,9 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     E psi² / (E psi')² (JᵀJ)⁻¹ for his loss, *Robust Statistics*, 1981, §7.6): B weighs each pair's
     residual by its own J Jᵀ, so along a direction few pairs determine (the rotation-translation
     coupling of a narrow field of view) it rests on their few residuals and can come out several
-    times too small (docs/accuracy.md). The result is the smallest matrix above both along every
-    axis of φ A⁻¹ (loewner_max)."""
+    times too small (docs/accuracy.md). The result is above both (loewner_max, minimal in the frame
+    of φ A⁻¹). Only for losses with psi' >= 0 (squared, huber): a redescending one makes φ A⁻¹
+    meaningless, and the sandwich is returned as it is."""
     f1, f2, w = _prepare(f1, f2, weights)
     t = np.asarray(t, float) / linalg.norm(t)
     e, J = residuals_and_jacobian(f1, f2, np.asarray(R, float), t, metric)
@@ -102,7 +103,7 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     h = np.clip(leverages(J, slope, A), 0.0, MAX_LEVERAGE)
     meat = psi * psi / (1.0 - h) ** 2
     S5 = A_inv @ (J.T @ (meat[:, None] * J)) @ A_inv
-    if pooled_floor:
+    if pooled_floor and slope.min() >= 0.0:  # not for a redescending loss (cauchy: psi' < 0 beyond c)
         S5 = loewner_max(S5, float(meat.sum()) / float(slope.sum()) * A_inv)
     return _embed(S5, t, big)
 
@@ -110,7 +111,9 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
 def loewner_max(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     """A symmetric Z >= X and Z >= Y (positive semidefinite differences) for X, Y PSD with Y
     positive definite: in the frame where Y is the identity, X's eigenvalues below 1 are raised to 1
-    (Y^1/2 max(I, Y^-1/2 X Y^-1/2) Y^1/2), so Z = X wherever X already covers Y."""
+    (Y^1/2 max(I, Y^-1/2 X Y^-1/2) Y^1/2), so Z = X wherever X already covers Y. A minimal upper
+    bound, not a least one (the Loewner order has none), and not symmetric in X, Y. X when Y is not
+    positive definite."""
     lam, V = linalg.eigh(0.5 * (Y + Y.T), lower=True)
     if not lam.min() > 0.0:
         return X

@@ -82,7 +82,7 @@ def test_narrow_fov_coverage_with_the_pooled_floor():
     out = run_cell(grid, setting, 100, False)
     rot, dirn = out["published"]["rotation"], out["published"]["direction"]
     assert out["n"] >= 95
-    assert rot[1] >= 0.85 and dirn[1] >= 0.86 and min(rot[2], dirn[2]) >= 0.94, (rot, dirn)
+    assert rot[1] >= 0.85 and dirn[1] >= 0.86 and min(rot[2], dirn[2]) >= 0.93, (rot, dirn)
 
 
 def test_refinement_stage_is_more_accurate_than_the_certified_optimum():

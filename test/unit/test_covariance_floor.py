@@ -71,9 +71,48 @@ def test_floored_sandwich_covers_the_sandwich_and_the_pooled_form():
     assert raised >= 1
 
 
-def test_least_squares_covariance_has_no_floor_to_apply():
-    """Without a robust loss the covariance is sigma^2 (J^T J)^-1, the pooled form itself."""
-    inst, R, t = _narrow_fov_fit(0)
-    a = C.sampson_covariance(inst.f1, inst.f2, R, t, None, None, "squared")
-    b = C.sampson_covariance(inst.f1, inst.f2, R, t, None, None, "squared", pooled_floor=True)
-    assert np.array_equal(a, b)
+def test_floor_is_invariant_to_the_weights_scale_and_ignores_zero_weights():
+    """Weights are relative inverse variances: scaling them all changes nothing, and a pair of weight
+    zero counts as absent (the floor's phi = sum (w psi)^2 / sum w psi' and A scale alike)."""
+    inst, R, t = _narrow_fov_fit(1)
+    w = np.random.default_rng(3).uniform(0.5, 2.0, len(inst.f1))
+
+    def cov(f1, f2, weights):
+        return C.sampson_covariance(f1, f2, R, t, weights, SCALE, "huber", pooled_floor=True)
+
+    base = cov(inst.f1, inst.f2, w)
+    assert np.allclose(cov(inst.f1, inst.f2, 10.0 * w), base, rtol=1e-9, atol=0.0)
+    w0 = w.copy()
+    w0[:7] = 0.0
+    assert np.allclose(cov(inst.f1, inst.f2, w0), cov(inst.f1[7:], inst.f2[7:], w[7:]), rtol=1e-9, atol=0.0)
+
+
+def test_second_basin_test_gets_the_sandwich_and_the_widening_the_floored_one(monkeypatch):
+    """The floor changes the published covariance only: the second-basin test (labels) still reads
+    the plain sandwich, the profile widening starts from the floored one."""
+    from relpose_ros import core
+    from relpose_ros.core import solve_relative_pose
+
+    seen = {}
+    second, widened = core._second_basin, core._widened
+
+    def spy_second(problem, ref, cov, w, minima):
+        seen["second"] = (cov, core._covariance(problem, ref, w, True))
+        return second(problem, ref, cov, w, minima)
+
+    def spy_widened(problem, ref, w, robust, cov):
+        seen["widened"] = (cov, core._covariance(problem, ref, w, robust, pooled_floor=True))
+        return widened(problem, ref, w, robust, cov)
+
+    monkeypatch.setattr(core, "_second_basin", spy_second)
+    monkeypatch.setattr(core, "_widened", spy_widened)
+    differ = 0
+    for seed in range(4):
+        inst, _, _ = _narrow_fov_fit(seed)
+        res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=FOCAL, threshold_px=1.0)
+        assert res.refined and set(seen) == {"second", "widened"}
+        (given, plain), (start, floored) = seen["second"], seen["widened"]
+        assert np.array_equal(given, plain) and np.array_equal(start, floored)
+        differ += not np.allclose(plain, floored, rtol=1e-6, atol=0.0)
+        seen.clear()
+    assert differ >= 1
