@@ -1,7 +1,9 @@
 """The batched 5-point solver of the RANSAC hypotheses (robust.five_point documents the method):
 per sample a Householder null space of the 5x9 epipolar system, the 10 cubic constraints,
 a 10x10 elimination, the eigenvalues of the 10x10 action matrix (balancing, Hessenberg
-reduction, Francis double-shift QR) and, for each real one, its eigenvector by inverse iteration."""
+reduction, Francis double-shift QR) and, for each real one x, the root's y and z from a 6x5 linear
+system the action matrix's structure gives (_root_yz; its eigenvector by inverse iteration when
+that system is degenerate)."""
 from __future__ import annotations
 
 import itertools
@@ -402,6 +404,50 @@ def _eigenvector(M, lam, A, perm, v, b):
 
 
 @kernel
+def _root_yz(Cr, red, lam, S, yz):
+    """(y, z) of the root with x = lam from the action matrix's structure (ok False: use
+    _eigenvector): with b = (x^2, xy, xz, y^2, yz, z^2, x, y, z, 1) at the root, the unit rows of M
+    give b_6 = lam, b_0 = lam^2, b_1 = lam y, b_2 = lam z (b_9 = 1), and the six eliminated rows
+    lam b_k + Cr_i . b = 0 are linear in u = (y^2, yz, z^2, y, z): a consistent 6x5 system, solved by
+    elimination with partial pivoting over all six rows (the least pivotal row left out). S: (6, 6)
+    workspace."""
+    l2 = lam * lam
+    for q in range(6):
+        k, i = red[0, q], red[1, q]
+        S[q, 0] = Cr[i, 3] + (lam if k == 3 else 0.0)
+        S[q, 1] = Cr[i, 4] + (lam if k == 4 else 0.0)
+        S[q, 2] = Cr[i, 5] + (lam if k == 5 else 0.0)
+        S[q, 3] = Cr[i, 1] * lam + Cr[i, 7] + (l2 if k == 1 else 0.0)
+        S[q, 4] = Cr[i, 2] * lam + Cr[i, 8] + (l2 if k == 2 else 0.0)
+        S[q, 5] = -(Cr[i, 0] * l2 + Cr[i, 6] * lam + Cr[i, 9] + (l2 * lam if k == 0 else 0.0))
+    big = 0.0
+    for q in range(6):
+        for c in range(5):
+            big = max(big, abs(S[q, c]))
+    tiny = 1e-10 * big
+    for c in range(5):
+        p = c
+        for q in range(c + 1, 6):
+            if abs(S[q, c]) > abs(S[p, c]):
+                p = q
+        if not abs(S[p, c]) > tiny:
+            return False
+        if p != c:
+            for j in range(6):
+                S[c, j], S[p, j] = S[p, j], S[c, j]
+        for q in range(c + 1, 6):
+            r = S[q, c] / S[c, c]
+            for j in range(c, 6):
+                S[q, j] -= r * S[c, j]
+    for c in range(4, 2, -1):  # only y (u_3) and z (u_4) are needed
+        x = S[c, 5]
+        for j in range(c + 1, 5):
+            x -= S[c, j] * yz[j - 3]
+        yz[c - 3] = x / S[c, c]
+    return True
+
+
+@kernel
 def _sample_roots(f1, f2, I11, I21, unit, red, Es, valid):
     """The real roots of one sample into Es (10, 3, 3) (unit Frobenius norm), valid (10,)."""
     E = _null_space(f1, f2)
@@ -427,16 +473,21 @@ def _sample_roots(f1, f2, I11, I21, unit, red, Es, valid):
     if not _hqr(H, wr, wi):
         return
     perm, v, w = np.empty(10, dtype=np.int64), np.empty(10), np.empty(10)
+    S, xyz = np.empty((6, 6)), np.empty(3)
     for p in range(10):
         if abs(wi[p]) > 1e-6 * max(1.0, abs(wr[p])):
             continue
-        _eigenvector(M, wr[p], H, perm, v, w)
+        xyz[0] = wr[p]
+        if not _root_yz(Cr, red, wr[p], S, xyz[1:]):
+            _eigenvector(M, wr[p], H, perm, v, w)
+            for c in range(3):
+                xyz[c] = v[6 + c] / v[9]
         s = 0.0
         for i in range(3):
             for j in range(3):
                 e = 0.0
                 for c in range(3):
-                    e += E[i, j, c] * (v[6 + c] / v[9])
+                    e += E[i, j, c] * xyz[c]
                 e += E[i, j, 3]
                 Es[p, i, j] = e
                 s += e * e

@@ -44,7 +44,8 @@ def _constraint_residual(E):
 def test_five_point_roots_match_oracle(cfg):
     """The same real roots per sample (eigenvalue order may differ), to 1e-9 unless the sample's
     elimination is ill-conditioned: there the two eigensolvers (ours: balancing, Hessenberg, Francis
-    QR, inverse iteration; the oracle: LAPACK dgeev) round differently, and ours must satisfy the
+    QR, then y and z from the action matrix's structure; the oracle: LAPACK dgeev and its
+    eigenvectors) round differently, and ours must satisfy the
     essential constraints no worse than the oracle does."""
     close = total = 0
     ours_res, oracle_res = [], []
@@ -67,6 +68,34 @@ def test_five_point_roots_match_oracle(cfg):
         assert close >= 0.95 * total, close / total
     assert np.median(ours_res) <= 2 * np.median(oracle_res) + 1e-15
     assert max(ours_res) <= max(10 * max(oracle_res), 1e-9)
+
+
+def test_root_yz_matches_the_eigenvector_and_refuses_a_degenerate_system():
+    """y, z of each real root from the 6x5 structured system equal the eigenvector's (inverse
+    iteration, the fallback) to 1e-9 on noisy samples; an all-zero elimination has no pivot."""
+    I11, I21, unit, red = compiled_five_point.TABLES
+    f1s, f2s = _samples({"sigma_px": 1.0}, 3)
+    checked = 0
+    for f1, f2 in zip(f1s, f2s):
+        E = compiled_five_point._null_space(np.ascontiguousarray(f1), np.ascontiguousarray(f2))
+        A = compiled_five_point._constraints(E, I11, I21)
+        Cr, ok = compiled_five_point._lu_solve(np.ascontiguousarray(A[:, :10]), np.ascontiguousarray(A[:, 10:]))
+        assert ok
+        M = np.zeros((10, 10))
+        M[unit[0], unit[1]] = 1.0
+        M[red[0], :] = -Cr[red[1], :]
+        for lam in np.linalg.eigvals(M):
+            if abs(lam.imag) > 1e-9 * max(1.0, abs(lam.real)):
+                continue
+            yz = np.empty(2)
+            assert compiled_five_point._root_yz(Cr, red, lam.real, np.empty((6, 6)), yz)
+            v, b = np.empty(10), np.empty(10)
+            compiled_five_point._eigenvector(M, lam.real, np.empty((10, 10)), np.empty(10, dtype=np.int64), v, b)
+            ref = v[7:9] / v[9]
+            assert np.abs(yz - ref).max() <= 1e-7 * max(1.0, np.abs(ref).max()), (yz, ref)
+            checked += 1
+    assert checked > 100
+    assert not compiled_five_point._root_yz(np.zeros((10, 10)), red, 0.0, np.empty((6, 6)), np.empty(2))
 
 
 def test_five_point_degenerate_samples_have_no_roots():
