@@ -424,7 +424,7 @@ def _root_yz(Cr, red, lam, S, yz):
     for q in range(6):
         for c in range(5):
             big = max(big, abs(S[q, c]))
-    tiny = 1e-10 * big
+    tiny = 1e-6 * big  # below, the solve loses accuracy against inverse iteration (measured)
     for c in range(5):
         p = c
         for q in range(c + 1, 6):

@@ -72,7 +72,7 @@ def test_five_point_roots_match_oracle(cfg):
 
 def test_root_yz_matches_the_eigenvector_and_refuses_a_degenerate_system():
     """y, z of each real root from the 6x5 structured system equal the eigenvector's (inverse
-    iteration, the fallback) to 1e-9 on noisy samples; an all-zero elimination has no pivot."""
+    iteration, the fallback) to 1e-7 on noisy samples; an all-zero elimination has no pivot."""
     I11, I21, unit, red = compiled_five_point.TABLES
     f1s, f2s = _samples({"sigma_px": 1.0}, 3)
     checked = 0
