@@ -26,14 +26,11 @@ from relpose_ros.bench.coverage import SKIPPED, mahalanobis
 from relpose_ros.bench.sweeps import accuracy_cells
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.geometry.so3 import log_so3
+from relpose_ros.geometry.so3 import log_so3, rotation_angle_deg
 from relpose_ros.local.covariance import sampson_covariance
 from relpose_ros.local.sampson import refine, residuals
 from relpose_ros.ros.pose_covariance import pose_covariance
 
-
-def _deg(R_a, R_b) -> float:
-    return float(np.degrees(np.linalg.norm(log_so3(R_a @ R_b.T))))
 
 
 def _std_along(cov: np.ndarray, d: np.ndarray) -> float:
@@ -53,8 +50,8 @@ def diagnose(seed: int, setting: dict) -> dict | None:
     cov = pose_covariance(res, inst.f1, inst.f2)  # as the node publishes it
     d = log_so3(inst.R @ res.R.T)
     return {"seed": seed, "m2_published": mahalanobis(cov, res.R, res.t, inst.R, inst.t)[0],
-            "m2_ls": mahalanobis(cov_ls, R_ls, t_ls, inst.R, inst.t)[0], "error_deg": _deg(inst.R, res.R),
-            "published_to_ls_deg": _deg(R_ls, res.R), "lr": (c_gt - c_ls) / (c_ls / (len(inst.f1) - 5)),
+            "m2_ls": mahalanobis(cov_ls, R_ls, t_ls, inst.R, inst.t)[0], "error_deg": rotation_angle_deg(inst.R, res.R),
+            "published_to_ls_deg": rotation_angle_deg(R_ls, res.R), "lr": (c_gt - c_ls) / (c_ls / (len(inst.f1) - 5)),
             "std_published_deg": _std_along(cov, d), "std_ls_deg": _std_along(cov_ls, d),
             "support": res.info.get("refinement_support")}
 

@@ -34,7 +34,7 @@ STAGES = [  # (module, function, depth in the call tree)
     ("relpose_ros.robust.ransac", "check_support", 1),
     ("relpose_ros.core", "_refine", 1),
     ("relpose_ros.core", "refine_certified", 2),
-    ("relpose_ros.core", "sampson_covariance", 2),
+    ("relpose_ros.core", "sampson_covariances", 2),
     ("relpose_ros.core", "direction_sigma_deg", 2),
     ("relpose_ros.core", "_support", 1),
 ]

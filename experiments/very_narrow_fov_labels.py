@@ -27,15 +27,12 @@ from relpose_ros import single_threaded_blas
 from relpose_ros.bench.coverage import mahalanobis
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.geometry.so3 import log_so3
+from relpose_ros.geometry.so3 import rotation_angle_deg
 from relpose_ros.local.sampson import refine, residuals
 from relpose_ros.ros.pose_covariance import pose_covariance
 
 FOCAL = 1500.0
 
-
-def _deg(R_a, R_b) -> float:
-    return float(np.degrees(np.linalg.norm(log_so3(R_a @ R_b.T))))
 
 
 def basins(inst, res) -> str:
@@ -44,10 +41,10 @@ def basins(inst, res) -> str:
     R_m, _, c_m, _, _ = refine(inst.f1, inst.f2, res.R, res.t, 1.0, None, "squared")
     R_g, _, c_g, _, _ = refine(inst.f1, inst.f2, inst.R, t_gt, 1.0, None, "squared")
     s2 = c_m / (len(inst.f1) - 5)
-    if _deg(R_g, R_m) < 0.5:
+    if rotation_angle_deg(R_g, R_m) < 0.5:
         lr = (float(np.sum(residuals(inst.f1, inst.f2, inst.R, t_gt) ** 2)) - c_m) / s2
         return f"one basin, truth's LR {lr:.1f}"
-    return f"another basin {_deg(R_g, R_m):.1f} deg away, its cost {(c_g - c_m) / s2:+.1f} sigma^2"
+    return f"another basin {rotation_angle_deg(R_g, R_m):.1f} deg away, its cost {(c_g - c_m) / s2:+.1f} sigma^2"
 
 
 def cell(fov: float, n: int, instances: int, diagnose: bool = False) -> str:
@@ -59,11 +56,12 @@ def cell(fov: float, n: int, instances: int, diagnose: bool = False) -> str:
         res = solve_relative_pose(inst.f1, inst.f2, robust="ransac", focal_px=FOCAL, threshold_px=1.0)
         status[res.status] += 1
         if diagnose and res.status == "no_consensus":
-            notes.append(f"  seed {s}: no_consensus, the certified optimum {_deg(inst.R, res.R):.1f} deg off, "
+            off = rotation_angle_deg(inst.R, res.R)
+            notes.append(f"  seed {s}: no_consensus, the certified optimum {off:.1f} deg off, "
                          f"the search's consensus {res.info.get('epipolar_consensus')}/{n}")
         if res.status != "certified":
             continue
-        err = float(np.degrees(np.linalg.norm(log_so3(inst.R @ res.R.T))))
+        err = rotation_angle_deg(inst.R, res.R)
         errs.append(err)
         if err > 1.0:
             far += 1

@@ -31,7 +31,7 @@ from relpose_ros.degeneracy.classify import relabelled
 from relpose_ros.geometry.cheirality import cheirality_counts
 from relpose_ros.geometry.essential import decompose_essential, reflect_about, separation_deg, symmetric_candidates
 from relpose_ros.geometry.so3 import direction_angle_deg, rotation_angle_deg
-from relpose_ros.local.covariance import direction_sigma_deg, profile_widened, sampson_covariance
+from relpose_ros.local.covariance import direction_sigma_deg, profile_widened, sampson_covariances
 from relpose_ros.local.eigensolver import eigensolver
 from relpose_ros.local.linear import eight_point
 from relpose_ros.local.refinement import DEFAULT_LOSS, refine_certified
@@ -200,7 +200,7 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
     if ref is None:
         return res
     kind = DEFAULT_LOSS if robust else "squared"
-    cov = _covariance(problem, ref, w, robust)
+    cov, floored = _covariances(problem, ref, w, robust)
     minima = [] if res.status == "ambiguous" else _basin_minima(problem, res.R, ref, w, kind, starts)
     alt = _second_basin(problem, ref, cov, w, minima)
     drop = None
@@ -209,10 +209,10 @@ def _refine(problem: Problem, res: RelPoseResult, scale: float, user_weights: bo
         f1, f2, _ = _on_support(problem, ref, w)
         minima = [m for m in minima if m[0] is not alt["R"]] + [pose_minimum(f1, f2, ref.R, ref.t, ref.geometric_cost)]
         ref, drop = _moved(problem, res, ref, alt, scale), -alt["delta_sigma2"]
-        cov = _covariance(problem, ref, w, robust)
+        cov, floored = _covariances(problem, ref, w, robust)
         alt = _second_basin(problem, ref, cov, w, minima)
     sel = ref.support
-    cov, widening = _widened(problem, ref, w, robust, _covariance(problem, ref, w, robust, pooled_floor=True))
+    cov, widening = _widened(problem, ref, w, robust, floored)
     out = dict(R=ref.R, t=ref.t, candidates=tuple(symmetric_candidates(ref.R, ref.t)),
                geometric_cost=ref.geometric_cost, refined=True, refinement_angle_deg=ref.rotation_change_deg,
                direction_sigma_deg=direction_sigma_deg(cov, ref.t), covariance=cov,
@@ -247,16 +247,16 @@ def _on_support(problem: Problem, ref, w) -> tuple:
     return problem.f1[sel], problem.f2[sel], None if w is None else w[sel]
 
 
-def _covariance(problem: Problem, ref, w, robust: bool, pooled_floor: bool = False) -> np.ndarray:
-    """The local covariance (local/covariance.py) of the refined pose on its support: the second-basin
-    test's, and with pooled_floor the published one before _widened."""
+def _covariances(problem: Problem, ref, w, robust: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The local covariances (local/covariance.py) of the refined pose on its support: the second-basin
+    test's, and the floored one that _widened widens into the published one."""
     f1, f2, ws = _on_support(problem, ref, w)
-    return sampson_covariance(f1, f2, ref.R, ref.t, ws, ref.scale if robust else None,
-                              DEFAULT_LOSS if robust else "squared", pooled_floor=pooled_floor)
+    return sampson_covariances(f1, f2, ref.R, ref.t, ws, ref.scale if robust else None,
+                               DEFAULT_LOSS if robust else "squared")
 
 
 def _widened(problem: Problem, ref, w, robust: bool, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The published covariance: the local one (_covariance with its pooled floor) with the direction
+    """The published covariance: the local one (_covariances' floored one) with the direction
     widened to the cost's profile (local/covariance.py profile_widened), and the factors."""
     f1, f2, ws = _on_support(problem, ref, w)
     return profile_widened(f1, f2, ref.R, ref.t, cov, ws, ref.scale if robust else None,

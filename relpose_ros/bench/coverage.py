@@ -25,7 +25,7 @@ import scipy.stats
 from relpose_ros.bench.sweeps import CELL_KEYS, accuracy_cells
 from relpose_ros.core import solve_relative_pose
 from relpose_ros.data.synthetic import make_instance
-from relpose_ros.geometry.so3 import log_so3, tangent_basis
+from relpose_ros.geometry.so3 import log_so3, rotation_angle_deg, tangent_basis
 from relpose_ros.local.covariance import relative_pose_covariance
 from relpose_ros.progress import progress
 from relpose_ros.ros.pose_covariance import pose_covariance
@@ -72,7 +72,7 @@ def run_cell(grid: str, setting: dict, instances: int, show: bool) -> dict:
             r, d = mahalanobis(cov, res.R, res.t, inst.R, inst.t)
             rows[name][0].append(r)
             rows[name][1].append(d)
-        if res.certified and np.degrees(np.linalg.norm(log_so3(inst.R @ res.R.T))) > 1.0:
+        if res.certified and rotation_angle_deg(inst.R, res.R) > 1.0:
             far += 1
             far_outside += rows["published"][0][-1] > scipy.stats.chi2.ppf(LEVELS[2], 3)
     out = {"grid": grid, "label": label, "n": instances - skipped, "skipped": skipped, "certified_far": far,

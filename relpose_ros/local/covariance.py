@@ -68,7 +68,17 @@ def relative_pose_covariance(f1, f2, R, t, weights=None, big: float = UNOBSERVAB
 def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, kind: str = "cauchy",
                        metric: str = "angular", big: float = UNOBSERVABLE_VARIANCE,
                        pooled_floor: bool = False) -> np.ndarray:
-    """6x6 covariance from the geometric cost of local/sampson.py at its optimum (R, t).
+    """6x6 covariance from the geometric cost of local/sampson.py at its optimum (R, t): the plain one
+    of sampson_covariances, or with pooled_floor its floored one."""
+    plain, floored = sampson_covariances(f1, f2, R, t, weights, scale, kind, metric, big, pooled_floor)
+    return floored if pooled_floor else plain
+
+
+def sampson_covariances(f1, f2, R, t, weights=None, scale: float | None = None, kind: str = "cauchy",
+                        metric: str = "angular", big: float = UNOBSERVABLE_VARIANCE,
+                        pooled_floor: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """(plain, floored) 6x6 covariances from the geometric cost of local/sampson.py at its optimum
+    (R, t), from one pass over the pairs (floored None unless pooled_floor).
 
     Residuals: the Sampson errors e_i (radians for metric "angular"), Jacobian over the same
     (dθ, dτ) as epipolar_jacobian. Without a robust loss (scale None): σ² (Jᵀ W J)⁻¹ with
@@ -79,33 +89,37 @@ def sampson_covariance(f1, f2, R, t, weights=None, scale: float | None = None, k
     correction (MacKinnon and White, J. Econometrics 1985; Long and Ervin, Am. Stat. 2000): a
     fitted residual is smaller than its error by about (1 − h), and the plain sandwich (or its
     n/(n − 5) version) was optimistic by that on the pairs the fit leans on (docs/accuracy.md).
-    pooled_floor: never narrower, in any direction, than the same sandwich with B pooled over the
+    floored: never narrower, in any direction, than the same sandwich with B pooled over the
     pairs, φ A with φ = Σ (w psi)² / (1 − h)² / Σ w psi' (σ² A⁻¹ for least squares; Huber's
     E psi² / (E psi')² (JᵀJ)⁻¹ for his loss, *Robust Statistics*, 1981, §7.6): B weighs each pair's
     residual by its own J Jᵀ, so along a direction few pairs determine (the rotation-translation
     coupling of a narrow field of view) it rests on their few residuals and can come out several
     times too small (docs/accuracy.md). The result is above both (loewner_max, minimal in the frame
     of φ A⁻¹). Only for losses with psi' >= 0 (squared, huber): a redescending one makes φ A⁻¹
-    meaningless, and the sandwich is returned as it is."""
+    meaningless, and the sandwich is returned as it is. Least squares: both the Gauss-Newton one."""
     f1, f2, w = _prepare(f1, f2, weights)
     t = np.asarray(t, float) / linalg.norm(t)
     e, J = residuals_and_jacobian(f1, f2, np.asarray(R, float), t, metric)
     if scale is None:
-        return gauss_newton_covariance(e, J, w, t, big)
+        cov = gauss_newton_covariance(e, J, w, t, big)
+        return cov, cov if pooled_floor else None
     s = e * e
     slope = w * influence_slope(s, scale, kind)
     n_eff = float(np.count_nonzero(slope > 0))
     if n_eff <= 5:
-        return big * np.eye(6)
+        return big * np.eye(6), big * np.eye(6) if pooled_floor else None
     A = _curvature(J, slope)
     A_inv = safe_covariance(A, 1.0, big)
     psi = w * loss(s, scale, kind)[1] * e
     h = np.clip(leverages(J, slope, A), 0.0, MAX_LEVERAGE)
     meat = psi * psi / (1.0 - h) ** 2
     S5 = A_inv @ (J.T @ (meat[:, None] * J)) @ A_inv
-    if pooled_floor and slope.min() >= 0.0:  # not for a redescending loss (cauchy: psi' < 0 beyond c)
-        S5 = loewner_max(S5, float(meat.sum()) / float(slope.sum()) * A_inv)
-    return _embed(S5, t, big)
+    if not pooled_floor:
+        return _embed(S5, t, big), None
+    floored = S5
+    if slope.min() >= 0.0:  # not for a redescending loss (cauchy: psi' < 0 beyond c)
+        floored = loewner_max(S5, float(meat.sum()) / float(slope.sum()) * A_inv)
+    return _embed(S5, t, big), _embed(floored, t, big)
 
 
 def loewner_max(X: np.ndarray, Y: np.ndarray) -> np.ndarray:

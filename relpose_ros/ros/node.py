@@ -113,7 +113,7 @@ class RelPoseNode(Node):
         self._closed = False
         self._started = time.monotonic()
         self._last_answer: float | None = None
-        self._busy_since: dict = {}  # one key per solve started -> its monotonic start
+        self._busy_since: dict = {}  # in-thread solves only: one key per solve running -> its monotonic start
         self._local = threading.local()  # each worker thread's solver child
         self._config_version = 0  # bumped after every parameter change
         self._config_cache: tuple = (-1, None)  # (version, SolveConfig)
@@ -284,9 +284,10 @@ class RelPoseNode(Node):
             self._count("rejected")
             stamp, n = (None, 0) if msg is None else (msg.header.stamp, msg.width * msg.height)
             return self._publish_error(str(exc), stamp, "invalid_input", n, job.config.method)
-        key = object()  # this solve's entry in _busy_since
-        with self._lock:
-            self._busy_since[key] = time.monotonic()
+        key = None if self._solver_procs else object()  # the child reports its own busy time
+        if key is not None:
+            with self._lock:
+                self._busy_since[key] = time.monotonic()
         try:
             result = self._start_solve(inp, job.config, job.received)
         except Exception as exc:  # noqa: BLE001 - reported by _complete like a solver exception
@@ -321,8 +322,9 @@ class RelPoseNode(Node):
         except Exception as exc:  # noqa: BLE001 - any solver exception is reported, node keeps serving
             return self._fail(inp, cfg, f"solver raised {exc!r}", "solver_failure")
         finally:
-            with self._lock:
-                self._busy_since.pop(key, None)
+            if key is not None:
+                with self._lock:
+                    self._busy_since.pop(key, None)
         self._publish_result(inp, cfg, res)
 
     @staticmethod

@@ -134,20 +134,21 @@ class BoundedWorker:
 
     def _start(self, item):
         """process(item); (item, completion) when it returned one, else None (the item is done)."""
-        try:
-            more = self._process(item)
-        except BaseException as exc:  # noqa: BLE001 - the worker must survive any job
-            self._report(item, exc)
-            return self._done(failed=True)
-        return (item, more) if callable(more) else self._done(failed=False)
+        ok, more = self._guarded(item, self._process, item)
+        if ok and callable(more):
+            return item, more
+        self._done(failed=not ok)
 
     def _complete(self, item, complete) -> None:
+        self._done(failed=not self._guarded(item, complete)[0])
+
+    def _guarded(self, item, fn, *args) -> tuple:
+        """(True, fn(*args)), or (False, None) after reporting what it raised."""
         try:
-            complete()
-        except BaseException as exc:  # noqa: BLE001
+            return True, fn(*args)
+        except BaseException as exc:  # noqa: BLE001 - the worker must survive any job
             self._report(item, exc)
-            return self._done(failed=True)
-        self._done(failed=False)
+            return False, None
 
     def _done(self, failed: bool) -> None:
         with self._cond:

@@ -97,11 +97,11 @@ def test_second_basin_test_gets_the_sandwich_and_the_widening_the_floored_one(mo
     second, widened = core._second_basin, core._widened
 
     def spy_second(problem, ref, cov, w, minima):
-        seen["second"] = (cov, core._covariance(problem, ref, w, True))
+        seen["second"] = (cov, core._covariances(problem, ref, w, True)[0])
         return second(problem, ref, cov, w, minima)
 
     def spy_widened(problem, ref, w, robust, cov):
-        seen["widened"] = (cov, core._covariance(problem, ref, w, robust, pooled_floor=True))
+        seen["widened"] = (cov, core._covariances(problem, ref, w, robust)[1])
         return widened(problem, ref, w, robust, cov)
 
     monkeypatch.setattr(core, "_second_basin", spy_second)
